@@ -1,0 +1,42 @@
+#pragma once
+// Preset trajectory Upsilon and the distributed anti-synchronisation controllers (18).
+#include "core/types.h"
+
+#include <array>
+#include <cmath>
+
+namespace encircle {
+
+/// Upsilon(r, k) = r [sin(rho k pi) cos(el), cos(rho k pi), cos(rho k pi) sin(el)],
+/// el = atan2(z_1 - C_hat_z, |(x_1 - C_hat)_xy|).
+inline Vec3 preset_trajectory(double r, double rho, std::int64_t k, const Vec3& x1, const Vec3& center_estimate) {
+  const Vec3 d = x1 - center_estimate;
+  const double el = std::atan2(d.z(), std::hypot(d.x(), d.y()));
+  const double phase = rho * static_cast<double>(k) * M_PI;
+  const double s = std::sin(phase), c = std::cos(phase);
+  return r * Vec3(s * std::cos(el), c, c * std::sin(el));
+}
+
+struct Commands {
+  std::array<Vec3, 2> u;
+  std::array<bool, 2> saturated{false, false};
+};
+
+/// u_1 = beta (x_1 - C_hat + Upsilon) + h_hat, u_2 = beta (x_2 - C_hat - Upsilon) + h_hat (18), each clipped to
+/// |u_i| <= max_step (Assumption 1) along its own direction.
+inline Commands dasc(const std::array<Vec3, 2>& x, const Vec3& center_estimate, const Vec3& upsilon,
+                     const Vec3& displacement_prediction, double beta, double max_step) {
+  Commands out;
+  out.u[0] = beta * (x[0] - center_estimate + upsilon) + displacement_prediction;  // (18)
+  out.u[1] = beta * (x[1] - center_estimate - upsilon) + displacement_prediction;  // (18)
+  for (int i = 0; i < 2; ++i) {
+    const double n = out.u[i].norm();
+    if (n > max_step) {
+      out.u[i] *= max_step / n;
+      out.saturated[i] = true;
+    }
+  }
+  return out;
+}
+
+}  // namespace encircle

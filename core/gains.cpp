@@ -1,0 +1,128 @@
+#include "core/gains.h"
+
+#include <cmath>
+#include <sstream>
+
+namespace encircle {
+
+namespace {
+
+std::string number(double v) {
+  std::ostringstream s;
+  s.precision(6);
+  s << v;
+  return s.str();
+}
+
+}  // namespace
+
+bool ProvenRange::contains(double v) const {
+  const bool above = low_open ? v > low : v >= low;
+  const bool below = high_open ? v < high : v <= high;
+  return above && below;
+}
+
+const std::vector<GainField>& gain_fields() {
+  static const std::vector<GainField> fields = {
+      {"beta", &Gains::beta, "DASC gain (18)"},
+      {"rho", &Gains::rho, "circumnavigation frequency, 0 < rho < 1"},
+      {"b", &Gains::b, "clearance added to the radius (19) [m]"},
+      {"max_step", &Gains::max_step, "agent speed limit per step [m]"},
+      {"forgetting", &Gains::forgetting, "th1, exponential forgetting factor (15)"},
+      {"information", &Gains::information, "th2, new information utilisation factor (15)"},
+      {"initial_covariance", &Gains::initial_covariance, "xi(-1) = value * I"},
+      {"covariance_min", &Gains::covariance_min, "lower bound of xi's eigenvalues"},
+      {"covariance_max", &Gains::covariance_max, "upper bound of xi's eigenvalues"},
+      {"displacement_output", &Gains::displacement_output, "\"raw\" (paper) or \"compensated\""},
+      {"alpha", &Gains::alpha, "FWNN learning rate (12)"},
+      {"nu_bar", &Gains::nu_bar, "upper bound of |p12|^2 used by (23) [m^2]"},
+      {"rules", &Gains::rules, "FWNN fuzzy rules l"},
+      {"sets", &Gains::sets, "FWNN fuzzy sets per rule nu"},
+      {"spread", &Gains::spread, "FWNN membership width varsigma"},
+      {"sigma", &Gains::sigma, "FWNN membership centre offset"},
+      {"varrho", &Gains::varrho, "FWNN membership centre spacing"},
+      {"wavelet_scale", &Gains::wavelet_scale, "a in the mother wavelet"},
+      {"radius_step", &Gains::radius_step, "radius quantum q [m]"},
+      {"radius_fall_margin", &Gains::radius_fall_margin, "margin before the radius falls a level [m]"},
+      {"radius_hold_steps", &Gains::radius_hold_steps, "steps the margin must hold before r falls"},
+      {"conservative_mirror", &Gains::conservative_mirror, "take the larger mirror reading of d_j"},
+  };
+  return fields;
+}
+
+const GainField* find_gain_field(std::string_view name) {
+  for (const auto& f : gain_fields())
+    if (name == f.name) return &f;
+  return nullptr;
+}
+
+std::vector<ProvenRange> proven_ranges(const Gains& g) {
+  const double s3 = 1.0 / std::sqrt(3.0);
+  const double alpha_high = g.nu_bar > 0 ? 2.0 / g.nu_bar : 0.0;
+  return {
+      {"beta", -s3 - 1.0, s3 - 1.0, true, false, "(" + number(-s3 - 1.0) + ", " + number(s3 - 1.0) + "] (35)"},
+      {"forgetting", 0.0, 0.5, true, true, "(0, 0.5) (Theorem 2)"},
+      {"information", 0.0, 1.0, true, false, "(0, 1] (15)"},
+      {"alpha", 0.0, alpha_high, true, true, "(0, 2/nu_bar) = (0, " + number(alpha_high) + ") (23)"},
+      // Small rho keeps <Upsilon(k+1), p_1C> ~ <Upsilon(k), p_1C>, which Theorem 3's proof uses.
+      {"rho", 0.0, 1.0 / 6.0, true, false, "(0, 1/6]: Upsilon must turn slowly (Theorem 3)"},
+  };
+}
+
+std::vector<GainProblem> validate(const Gains& g) {
+  std::vector<GainProblem> out;
+  auto error = [&](const char* field, std::string msg) {
+    out.push_back({field, GainProblem::Severity::error, std::move(msg)});
+  };
+  for (const auto& f : gain_fields()) {
+    if (auto m = std::get_if<double Gains::*>(&f.member); m && !std::isfinite(g.**m))
+      error(f.name, std::string(f.name) + " must be a finite number");
+  }
+  if (!out.empty()) return out;  // the range checks below would only repeat the NaN
+
+  if (!(g.beta > -2.0 && g.beta < 0.0))
+    error("beta", "beta = " + number(g.beta) + " makes |1 + beta| >= 1: the AS error cannot converge; need -2 < beta < 0");
+  if (!(g.rho > 0.0 && g.rho < 1.0)) error("rho", "rho = " + number(g.rho) + " is outside (0, 1)");
+  if (!(g.b > 0.0)) error("b", "b = " + number(g.b) + " must be > 0 m");
+  if (!(g.max_step > 0.0)) error("max_step", "max_step = " + number(g.max_step) + " must be > 0 m");
+  if (!(g.forgetting > 0.0 && g.forgetting <= 1.0))
+    error("forgetting", "forgetting = " + number(g.forgetting) + " is outside (0, 1]");
+  if (!(g.information > 0.0 && g.information <= 1.0))
+    error("information", "information = " + number(g.information) + " is outside (0, 1]");
+  if (!(g.covariance_min > 0.0)) error("covariance_min", "covariance_min must be > 0");
+  if (!(g.covariance_max > g.covariance_min))
+    error("covariance_max", "covariance_max = " + number(g.covariance_max) + " must exceed covariance_min = " +
+                                number(g.covariance_min));
+  if (!(g.initial_covariance >= g.covariance_min && g.initial_covariance <= g.covariance_max))
+    error("initial_covariance", "initial_covariance = " + number(g.initial_covariance) +
+                                    " must lie in [covariance_min, covariance_max]");
+  if (!(g.alpha >= 0.0 && g.alpha < 1.0)) error("alpha", "alpha = " + number(g.alpha) + " is outside [0, 1)");
+  if (!(g.nu_bar > 0.0)) error("nu_bar", "nu_bar must be > 0 m^2");
+  if (g.rules < 1 || g.rules > 64) error("rules", "rules = " + std::to_string(g.rules) + " is outside 1..64");
+  if (g.sets < 1 || g.sets > 64) error("sets", "sets = " + std::to_string(g.sets) + " is outside 1..64");
+  if (!(g.spread > 0.0)) error("spread", "spread must be > 0");
+  if (!(g.wavelet_scale > 0.0)) error("wavelet_scale", "wavelet_scale must be > 0");
+  if (!(g.radius_step > 0.0)) error("radius_step", "radius_step must be > 0 m");
+  if (!(g.radius_fall_margin >= 0.0)) error("radius_fall_margin", "radius_fall_margin must be >= 0 m");
+  if (g.radius_hold_steps < 0 || g.radius_hold_steps > 1000000)
+    error("radius_hold_steps", "radius_hold_steps = " + std::to_string(g.radius_hold_steps) + " is outside 0..1000000");
+
+  for (const auto& range : proven_ranges(g)) {
+    const auto* f = find_gain_field(range.field);
+    const double v = g.*std::get<double Gains::*>(f->member);
+    bool refused = false;
+    for (const auto& p : out) refused = refused || p.field == range.field;
+    if (!refused && !range.contains(v))
+      out.push_back({range.field, GainProblem::Severity::outside_proof,
+                     range.field + " = " + number(v) + " is outside its proven range " + range.text});
+  }
+  return out;
+}
+
+bool has_errors(const std::vector<GainProblem>& problems) {
+  for (const auto& p : problems)
+    if (p.severity == GainProblem::Severity::error) return true;
+  return false;
+}
+
+}  // namespace encircle

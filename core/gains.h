@@ -1,0 +1,73 @@
+#pragma once
+// Every number the loop can be tuned by, with the paper's values as defaults, and their validation.
+#include <string>
+#include <string_view>
+#include <variant>
+#include <vector>
+
+namespace encircle {
+
+enum class DisplacementOutputMode { raw, compensated };
+
+struct Gains {
+  // Controller and trajectory
+  double beta = -0.85;              ///< DASC gain (18); proven for (-1/sqrt3 - 1, 1/sqrt3 - 1] (35)
+  double rho = 1.0 / 24.0;          ///< circumnavigation frequency of Upsilon, 0 < rho < 1
+  double b = 0.8;                   ///< clearance added to the radius (19) [m]
+  double max_step = 2.0;            ///< speed limit per step |u_i| <= max_step (Assumption 1) [m]
+  // Estimator (14)-(15)
+  double forgetting = 0.1;          ///< th1, exponential forgetting factor; proven for (0, 1/2) (Theorem 2)
+  double information = 0.95;        ///< th2, new information utilisation factor, (0, 1]
+  double initial_covariance = 1.0;  ///< xi(-1) = this * I; the paper does not give it
+  double covariance_min = 1e-9;     ///< eigenvalues of xi are kept in [min, max] (bounded covariance)
+  double covariance_max = 1e3;
+  DisplacementOutputMode displacement_output = DisplacementOutputMode::compensated;
+  // FWNN (12)-(13)
+  double alpha = 0.01;              ///< learning rate; proven for 0 < alpha < 2 / nu_bar (23)
+  double nu_bar = 5.8726;           ///< upper bound of the eigenvalues of p12 p12^T used by (23)
+  int rules = 1;                    ///< l, fuzzy rules
+  int sets = 5;                     ///< nu, fuzzy sets per rule
+  double spread = 128.0;            ///< varsigma, Gaussian membership width
+  double sigma = 9.0;               ///< membership centre offset
+  double varrho = 3.0;              ///< membership centre spacing
+  double wavelet_scale = 0.001;     ///< a in eta = -z exp(-z^2/2), z = a dpsi - a
+  // Radius rule (19)
+  double radius_step = 0.1;         ///< q: r rises to ceil(max d_j / q) q + b [m]
+  double radius_fall_margin = 0.05; ///< r falls a level only when max d_j is this far below it [m]
+  int radius_hold_steps = 20;       ///< ... for this many consecutive steps
+  bool conservative_mirror = true;  ///< take the larger of the two acos readings of d_j
+
+  bool operator==(const Gains&) const = default;
+};
+
+struct GainProblem {
+  enum class Severity { error, outside_proof };
+  std::string field;
+  Severity severity;
+  std::string message;  ///< says the value and the range, for a person
+};
+
+/// Every problem with `g` at once. Errors refuse the gains; outside_proof entries are accepted but flagged.
+std::vector<GainProblem> validate(const Gains& g);
+bool has_errors(const std::vector<GainProblem>& problems);
+
+/// One tunable, by the name used in scenario files, logs and the wire protocol.
+struct GainField {
+  const char* name;
+  std::variant<double Gains::*, int Gains::*, bool Gains::*, DisplacementOutputMode Gains::*> member;
+  const char* help;  ///< meaning and unit, one line
+};
+const std::vector<GainField>& gain_fields();
+const GainField* find_gain_field(std::string_view name);
+
+/// The range a theorem proves a gain for; `text` reads like "(-1.577, -0.423] (35)".
+struct ProvenRange {
+  std::string field;
+  double low, high;
+  bool low_open, high_open;
+  std::string text;
+  bool contains(double v) const;
+};
+std::vector<ProvenRange> proven_ranges(const Gains& g);
+
+}  // namespace encircle

@@ -1,0 +1,91 @@
+#include "core/radius.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace encircle {
+
+namespace {
+
+double xy_norm(const Vec3& v) { return std::hypot(v.x(), v.y()); }
+
+/// Angle at agent 2 between agent 1 and a point at `to_point` from agent 2 and `from_agent1` from agent 1
+/// (law of cosines). Zero lengths make the angle irrelevant (it multiplies a zero length), so return 0.
+double angle_at_agent2(double to_point, double ell12, double from_agent1) {
+  const double denom = 2.0 * to_point * ell12;
+  if (!(denom > 1e-12)) return 0.0;
+  const double c = (to_point * to_point + ell12 * ell12 - from_agent1 * from_agent1) / denom;
+  return std::acos(std::clamp(c, -1.0, 1.0));
+}
+
+}  // namespace
+
+double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& c, double l1j, double l2j,
+                                   bool conservative_mirror) {
+  const double lhat1c = xy_norm(x1 - c);
+  const double lhat2c = xy_norm(x2 - c);
+  const double ell12 = xy_norm(x1 - x2);
+  // Ground-plane projection of the range, taking the target's height as C_hat's. The paper writes z_2 for both
+  // agents, which is the same when they share a height; each agent's own z is right when they do not.
+  const double dz1 = x1.z() - c.z(), dz2 = x2.z() - c.z();
+  const double lt1 = std::sqrt(std::max(0.0, l1j * l1j - dz1 * dz1));
+  const double lt2 = std::sqrt(std::max(0.0, l2j * l2j - dz2 * dz2));
+  if (!(ell12 > 1e-9)) return lt2 + lhat2c;  // agents coincide in plane: no angle, use the triangle bound
+  const double th_c = angle_at_agent2(lhat2c, ell12, lhat1c);
+  const double th_j = angle_at_agent2(lt2, ell12, lt1);
+  auto dist = [&](double angle) {
+    return std::sqrt(std::max(0.0, lt2 * lt2 + lhat2c * lhat2c - 2.0 * lt2 * lhat2c * std::cos(angle)));  // (19)
+  };
+  const double same_side = dist(th_c - th_j);
+  // Decision (mirror ambiguity): acos is unsigned, so a target across the agents' line from C_hat is at
+  // cos(th_C + th_j). The conservative reading takes the larger distance.
+  return conservative_mirror ? std::max(same_side, dist(th_c + th_j)) : same_side;
+}
+
+double radius_requirement(const Frame& f, const Vec3& c, bool conservative_mirror) {
+  double worst = 0.0;
+  for (std::size_t j = 0; j < f.target_count(); ++j)
+    worst = std::max(worst, target_distance_from_center(f.agents[0], f.agents[1], c, f.range(0, j), f.range(1, j),
+                                                        conservative_mirror));
+  return worst;
+}
+
+void RadiusRule::set_gains(const Gains& g) {
+  const bool relevel = g.radius_step != g_.radius_step || g.b != g_.b;
+  g_ = g;
+  if (relevel && started_) radius_ = level_ + g_.b;
+}
+
+double RadiusRule::level_for(double requirement) const {
+  // A tiny tolerance so that an exact multiple of q does not jump a level on rounding error.
+  const double q = g_.radius_step;
+  return std::max(0.0, std::ceil((requirement - 1e-9) / q)) * q;
+}
+
+double RadiusRule::update(double requirement) {
+  if (!std::isfinite(requirement)) return hold();
+  const double wanted = level_for(requirement);
+  if (!started_) {
+    started_ = true;
+    level_ = wanted;
+  } else if (wanted > level_) {
+    level_ = wanted;  // rise at once
+    below_count_ = 0;
+    ++changes_;
+  } else if (requirement + g_.radius_fall_margin <= level_ - g_.radius_step) {
+    window_max_ = below_count_ == 0 ? requirement : std::max(window_max_, requirement);
+    if (++below_count_ >= g_.radius_hold_steps) {
+      // Fall to the lowest level that kept the margin over the whole window, not just one level: after a
+      // transient (a wrong first estimate) one level per window would take hundreds of steps to come down.
+      level_ = std::min(level_ - g_.radius_step, level_for(window_max_ + g_.radius_fall_margin));
+      below_count_ = 0;
+      ++changes_;
+    }
+  } else {
+    below_count_ = 0;
+  }
+  radius_ = level_ + g_.b;
+  return radius_;
+}
+
+}  // namespace encircle

@@ -1,0 +1,44 @@
+#pragma once
+// Dynamic encirclement radius (19): the farthest target from the estimated centre, found from ranges alone,
+// quantised upwards with hysteresis, plus the clearance b.
+#include "core/gains.h"
+#include "core/types.h"
+
+namespace encircle {
+
+/// Ground-plane distance of target j from C_hat, from the ranges l_1j, l_2j (19).
+double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& center_estimate, double l1j,
+                                   double l2j, bool conservative_mirror);
+
+/// max_j d_j over the frame's targets; requires every range valid.
+double radius_requirement(const Frame& f, const Vec3& center_estimate, bool conservative_mirror);
+
+/// R{.}: quantised ceiling with hysteresis.
+/// Decision (rounding): rounding to the nearest level lets a target sit closer than b to the circle, so r rises
+/// at once to ceil(D / q) q + b and falls only after D has stayed radius_fall_margin below the next lower level
+/// for radius_hold_steps consecutive steps, then to the lowest level that kept that margin over those steps.
+class RadiusRule {
+ public:
+  explicit RadiusRule(const Gains& g) : g_(g) {}
+  void set_gains(const Gains& g);
+
+  /// r(k) for requirement D = max_j d_j.
+  double update(double requirement);
+  /// r(k) = r(k-1) on a step without a requirement (missing ranges). Before any requirement: b.
+  double hold() const { return started_ ? radius_ : g_.b; }
+
+  int changes() const { return changes_; }
+
+ private:
+  double level_for(double requirement) const;
+
+  Gains g_;
+  bool started_ = false;
+  double level_ = 0.0;   ///< quantised requirement; r = level + b
+  double radius_ = 0.0;
+  int below_count_ = 0;
+  double window_max_ = 0.0;  ///< largest requirement since below_count_ started
+  int changes_ = 0;
+};
+
+}  // namespace encircle

@@ -1,0 +1,76 @@
+#pragma once
+// Plain data that enters and leaves core/. No I/O, no clocks: sources fill a Frame, the loop returns a
+// StepResult, and everything outside core/ talks to the math only through these two structs.
+#include <Eigen/Core>
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace encircle {
+
+using Vec3 = Eigen::Vector3d;
+using Mat3 = Eigen::Matrix3d;
+
+/// What is known about the world at step k. Ranges and displacements are what a real agent measures;
+/// the truth block is filled only by the simulator (or a log that recorded it).
+struct Frame {
+  std::int64_t k = 0;
+  double t = 0.0;                          ///< seconds since the run started
+  std::array<Vec3, 2> agents{Vec3::Zero(), Vec3::Zero()};         ///< dead-reckoned x_i(k) (remark after (8))
+  std::array<Vec3, 2> displacements{Vec3::Zero(), Vec3::Zero()};  ///< measured w_i(k-1) (7); zero at k = 0
+  std::vector<double> ranges;              ///< l_ij(k) (7) at [i * M + j]; NaN where not measured
+  std::vector<std::uint8_t> range_valid;   ///< 1 where ranges[i * M + j] was measured, same layout
+
+  bool has_truth = false;
+  std::array<Vec3, 2> agents_true{Vec3::Zero(), Vec3::Zero()};    ///< true x_i(k)
+  std::vector<Vec3> targets_true;          ///< s_j(k)
+  Vec3 center_true = Vec3::Zero();         ///< C(k) = sum_j gamma_j s_j(k)
+  Vec3 center_displacement_true = Vec3::Zero();  ///< h(k) = C(k+1) - C(k) (3)
+
+  std::size_t target_count() const { return ranges.size() / 2; }
+  double range(int agent, std::size_t target) const { return ranges[agent * target_count() + target]; }
+  bool range_ok(int agent, std::size_t target) const;
+};
+
+/// Bits of StepResult::flags.
+enum StepFlag : std::uint32_t {
+  kMeasurementUsed = 1u << 0,     ///< every range was valid: the estimator corrected on psi(k)
+  kFwnnTrained = 1u << 1,         ///< a displacement output existed, the FWNN took a gradient step (12)
+  kRadiusHeld = 1u << 2,          ///< no new radius requirement this step; r(k) = r(k-1)
+  kAgent1Saturated = 1u << 3,     ///< |u_1| was clipped to the speed limit (Assumption 1)
+  kAgent2Saturated = 1u << 4,
+  kClearanceUnderB = 1u << 5,     ///< an agent is closer than b to a target
+  kFwnnStepConditionViolated = 1u << 6,  ///< 0 < alpha psi_k (2 - alpha psi_k) failed this step (28)
+  kInputRejected = 1u << 7,       ///< agent positions were not finite: nothing was updated
+};
+
+/// Everything the loop computed at step k, and the errors of ALGORITHM.md §3.
+struct StepResult {
+  std::int64_t k = 0;
+  double t = 0.0;
+  std::uint32_t flags = 0;
+
+  Vec3 center_estimate = Vec3::Zero();         ///< C_hat(k) (14)
+  Vec3 displacement_prediction = Vec3::Zero(); ///< h_hat(k) (13)
+  double psi = 0.0;                            ///< psi(k) (9); NaN when not measured
+  double displacement_output = 0.0;            ///< dpsi(k-1) fed to the FWNN; NaN when not formed
+  double radius = 0.0;                         ///< r(k) (19)
+  double radius_requirement = 0.0;             ///< max_j d_j: the farthest target from C_hat(k)
+  Vec3 upsilon = Vec3::Zero();                 ///< preset trajectory Upsilon(r(k), k)
+  std::array<Vec3, 2> commands{Vec3::Zero(), Vec3::Zero()};  ///< u_i(k) after saturation (18)
+
+  /// With truth these use true positions and C; otherwise the estimated forms (x_1 + x_2 - 2 C_hat, ...).
+  bool errors_from_truth = false;
+  Vec3 as_error = Vec3::Zero();                ///< e = p_1C + p_2C
+  std::array<Vec3, 2> agent_errors{Vec3::Zero(), Vec3::Zero()};  ///< e_1 = p_1C + Upsilon, e_2 = p_2C - Upsilon
+  Vec3 center_error = Vec3::Zero();            ///< e_s = C - C_hat (16); zero without truth
+  Vec3 displacement_error = Vec3::Zero();      ///< e_h = h - h_hat; zero without truth
+  double clearance = 0.0;                      ///< least agent-to-target distance; +inf when none known
+  double covariance_min = 0.0;                 ///< smallest and largest eigenvalue of xi(k)
+  double covariance_max = 0.0;
+
+  bool has(StepFlag f) const { return (flags & f) != 0; }
+};
+
+}  // namespace encircle

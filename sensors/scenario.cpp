@@ -1,0 +1,213 @@
+#include "sensors/scenario.h"
+
+#include "sensors/json_read.h"
+
+#include <fstream>
+#include <numeric>
+#include <sstream>
+
+namespace encircle {
+
+using json_read::Error;
+using json_read::Object;
+using nlohmann::json;
+
+namespace {
+
+MotionSpec parse_motion(const json& j, const std::string& path) {
+  if (!j.is_object()) throw Error(path, "expected an object with a \"type\", got " + json_read::type_name(j));
+  if (!j.contains("type") || !j["type"].is_string())
+    throw Error(path, "missing \"type\" (one of static, velocity, sinusoid, circle, random_walk, track)");
+  const std::string type = j["type"].get<std::string>();
+  MotionSpec m;
+  if (type == "static") {
+    Object o(j, path, {"type"});
+    m.type = MotionSpec::Type::fixed;
+  } else if (type == "velocity") {
+    Object o(j, path, {"type", "velocity"});
+    m.type = MotionSpec::Type::velocity;
+    m.velocity = o.vec3("velocity");
+  } else if (type == "sinusoid") {
+    Object o(j, path, {"type", "amplitude", "period", "phase"});
+    m.type = MotionSpec::Type::sinusoid;
+    m.amplitude = o.vec3("amplitude");
+    m.period = o.number_in("period", 10.0, 1e-6, 1e9);
+    m.phase = o.number("phase", 0.0);
+  } else if (type == "circle") {
+    Object o(j, path, {"type", "center", "radius", "period", "phase"});
+    m.type = MotionSpec::Type::circle;
+    m.center = o.vec3("center");
+    m.radius = o.number_in("radius", 1.0, 0.0, 1e6);
+    m.period = o.number_in("period", 10.0, 1e-6, 1e9);
+    m.phase = o.number("phase", 0.0);
+  } else if (type == "random_walk") {
+    Object o(j, path, {"type", "sigma", "sigma_z"});
+    m.type = MotionSpec::Type::random_walk;
+    m.sigma = o.number_in("sigma", 0.01, 0.0, 100.0);
+    m.sigma_z = o.number_in("sigma_z", 0.0, 0.0, 100.0);
+  } else if (type == "track") {
+    Object o(j, path, {"type", "points"});
+    m.type = MotionSpec::Type::track;
+    const std::string ppath = o.path("points");
+    const json& pts = json_read::array(o.at("points"), ppath, 1, 10'000'000);
+    m.points.reserve(pts.size());
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const std::string p = json_read::index(ppath, i);
+      const json& pt = pts[i];
+      if (!pt.is_array() || pt.size() != 4) throw Error(p, "expected [k, x, y, z]");
+      for (const auto& v : pt)
+        if (!v.is_number() || !std::isfinite(v.get<double>())) throw Error(p, "expected [k, x, y, z] of finite numbers");
+      MotionSpec::TrackPoint tp{pt[0].get<double>(), Vec3(pt[1].get<double>(), pt[2].get<double>(), pt[3].get<double>())};
+      if (!m.points.empty() && !(tp.k > m.points.back().k))
+        throw Error(p, "step k = " + pt[0].dump() + " must be greater than the previous point's");
+      m.points.push_back(tp);
+    }
+  } else {
+    throw Error(json_read::child(path, "type"),
+                "unknown motion \"" + type + "\" (one of static, velocity, sinusoid, circle, random_walk, track)");
+  }
+  return m;
+}
+
+TargetSpec parse_target(const json& j, const std::string& path) {
+  Object o(j, path, {"start", "motion", "weight", "name"});
+  TargetSpec t;
+  t.motion = o.has("motion") ? parse_motion(o.at("motion"), o.path("motion")) : MotionSpec{};
+  const bool positions_itself = t.motion.type == MotionSpec::Type::track || t.motion.type == MotionSpec::Type::circle;
+  if (positions_itself && o.has("start"))
+    throw Error(o.path("start"), "not allowed: a " +
+                                     std::string(t.motion.type == MotionSpec::Type::track ? "track" : "circle") +
+                                     " motion gives the position itself");
+  if (!positions_itself) t.start = o.vec3("start");
+  t.weight = o.number_in("weight", 0.0, 0.0, 1e9);
+  if (o.has("weight") && !(t.weight > 0.0)) throw Error(o.path("weight"), "a weight must be > 0");
+  return t;
+}
+
+NoiseSpec parse_noise(const json& j, const std::string& path) {
+  Object o(j, path, {"range_sigma", "range_bias", "dropout", "outlier_probability", "outlier_sigma",
+                     "displacement_sigma", "displacement_bias", "seed"});
+  NoiseSpec n;
+  n.range_sigma = o.number_in("range_sigma", 0.0, 0.0, 100.0);
+  n.range_bias = o.number_in("range_bias", 0.0, -100.0, 100.0);
+  n.dropout = o.number_in("dropout", 0.0, 0.0, 1.0);
+  n.outlier_probability = o.number_in("outlier_probability", 0.0, 0.0, 1.0);
+  n.outlier_sigma = o.number_in("outlier_sigma", 1.0, 0.0, 1000.0);
+  n.displacement_sigma = o.number_in("displacement_sigma", 0.0, 0.0, 10.0);
+  if (o.has("displacement_bias")) n.displacement_bias = o.vec3("displacement_bias");
+  n.seed = static_cast<std::uint64_t>(o.integer("seed", 1, 0, std::numeric_limits<std::int64_t>::max()));
+  return n;
+}
+
+}  // namespace
+
+std::vector<double> Scenario::target_weights() const {
+  std::vector<double> w(targets.size(), 1.0);
+  bool given = false;
+  for (std::size_t j = 0; j < targets.size(); ++j)
+    if (targets[j].weight > 0) { w[j] = targets[j].weight; given = true; }
+  if (!given) return std::vector<double>(targets.size(), targets.empty() ? 0.0 : 1.0 / targets.size());
+  const double sum = std::accumulate(w.begin(), w.end(), 0.0);
+  for (double& v : w) v /= sum;
+  return w;
+}
+
+Gains parse_gains(const json& j, const std::string& path, Gains g) {
+  if (!j.is_object()) throw Error(path, "expected an object of gains, got " + json_read::type_name(j));
+  for (const auto& [key, value] : j.items()) {
+    const std::string p = json_read::child(path, key);
+    const GainField* f = find_gain_field(key);
+    if (!f) {
+      std::string list;
+      for (const auto& gf : gain_fields()) list += (list.empty() ? "" : ", ") + std::string(gf.name);
+      throw Error(p, "unknown gain (known: " + list + ")");
+    }
+    std::visit(
+        [&](auto member) {
+          using T = std::remove_cvref_t<decltype(g.*member)>;
+          if constexpr (std::is_same_v<T, double>) {
+            g.*member = json_read::number(value, p);
+          } else if constexpr (std::is_same_v<T, int>) {
+            const double v = json_read::number(value, p);
+            if (v != std::floor(v) || std::fabs(v) > 1e9) throw Error(p, "expected an integer");
+            g.*member = static_cast<int>(v);
+          } else if constexpr (std::is_same_v<T, bool>) {
+            if (!value.is_boolean()) throw Error(p, "expected true or false, got " + json_read::type_name(value));
+            g.*member = value.get<bool>();
+          } else {
+            if (value == "raw") g.*member = DisplacementOutputMode::raw;
+            else if (value == "compensated") g.*member = DisplacementOutputMode::compensated;
+            else throw Error(p, "expected \"raw\" or \"compensated\", got " + value.dump());
+          }
+        },
+        f->member);
+  }
+  return g;
+}
+
+json gains_to_json(const Gains& g) {
+  json j = json::object();
+  for (const auto& f : gain_fields()) {
+    std::visit(
+        [&](auto member) {
+          using T = std::remove_cvref_t<decltype(g.*member)>;
+          if constexpr (std::is_same_v<T, DisplacementOutputMode>)
+            j[f.name] = g.*member == DisplacementOutputMode::raw ? "raw" : "compensated";
+          else
+            j[f.name] = g.*member;
+        },
+        f.member);
+  }
+  return j;
+}
+
+Scenario parse_scenario(const json& doc, const std::string& origin) {
+  auto at = [&](const std::string& p) { return origin.empty() ? p : p.empty() ? origin : origin + ": " + p; };
+  try {
+    Object o(doc, "", {"name", "description", "steps", "dt", "agents", "center_estimate", "targets", "gains",
+                       "agent_max_step", "noise", "estimator"});
+    Scenario s;
+    s.document = doc;
+    s.name = o.string("name", "");
+    s.description = o.string("description", "");
+    s.steps = o.integer("steps", 300, 1, kMaxSteps);
+    s.dt = o.number_in("dt", 0.1, 1e-6, 3600.0);
+    if (!(s.dt > 0)) throw Error("dt", "must be > 0 s");
+    const json& agents = json_read::array(o.at("agents"), "agents", 2, 2);
+    s.agents = {json_read::vec3(agents[0], "agents[0]"), json_read::vec3(agents[1], "agents[1]")};
+    if ((s.agents[0] - s.agents[1]).norm() < 1e-9) throw Error("agents", "the two agents start at the same point");
+    s.center_estimate = o.vec3("center_estimate");
+    const json& targets = json_read::array(o.at("targets"), "targets", 1, kMaxTargets);
+    for (std::size_t j = 0; j < targets.size(); ++j)
+      s.targets.push_back(parse_target(targets[j], json_read::index("targets", j)));
+    if (o.has("gains")) s.gains = parse_gains(o.at("gains"), "gains", s.gains);
+    for (const auto& p : validate(s.gains))
+      if (p.severity == GainProblem::Severity::error) throw Error(json_read::child("gains", p.field), p.message);
+    s.agent_max_step = o.number_in("agent_max_step", 0.0, 0.0, 1e6);
+    if (o.has("noise")) s.noise = parse_noise(o.at("noise"), "noise");
+    s.estimator = o.string("estimator", "paper");
+    if (s.estimator != "paper") throw Error("estimator", "unknown estimator \"" + s.estimator + "\" (known: paper)");
+    return s;
+  } catch (const Error& e) {
+    throw Error(at(e.path()), std::string(e.what()).substr(e.path().empty() ? 0 : e.path().size() + 2));
+  }
+}
+
+Scenario load_scenario(const std::filesystem::path& file) {
+  const std::string name = file.string();
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(file, ec);
+  if (ec) throw Error(name, "cannot read the scenario file (" + ec.message() + ")");
+  if (size > kMaxScenarioBytes)
+    throw Error(name, "scenario file is " + std::to_string(size) + " bytes; the limit is " +
+                          std::to_string(kMaxScenarioBytes));
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw Error(name, "cannot open the scenario file");
+  std::stringstream buf;
+  buf << in.rdbuf();
+  Scenario s = parse_scenario(json_read::parse(buf.str(), name), name);
+  s.file = file;
+  return s;
+}
+
+}  // namespace encircle

@@ -1,0 +1,79 @@
+#pragma once
+// Scenario files (DESIGN.md): initial conditions, target motions, gains and the sensor model of a simulated run.
+// Documented in docs/scenario-format.md.
+#include "core/gains.h"
+#include "core/types.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace encircle {
+
+struct MotionSpec {
+  enum class Type { fixed, velocity, sinusoid, circle, random_walk, track };
+  Type type = Type::fixed;
+  Vec3 velocity = Vec3::Zero();    ///< velocity [m/s]
+  Vec3 amplitude = Vec3::Zero();   ///< sinusoid, per axis [m]
+  double period = 10.0;            ///< sinusoid, circle [s]
+  double phase = 0.0;              ///< sinusoid, circle [rad]
+  Vec3 center = Vec3::Zero();      ///< circle
+  double radius = 1.0;             ///< circle [m]
+  double sigma = 0.01;             ///< random_walk: per-step std in x and y [m]
+  double sigma_z = 0.0;            ///< random_walk: per-step std in z [m]
+  struct TrackPoint { double k; Vec3 p; };
+  std::vector<TrackPoint> points;  ///< track: positions at steps, linear between, held outside
+};
+
+struct TargetSpec {
+  Vec3 start = Vec3::Zero();
+  MotionSpec motion;
+  double weight = 0.0;  ///< gamma_j before normalisation; 0 = not given (geometric centre)
+};
+
+struct NoiseSpec {
+  double range_sigma = 0.0;          ///< Gaussian range noise [m]
+  double range_bias = 0.0;           ///< constant added to every range [m]
+  double dropout = 0.0;              ///< probability that one range is missing
+  double outlier_probability = 0.0;  ///< probability that one range is an outlier
+  double outlier_sigma = 1.0;        ///< std of the error added to an outlier [m]
+  double displacement_sigma = 0.0;   ///< Gaussian noise on each measured displacement component [m per step]
+  Vec3 displacement_bias = Vec3::Zero();  ///< constant odometry bias [m per step]: dead reckoning drifts
+  std::uint64_t seed = 1;
+};
+
+struct Scenario {
+  std::string name;
+  std::string description;
+  std::int64_t steps = 300;
+  double dt = 0.1;                   ///< seconds per step
+  std::array<Vec3, 2> agents{Vec3(0, 3, 0.5), Vec3(0, 6, 0.5)};
+  Vec3 center_estimate = Vec3(0, 0, 0.5);
+  std::vector<TargetSpec> targets;
+  Gains gains;
+  double agent_max_step = 0.0;       ///< the vehicles' physical limit per step [m]; 0 = same as gains.max_step
+  NoiseSpec noise;
+  std::string estimator = "paper";
+  nlohmann::json document;           ///< the file as read, recorded in log headers
+  std::filesystem::path file;        ///< where it was read from; empty when parsed from memory
+
+  std::vector<double> target_weights() const;  ///< gamma_j, normalised to sum 1
+};
+
+constexpr std::size_t kMaxTargets = 1000;
+constexpr std::int64_t kMaxSteps = 100'000'000;
+constexpr std::uintmax_t kMaxScenarioBytes = 16u << 20;
+
+/// Reads and validates a scenario file; throws json_read::Error naming the file and the JSON path.
+Scenario load_scenario(const std::filesystem::path& file);
+/// Validates a parsed document; `origin` prefixes error messages.
+Scenario parse_scenario(const nlohmann::json& doc, const std::string& origin = "");
+
+/// Gains from a JSON object of {name: value} on top of `base`; unknown names are errors.
+Gains parse_gains(const nlohmann::json& j, const std::string& path, Gains base);
+nlohmann::json gains_to_json(const Gains& g);
+
+}  // namespace encircle

@@ -1,0 +1,57 @@
+#pragma once
+// The simulated world: targets moving by their motion models, two agents that integrate commands under a speed
+// limit, and the sensors a real agent carries (noisy ranges with dropouts and outliers, noisy odometry that
+// makes dead reckoning drift). Owns the ground truth. Closed loop: frame() -> loop -> apply(commands).
+#include "core/types.h"
+#include "sensors/scenario.h"
+
+#include <random>
+
+namespace encircle {
+
+class TargetMotion {
+ public:
+  TargetMotion(const TargetSpec& spec, double dt, std::uint64_t seed);
+  /// Position at step k; must be called with k = 0, 1, 2, ... (random walks keep state).
+  Vec3 advance_to(std::int64_t k);
+
+ private:
+  Vec3 at_step(double k) const;
+  TargetSpec spec_;
+  double dt_;
+  std::mt19937_64 rng_;
+  Vec3 walk_;
+  std::size_t track_cursor_ = 0;
+};
+
+class Simulator {
+ public:
+  /// `seed` overrides scenario.noise.seed.
+  Simulator(const Scenario& scenario, std::uint64_t seed);
+  explicit Simulator(const Scenario& scenario) : Simulator(scenario, scenario.noise.seed) {}
+
+  /// Measurements and truth at the current step.
+  const Frame& frame() const { return frame_; }
+  /// Moves the agents by the commands (clipped to the vehicles' limit) and the targets by one step.
+  void apply(const std::array<Vec3, 2>& commands);
+
+  std::int64_t k() const { return frame_.k; }
+
+ private:
+  void measure();
+
+  NoiseSpec noise_;
+  double dt_;
+  double agent_max_step_;
+  std::vector<double> gamma_;
+  std::vector<TargetMotion> motions_;
+  std::vector<Vec3> targets_next_;  ///< s_j(k+1): targets do not react to agents, so the future is known
+  std::array<Vec3, 2> agents_true_;
+  std::array<Vec3, 2> agents_dead_reckoned_;
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> normal_{0.0, 1.0};
+  std::uniform_real_distribution<double> uniform_{0.0, 1.0};
+  Frame frame_;
+};
+
+}  // namespace encircle

@@ -1,0 +1,7 @@
+# server/: the program, its session (source, gains, play state) and, later, HTTP + WebSocket.
+add_library(encircle_app STATIC run_command.cpp)
+target_link_libraries(encircle_app PUBLIC encircle_core encircle_sensors encircle_replay)
+
+add_executable(encircle main.cpp)
+target_link_libraries(encircle PRIVATE encircle_app)
+set_target_properties(encircle PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

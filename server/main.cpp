@@ -1,0 +1,41 @@
+// encircle: the program. Subcommands live in their own files; this only dispatches.
+#include "server/run_command.h"
+
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+namespace {
+
+void usage(std::FILE* to) {
+  std::fprintf(to,
+               "encircle %s: two drones encircle moving targets from ranges alone\n"
+               "usage: encircle <command> [options]\n"
+               "  run     run a scenario headless (encircle run --help)\n"
+               "  serve   start the dashboard server (encircle serve --help)\n",
+               ENCIRCLE_VERSION);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    usage(stderr);
+    return 2;
+  }
+  const std::string cmd = argv[1];
+  const std::vector<std::string> args(argv + 2, argv + argc);
+  if (cmd == "run") return encircle::run_command(args);
+  if (cmd == "--help" || cmd == "-h" || cmd == "help") {
+    usage(stdout);
+    return 0;
+  }
+  if (cmd == "--version") {
+    std::printf("encircle %s\n", ENCIRCLE_VERSION);
+    return 0;
+  }
+  std::fprintf(stderr, "encircle: unknown command '%s'\n", cmd.c_str());
+  usage(stderr);
+  return 2;
+}

@@ -1,0 +1,229 @@
+#include "server/run_command.h"
+
+#include "core/encirclement_loop.h"
+#include "core/run_statistics.h"
+#include "replay/log_format.h"
+#include "replay/log_writer.h"
+#include "sensors/json_read.h"
+#include "sensors/scenario.h"
+#include "sensors/simulator.h"
+
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <optional>
+#include <unistd.h>
+
+namespace encircle {
+
+namespace {
+
+struct RunOptions {
+  std::string scenario;
+  std::string out;
+  std::optional<std::int64_t> steps;
+  std::optional<std::uint64_t> seed;
+  std::string estimator;
+  std::int64_t settle = 50;
+  bool summary = false;
+};
+
+bool parse_integer(const std::string& text, std::int64_t low, std::int64_t high, std::int64_t& out) {
+  try {
+    std::size_t used = 0;
+    const long long v = std::stoll(text, &used);
+    if (used != text.size() || v < low || v > high) return false;
+    out = v;
+    return true;
+  } catch (...) {
+    return false;
+  }
+}
+
+std::optional<RunOptions> parse(const std::vector<std::string>& args) {
+  RunOptions o;
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    auto value = [&]() -> std::optional<std::string> {
+      if (i + 1 >= args.size()) {
+        std::fprintf(stderr, "encircle run: %s needs a value\n", a.c_str());
+        return std::nullopt;
+      }
+      return args[++i];
+    };
+    std::int64_t n = 0;
+    if (a == "--scenario") {
+      auto v = value(); if (!v) return std::nullopt; o.scenario = *v;
+    } else if (a == "--out") {
+      auto v = value(); if (!v) return std::nullopt; o.out = *v;
+    } else if (a == "--steps") {
+      auto v = value(); if (!v) return std::nullopt;
+      if (!parse_integer(*v, 1, kMaxSteps, n)) {
+        std::fprintf(stderr, "encircle run: --steps '%s' is not an integer in 1..%lld\n", v->c_str(), (long long)kMaxSteps);
+        return std::nullopt;
+      }
+      o.steps = n;
+    } else if (a == "--seed") {
+      auto v = value(); if (!v) return std::nullopt;
+      if (!parse_integer(*v, 0, std::numeric_limits<std::int64_t>::max(), n)) {
+        std::fprintf(stderr, "encircle run: --seed '%s' is not a non-negative integer\n", v->c_str());
+        return std::nullopt;
+      }
+      o.seed = static_cast<std::uint64_t>(n);
+    } else if (a == "--estimator") {
+      auto v = value(); if (!v) return std::nullopt; o.estimator = *v;
+    } else if (a == "--settle") {
+      auto v = value(); if (!v) return std::nullopt;
+      if (!parse_integer(*v, 0, kMaxSteps, n)) {
+        std::fprintf(stderr, "encircle run: --settle '%s' is not a non-negative integer\n", v->c_str());
+        return std::nullopt;
+      }
+      o.settle = n;
+    } else if (a == "--summary") {
+      o.summary = true;
+    } else {
+      std::fprintf(stderr, "encircle run: unknown option '%s' (see encircle run --help)\n", a.c_str());
+      return std::nullopt;
+    }
+  }
+  if (o.scenario.empty()) {
+    std::fprintf(stderr, "encircle run: --scenario FILE is required (see encircle run --help)\n");
+    return std::nullopt;
+  }
+  return o;
+}
+
+void progress(std::int64_t done, std::int64_t total, double seconds) {
+  const double rate = seconds > 0 ? done / seconds : 0.0;
+  const double left = rate > 0 ? (total - done) / rate : 0.0;
+  std::fprintf(stderr, "\rstep %lld/%lld  %.0f steps/s  %.1f s left   ", (long long)done, (long long)total, rate, left);
+}
+
+}  // namespace
+
+void print_run_help(std::FILE* to) {
+  std::fprintf(to,
+               "usage: encircle run --scenario FILE.json [--out LOG.jsonl] [--steps N] [--seed S]\n"
+               "                    [--estimator NAME] [--settle K] [--summary]\n"
+               "  --scenario FILE   scenario file (docs/scenario-format.md)\n"
+               "  --out LOG         write the log (docs/log-format.md); '-' writes it to stdout; none: no log\n"
+               "  --steps N         run N steps instead of the scenario's\n"
+               "  --seed S          seed for every random draw instead of the scenario's noise.seed\n"
+               "  --estimator NAME  centre estimator:\n"
+               "                      paper   the paper's FWNN displacement predictor + RLS (12)-(15)\n"
+               "  --settle K        summary errors count from step K on (default 50)\n"
+               "  --summary         print one JSON object of headline figures to stdout\n");
+}
+
+int run_command(const std::vector<std::string>& args) {
+  for (const auto& a : args)
+    if (a == "--help" || a == "-h") {
+      print_run_help(stdout);
+      return 0;
+    }
+  const auto opt = parse(args);
+  if (!opt) return 2;
+  Scenario scenario;
+  try {
+    scenario = load_scenario(opt->scenario);
+  } catch (const json_read::Error& e) {
+    std::fprintf(stderr, "encircle run: %s\n", e.what());
+    return 1;
+  }
+  if (!opt->estimator.empty() && opt->estimator != "paper") {
+    std::fprintf(stderr, "encircle run: unknown estimator '%s' (known: paper)\n", opt->estimator.c_str());
+    return 2;
+  }
+  const std::int64_t steps = opt->steps.value_or(scenario.steps);
+  const std::uint64_t seed = opt->seed.value_or(scenario.noise.seed);
+  const bool log_to_stdout = opt->out == "-";
+  if (log_to_stdout && opt->summary) {
+    std::fprintf(stderr, "encircle run: --out - and --summary both write to stdout; choose one\n");
+    return 2;
+  }
+
+  LogWriter log;
+  if (!opt->out.empty()) {
+    if (!log.open(opt->out)) {
+      std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
+      return 1;
+    }
+    log_format::Header h;
+    h.program = std::string("encircle ") + ENCIRCLE_VERSION;
+    h.created = log_format::utc_now_iso8601();
+    h.source = {{"kind", "simulator"}, {"scenario", opt->scenario}, {"seed", seed}};
+    h.scenario = scenario.document;
+    h.gains = scenario.gains;
+    h.estimator = scenario.estimator;
+    h.targets = scenario.targets.size();
+    h.dt = scenario.dt;
+    log.write(log_format::header(h));
+  }
+
+  Simulator sim(scenario, seed);
+  EncirclementLoop loop(scenario.gains, {scenario.center_estimate, scenario.target_weights()});
+  std::vector<std::string> outside;
+  for (const auto& p : validate(scenario.gains))
+    if (p.severity == GainProblem::Severity::outside_proof) {
+      outside.push_back(p.field);
+      std::fprintf(stderr, "encircle run: note: %s\n", p.message.c_str());
+    }
+
+  RunStatistics stats;
+  stats.settle_step = opt->settle;
+  const bool show_progress = isatty(STDERR_FILENO) && steps >= 20000;
+  const auto start = std::chrono::steady_clock::now();
+  auto last_progress = start;
+  bool log_failed = false;
+  for (std::int64_t k = 0; k < steps; ++k) {
+    const Frame& f = sim.frame();
+    const StepResult r = loop.step(f);
+    stats.add(r);
+    if (log.is_open() && !log.write(log_format::frame(f, r, outside)) && !log_failed) {
+      log_failed = true;
+      std::fprintf(stderr, "encircle run: %s; the run goes on without it\n", log.error().c_str());
+    }
+    sim.apply(r.commands);
+    if (show_progress && (k & 1023) == 0) {
+      const auto now = std::chrono::steady_clock::now();
+      if (now - last_progress > std::chrono::milliseconds(250)) {
+        last_progress = now;
+        progress(k + 1, steps, std::chrono::duration<double>(now - start).count());
+      }
+    }
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (show_progress) std::fprintf(stderr, "\r%80s\r", "");
+  log.close();
+  if (!log_failed && !log.error().empty()) {
+    log_failed = true;
+    std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
+  }
+
+  if (opt->summary) {
+    auto finite_or_null = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+    nlohmann::json s{{"scenario", opt->scenario},
+                     {"estimator", scenario.estimator},
+                     {"seed", seed},
+                     {"steps", stats.steps},
+                     {"settle_step", stats.settle_step},
+                     {"errors_from_truth", stats.errors_from_truth},
+                     {"as_error_max", stats.as_error_max},
+                     {"as_error_mean", stats.as_error_mean()},
+                     {"center_error_max", stats.center_error_max},
+                     {"center_error_mean", stats.center_error_mean()},
+                     {"clearance_min", finite_or_null(stats.clearance_min)},
+                     {"clearance_min_settled", finite_or_null(stats.clearance_min_settled)},
+                     {"steps_under_b", stats.steps_under_b},
+                     {"converged_from_step", stats.first_converged_step},
+                     {"radius_changes", loop.radius_changes()},
+                     {"saturated_steps", stats.saturated_steps},
+                     {"measured_steps", stats.measured_steps},
+                     {"steps_per_second", seconds > 0 ? stats.steps / seconds : 0.0}};
+    std::printf("%s\n", s.dump(2).c_str());
+  }
+  return log_failed ? 1 : 0;
+}
+
+}  // namespace encircle
