@@ -30,7 +30,7 @@ void CenterRls::bound_covariance() {
   // Decision (bounded covariance): a direction p12 never visits (z, when agents and centre share a height)
   // grows by 1/th1 per step and overflows in ~300 steps at th1 = 0.1. Keep xi symmetric and clamp its
   // eigenvalues into [covariance_min, covariance_max]; directions that are excited are untouched.
-  xi_ = 0.5 * (xi_ + xi_.transpose());
+  xi_ = (0.5 * (xi_ + xi_.transpose())).eval();  // eval: the transpose aliases xi_
   Eigen::SelfAdjointEigenSolver<Mat3> eig;
   eig.computeDirect(xi_);
   Vec3 lambda = eig.eigenvalues();
@@ -44,7 +44,7 @@ void CenterRls::bound_covariance() {
     const Mat3& v = eig.eigenvectors();
     if (v.allFinite()) {
       xi_ = v * lambda.asDiagonal() * v.transpose();
-      xi_ = 0.5 * (xi_ + xi_.transpose());
+      xi_ = (0.5 * (xi_ + xi_.transpose())).eval();  // eval: the transpose aliases xi_
     } else {
       xi_ = Mat3::Identity() * g_.covariance_max;
       lambda.setConstant(g_.covariance_max);

@@ -1,0 +1,229 @@
+// The composed loop against the paper's reported behaviour and the project's safety requirements.
+#include "core/encirclement_loop.h"
+#include "test_support.h"
+
+#include <Eigen/Eigenvalues>
+
+#include <fstream>
+
+namespace encircle {
+namespace {
+
+const char* kStaticTargets = R"([{"start": [1, 0, 0.5], "motion": {"type": "static"}},
+                                 {"start": [2, 0, 0.5], "motion": {"type": "static"}},
+                                 {"start": [3, 0, 0.5], "motion": {"type": "static"}}])";
+
+// Two smooth motions no faster than 0.02 m per step (dt = 0.1 s).
+const char* kMovingTargets = R"([
+  {"start": [1, 0, 0.5], "motion": {"type": "sinusoid", "amplitude": [0.3, 0.2, 0], "period": 25}},
+  {"start": [2, 0, 0.5], "motion": {"type": "velocity", "velocity": [0.15, 0.1, 0]}},
+  {"start": [3, 0, 0.5], "motion": {"type": "velocity", "velocity": [0.15, 0.1, 0]}}])";
+
+TEST(Loop, StaticTargetsWithKnownDisplacementConvergeToMachinePrecision) {
+  // The paper's comparison case: target displacements known (here zero, so the FWNN is switched off with
+  // alpha = 0 and h_hat = 0 = h). The paper reports ~1e-14.
+  Scenario s = test::paper_scenario_with(kStaticTargets, R"({"alpha": 0})");
+  test::run_closed_loop(s, 300, [](const Frame& f, const StepResult& r) {
+    if (r.k >= 10) {
+      EXPECT_LT(r.center_error.norm(), 1e-9) << "k = " << r.k;
+      EXPECT_LT((f.center_true - r.center_estimate).norm(), 1e-9);
+    }
+    if (r.k >= 50) {
+      EXPECT_LT(r.as_error.norm(), 1e-6) << "k = " << r.k;
+    }
+  });
+}
+
+TEST(Loop, StaticTargetsWithThePapersFwnn) {
+  // With the paper's FWNN the start transient (C_hat off by 2 m) leaks into the training residual and leaves a
+  // spurious h_hat of ~5e-8 m/step that alpha eta^2 |p12|^2 ~ 1e-8 per step forgets only slowly: the errors
+  // settle near 1e-7 instead of 1e-15. Pinned here so that a change shows.
+  Scenario s = test::paper_scenario_with(kStaticTargets);
+  const RunStatistics st = test::run_closed_loop(s, 300);
+  EXPECT_LT(st.as_error_max, 1e-6);
+  EXPECT_LT(st.center_error_max, 1e-6);
+  EXPECT_EQ(st.steps_under_b, 0);
+}
+
+TEST(Loop, PaperCaseWithMovingTargetsKeepsAsErrorUnderHalfAMetreAndClearanceAboveB) {
+  Scenario s = test::paper_scenario_with(kMovingTargets);
+  double worst_h = 0.0;
+  const RunStatistics st = test::run_closed_loop(s, 600, [&](const Frame& f, const StepResult& r) {
+    worst_h = std::max(worst_h, f.center_displacement_true.norm());
+    if (r.k >= 50) {
+      EXPECT_LT(r.as_error.norm(), 0.5) << "k = " << r.k;  // the paper: AS error below 0.5
+    }
+    if (r.k >= 50 && r.center_error.norm() < 0.1) {
+      EXPECT_GE(r.clearance, s.gains.b) << "k = " << r.k;
+    }
+  });
+  EXPECT_LE(worst_h, 0.02 + 1e-12);
+  std::printf("moving targets: mean |e| %.4f, max |e| %.4f after step 50; least clearance %.3f m (b = %.1f)\n",
+              st.as_error_mean(), st.as_error_max, st.clearance_min_settled, s.gains.b);
+}
+
+TEST(Loop, AgentsEndOppositeEachOtherOnTheCircle) {  // Assumption 3: agent 1 at C - Upsilon, agent 2 at C + Upsilon
+  Scenario s = test::paper_scenario_with(kStaticTargets, R"({"alpha": 0})");
+  StepResult last;
+  Frame last_frame;
+  test::run_closed_loop(s, 200, [&](const Frame& f, const StepResult& r) { last = r; last_frame = f; });
+  const Vec3 c = last_frame.center_true;
+  const Vec3 a1 = last_frame.agents_true[0] - c, a2 = last_frame.agents_true[1] - c;
+  EXPECT_NEAR(a1.dot(a2) / (a1.norm() * a2.norm()), -1.0, 1e-6);
+  EXPECT_LT(last.agent_errors[0].norm(), 0.6);  // within one step of the turning Upsilon (rho pi r per step)
+}
+
+TEST(Loop, MissingRangesPredictOnlyAndHoldTheRadiusWithoutNaN) {
+  Scenario s = test::paper_scenario_with(kMovingTargets);
+  Simulator sim(s);
+  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+  StepResult before;
+  for (int k = 0; k < 100; ++k) {
+    before = loop.step(sim.frame());
+    sim.apply(before.commands);
+  }
+  // Step 100: one range masked, one NaN, one negative: a prediction step.
+  Frame f = sim.frame();
+  f.range_valid[1] = 0;
+  f.ranges[3] = std::nan("");
+  StepResult gap = loop.step(f);
+  EXPECT_FALSE(gap.has(kMeasurementUsed));
+  EXPECT_FALSE(gap.has(kFwnnTrained));
+  EXPECT_TRUE(gap.has(kRadiusHeld));
+  EXPECT_EQ(gap.radius, before.radius);
+  EXPECT_EIGEN_NEAR(gap.center_estimate, Vec3(before.center_estimate + before.displacement_prediction), 1e-15);
+  EXPECT_TRUE(std::isnan(gap.psi));
+  EXPECT_TRUE(gap.commands[0].allFinite() && gap.commands[1].allFinite());
+  sim.apply(gap.commands);
+  // Step 101 measures again but has no psi(k-1): the estimator corrects, the FWNN waits one more step.
+  const StepResult back = loop.step(sim.frame());
+  EXPECT_TRUE(back.has(kMeasurementUsed));
+  EXPECT_FALSE(back.has(kFwnnTrained));
+  sim.apply(back.commands);
+  EXPECT_TRUE(loop.step(sim.frame()).has(kFwnnTrained));
+  // Every range missing for a long stretch: still finite, radius held, agents keep circling.
+  for (int k = 0; k < 200; ++k) {
+    Frame g = sim.frame();
+    std::fill(g.range_valid.begin(), g.range_valid.end(), 0);
+    const StepResult r = loop.step(g);
+    ASSERT_TRUE(r.center_estimate.allFinite() && r.commands[0].allFinite() && r.commands[1].allFinite());
+    ASSERT_TRUE(r.displacement_prediction.allFinite() && std::isfinite(r.radius));
+    sim.apply(r.commands);
+  }
+}
+
+TEST(Loop, NonFiniteAgentPositionsAreRejectedAndStateIsKept) {
+  Scenario s = test::paper_scenario_with(kStaticTargets);
+  Simulator sim(s);
+  EncirclementLoop a(s.gains, {s.center_estimate, s.target_weights()});
+  EncirclementLoop b(s.gains, {s.center_estimate, s.target_weights()});
+  for (int k = 0; k < 30; ++k) {
+    const StepResult r = a.step(sim.frame());
+    b.step(sim.frame());
+    if (k == 10) {
+      Frame bad = sim.frame();
+      bad.agents[0].x() = INFINITY;
+      EXPECT_TRUE(b.step(bad).has(kInputRejected));
+    }
+    sim.apply(r.commands);
+  }
+  const StepResult ra = a.step(sim.frame()), rb = b.step(sim.frame());
+  EXPECT_EQ(ra.center_estimate, rb.center_estimate);  // the rejected frame changed nothing
+}
+
+TEST(Loop, TenMillionPlanarStepsStayFiniteWithBoundedCovariance) {
+  Scenario s = test::paper_scenario_with(kMovingTargets);
+  s.targets[1].motion.velocity.setZero();
+  s.targets[2].motion.velocity.setZero();
+  Simulator sim(s);
+  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+  bool finite = true;
+  double worst_center_error = 0.0;
+  for (std::int64_t k = 0; k < 10'000'000; ++k) {
+    const StepResult r = loop.step(sim.frame());
+    finite = finite && r.center_estimate.allFinite() && r.commands[0].allFinite() && r.commands[1].allFinite() &&
+             std::isfinite(r.radius) && r.displacement_prediction.allFinite();
+    if (k > 100) worst_center_error = std::max(worst_center_error, r.center_error.head<2>().norm());
+    if (!finite) {
+      ADD_FAILURE() << "non-finite output at step " << k;
+      break;
+    }
+    sim.apply(r.commands);
+  }
+  const Mat3& xi = loop.covariance();
+  EXPECT_TRUE(xi.allFinite());
+  EXPECT_EQ(xi, Mat3(xi.transpose()));
+  Eigen::SelfAdjointEigenSolver<Mat3> eig(xi);
+  EXPECT_GE(eig.eigenvalues().minCoeff(), s.gains.covariance_min * (1 - 1e-9));
+  EXPECT_LE(eig.eigenvalues().maxCoeff(), s.gains.covariance_max * (1 + 1e-9));
+  EXPECT_LT(worst_center_error, 0.05);  // no loss of accuracy in the excited plane (only the sinusoid moves)
+}
+
+TEST(Loop, GainsChangeTakesEffectOnTheNextStep) {
+  Scenario s = test::paper_scenario_with(kStaticTargets);
+  Simulator sim(s);
+  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+  StepResult r;
+  for (int k = 0; k < 80; ++k) {
+    r = loop.step(sim.frame());
+    sim.apply(r.commands);
+  }
+  Gains g = s.gains;
+  g.b = 1.5;
+  loop.set_gains(g);
+  r = loop.step(sim.frame());
+  EXPECT_NEAR(r.radius - r.radius_requirement, 1.5, 0.1 + 1e-9);
+}
+
+TEST(Loop, IsDeterministicBitForBit) {
+  Scenario s = test::paper_scenario_with(kMovingTargets);
+  s.noise.range_sigma = 0.02;
+  s.noise.dropout = 0.1;
+  std::vector<Vec3> first, second;
+  test::run_closed_loop(s, 300, [&](const Frame&, const StepResult& r) { first.push_back(r.center_estimate); });
+  test::run_closed_loop(s, 300, [&](const Frame&, const StepResult& r) { second.push_back(r.center_estimate); });
+  EXPECT_EQ(first, second);
+}
+
+// A committed CSV of the paper scenario's first 300 steps; a behaviour change shows in review as a diff.
+// Regenerate with ENCIRCLE_REGENERATE=1 after a deliberate change.
+TEST(Regression, PaperScenarioFirst300StepsMatchTheCommittedCsv) {
+  const std::string path = test::source_dir() + "/tests/data/paper_first_300_steps.csv";
+  const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  std::vector<std::vector<double>> rows;
+  test::run_closed_loop(s, 300, [&](const Frame& f, const StepResult& r) {
+    std::vector<double> row = {double(r.k)};
+    for (const auto& v : {f.agents[0], f.agents[1], r.center_estimate, r.displacement_prediction, r.as_error})
+      row.insert(row.end(), v.data(), v.data() + 3);
+    row.push_back(r.radius);
+    rows.push_back(row);
+  });
+  const char* header = "k,x1,y1,z1,x2,y2,z2,chat_x,chat_y,chat_z,hhat_x,hhat_y,hhat_z,e_x,e_y,e_z,radius";
+  if (std::getenv("ENCIRCLE_REGENERATE")) {
+    std::ofstream out(path);
+    out << header << "\n";
+    out.precision(17);
+    for (const auto& row : rows) {
+      for (std::size_t i = 0; i < row.size(); ++i) out << (i ? "," : "") << row[i];
+      out << "\n";
+    }
+    GTEST_SKIP() << "regenerated " << path;
+  }
+  std::ifstream in(path);
+  ASSERT_TRUE(in) << "missing " << path;
+  std::string line;
+  std::getline(in, line);
+  ASSERT_EQ(line, header);
+  std::size_t n = 0;
+  while (std::getline(in, line) && n < rows.size()) {
+    std::stringstream ss(line);
+    std::string cell;
+    for (std::size_t i = 0; std::getline(ss, cell, ','); ++i)
+      ASSERT_NEAR(std::stod(cell), rows[n][i], 1e-9) << "row k = " << n << ", column " << i;
+    ++n;
+  }
+  EXPECT_EQ(n, rows.size());
+}
+
+}  // namespace
+}  // namespace encircle

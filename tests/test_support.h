@@ -1,0 +1,55 @@
+#pragma once
+// Helpers shared by the tests: matrix comparisons that print both sides, and small scenario builders.
+#include "core/encirclement_loop.h"
+#include "core/run_statistics.h"
+#include "sensors/scenario.h"
+#include "sensors/simulator.h"
+
+#include <gtest/gtest.h>
+
+#include <functional>
+#include <sstream>
+
+namespace encircle::test {
+
+template <typename A, typename B>
+::testing::AssertionResult eigen_near(const char* ea, const char* eb, const char*, const A& a, const B& b, double tol) {
+  if (a.rows() == b.rows() && a.cols() == b.cols() && ((a - b).cwiseAbs().maxCoeff() <= tol))
+    return ::testing::AssertionSuccess();
+  std::ostringstream s;
+  s << ea << " and " << eb << " differ by more than " << tol << "\n" << ea << " =\n" << a << "\n" << eb << " =\n" << b;
+  return ::testing::AssertionFailure() << s.str();
+}
+#define EXPECT_EIGEN_NEAR(a, b, tol) EXPECT_PRED_FORMAT3(::encircle::test::eigen_near, a, b, tol)
+
+inline std::string source_dir() { return ENCIRCLE_SOURCE_DIR; }
+
+inline Scenario scenario_from(const std::string& json_text) {
+  return parse_scenario(nlohmann::json::parse(json_text), "test scenario");
+}
+
+inline Scenario paper_scenario_with(const std::string& targets_json, const std::string& gains_json = "{}") {
+  Scenario s = scenario_from(R"({"agents": [[0, 3, 0.5], [0, 6, 0.5]], "center_estimate": [0, 0, 0.5],
+                                  "targets": )" + targets_json + "}");
+  s.gains = parse_gains(nlohmann::json::parse(gains_json), "gains", s.gains);
+  return s;
+}
+
+/// Runs the closed loop for `steps`, calling `each` with every frame and result.
+inline RunStatistics run_closed_loop(const Scenario& s, std::int64_t steps,
+                                     const std::function<void(const Frame&, const StepResult&)>& each = {},
+                                     std::int64_t settle = 50) {
+  Simulator sim(s);
+  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+  RunStatistics stats;
+  stats.settle_step = settle;
+  for (std::int64_t k = 0; k < steps; ++k) {
+    const StepResult r = loop.step(sim.frame());
+    stats.add(r);
+    if (each) each(sim.frame(), r);
+    sim.apply(r.commands);
+  }
+  return stats;
+}
+
+}  // namespace encircle::test
