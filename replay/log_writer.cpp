@@ -69,9 +69,7 @@ bool LogWriter::flush() {
 }
 
 void LogWriter::close() {
-  if (!file_) return;
-  if (std::fflush(file_) != 0 && error_.empty())
-    error_ = path_.string() + ": final flush failed (" + std::strerror(errno) + ")";
+  if (!file_ || !flush()) return;
   if (owns_) std::fclose(file_);
   file_ = nullptr;
 }

@@ -10,3 +10,5 @@ endfunction()
 
 encircle_test(equations_test equations_test.cpp)
 encircle_test(loop_test loop_test.cpp)
+encircle_test(scenario_test scenario_test.cpp)
+encircle_test(cli_test cli_test.cpp)

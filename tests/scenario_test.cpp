@@ -1,0 +1,156 @@
+// Scenario files: every shipped one loads; every kind of mistake gets its own message naming the JSON path.
+#include "sensors/json_read.h"
+#include "test_support.h"
+
+#include <filesystem>
+#include <fstream>
+
+namespace encircle {
+namespace {
+
+const std::string kGood = R"({"steps": 10, "agents": [[0, 3, 0.5], [0, 6, 0.5]], "center_estimate": [0, 0, 0.5],
+  "targets": [{"start": [1, 0, 0.5], "motion": {"type": "static"}},
+              {"motion": {"type": "track", "points": [[0, 2, 0, 0.5], [100, 3, 1, 0.5]]}}]})";
+
+std::string error_of(const std::string& text) {
+  try {
+    parse_scenario(json_read::parse(text, "s.json"), "s.json");
+  } catch (const json_read::Error& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+/// kGood with one substring replaced.
+std::string with(const std::string& from, const std::string& to) {
+  std::string s = kGood;
+  const auto at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  return s.replace(at, from.size(), to);
+}
+
+TEST(Scenario, EveryShippedScenarioLoadsAndRuns) {
+  int count = 0;
+  for (const auto& dir : {"/scenarios", "/scenarios/suite"}) {
+    if (!std::filesystem::exists(test::source_dir() + dir)) continue;
+    for (const auto& entry : std::filesystem::directory_iterator(test::source_dir() + dir)) {
+      if (entry.path().extension() != ".json") continue;
+      SCOPED_TRACE(entry.path().string());
+      const Scenario s = load_scenario(entry.path());
+      const RunStatistics st = test::run_closed_loop(s, std::min<std::int64_t>(s.steps, 400));
+      EXPECT_TRUE(std::isfinite(st.as_error_max));
+      ++count;
+    }
+  }
+  EXPECT_GE(count, 6);
+}
+
+TEST(Scenario, DesignDocExampleParses) {
+  const Scenario s = parse_scenario(nlohmann::json::parse(kGood));
+  ASSERT_EQ(s.targets.size(), 2u);
+  EXPECT_EQ(s.targets[1].motion.type, MotionSpec::Type::track);
+  EXPECT_DOUBLE_EQ(s.dt, 0.1);
+  EXPECT_EQ(s.target_weights(), (std::vector<double>{0.5, 0.5}));
+}
+
+TEST(Scenario, TrackInterpolatesLinearlyAndHoldsOutside) {
+  Scenario s = parse_scenario(nlohmann::json::parse(kGood));
+  TargetMotion m(s.targets[1], 0.1, 1);
+  EXPECT_EIGEN_NEAR(m.advance_to(0), Vec3(2, 0, 0.5), 1e-15);
+  for (int k = 1; k < 50; ++k) m.advance_to(k);
+  EXPECT_EIGEN_NEAR(m.advance_to(50), Vec3(2.5, 0.5, 0.5), 1e-15);
+  for (int k = 51; k < 200; ++k) m.advance_to(k);
+  EXPECT_EIGEN_NEAR(m.advance_to(200), Vec3(3, 1, 0.5), 1e-15);
+}
+
+TEST(Scenario, EachMistakeGetsItsOwnMessageWithThePath) {
+  struct Case { std::string text, expected; };
+  const std::vector<Case> cases = {
+      {"{\"steps\": 10,\n  \"agents\": [}", "s.json: not valid JSON at line 2, column 14"},
+      {"[1, 2]", "s.json: expected an object, got an array"},
+      {with("\"steps\": 10", "\"stpes\": 10"), "s.json: stpes: unknown key (allowed here: name, description, steps"},
+      {with("\"steps\": 10", "\"steps\": \"ten\""), "s.json: steps: expected an integer, got a string"},
+      {with("\"steps\": 10", "\"steps\": 0"), "s.json: steps: 0 is outside 1..100000000"},
+      {with("\"steps\": 10", "\"steps\": 2.5"), "s.json: steps: expected an integer, got a number with a fraction"},
+      {with("[[0, 3, 0.5], [0, 6, 0.5]]", "[[0, 3, 0.5]]"), "s.json: agents: expected 2..2 entries, got 1"},
+      {with("[0, 6, 0.5]]", "[0, 6]]"), "s.json: agents[1]: expected [x, y, z], got an array of 2"},
+      {with("[0, 6, 0.5]]", "[0, 3, 0.5]]"), "s.json: agents: the two agents start at the same point"},
+      {with("\"center_estimate\": [0, 0, 0.5],", ""), "s.json: missing required key \"center_estimate\""},
+      {with("[1, 0, 0.5]", "[1, null, 0.5]"), "s.json: targets[0].start[1]: expected a number, got null"},
+      {with("\"static\"", "\"teleport\""), "s.json: targets[0].motion.type: unknown motion \"teleport\""},
+      {with("{\"type\": \"static\"}", "{\"type\": \"static\", \"speed\": 1}"),
+       "s.json: targets[0].motion.speed: unknown key (allowed here: type)"},
+      {with("[100, 3, 1, 0.5]", "[100, 3, 1]"), "s.json: targets[1].motion.points[1]: expected [k, x, y, z]"},
+      {with("[100, 3, 1, 0.5]", "[0, 3, 1, 0.5]"),
+       "s.json: targets[1].motion.points[1]: step k = 0 must be greater than the previous point's"},
+      {with("{\"motion\": {\"type\": \"track\"", "{\"start\": [0, 0, 0], \"motion\": {\"type\": \"track\""),
+       "s.json: targets[1].start: not allowed: a track motion gives the position itself"},
+      {with("\"targets\": [", "\"gains\": {\"beta\": 0.5}, \"targets\": ["),
+       "s.json: gains.beta: beta = 0.5 makes |1 + beta| >= 1"},
+      {with("\"targets\": [", "\"gains\": {\"bta\": -0.5}, \"targets\": ["), "s.json: gains.bta: unknown gain (known: beta"},
+      {with("\"targets\": [", "\"gains\": {\"rho\": 1.5}, \"targets\": ["), "s.json: gains.rho: rho = 1.5 is outside (0, 1)"},
+      {with("\"targets\": [", "\"noise\": {\"dropout\": 2}, \"targets\": ["), "s.json: noise.dropout: 2.000000 is outside"},
+      {with("\"targets\": [", "\"estimator\": \"magic\", \"targets\": ["), "s.json: estimator: unknown estimator \"magic\""},
+      {with("\"targets\": [", "\"targets\": [], \"x\": ["), "s.json: x: unknown key"},
+  };
+  for (const auto& c : cases) {
+    const std::string got = error_of(c.text);
+    EXPECT_EQ(got.rfind(c.expected, 0), 0u) << "input:\n" << c.text << "\nexpected prefix: " << c.expected << "\ngot: " << got;
+  }
+}
+
+TEST(Scenario, FileProblemsNameTheFile) {
+  try {
+    load_scenario("/nonexistent/paper.json");
+    FAIL();
+  } catch (const json_read::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/paper.json: cannot read the scenario file"), std::string::npos);
+  }
+  const auto dir = std::filesystem::temp_directory_path() / "encircle_scenario_test";
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "empty.json") << "";
+  EXPECT_THROW(load_scenario(dir / "empty.json"), json_read::Error);
+  std::ofstream(dir / "binary.json") << std::string("\x00\xff\xfe garbage", 12);
+  EXPECT_THROW(load_scenario(dir / "binary.json"), json_read::Error);
+}
+
+TEST(Scenario, GainsOutsideProofsAreAcceptedButFlagged) {
+  const Scenario s = parse_scenario(json_read::parse(with("\"targets\": [", "\"gains\": {\"beta\": -1.7, \"forgetting\": 0.7}, \"targets\": ["), ""));
+  const auto problems = validate(s.gains);
+  EXPECT_FALSE(has_errors(problems));
+  ASSERT_EQ(problems.size(), 2u);
+  EXPECT_EQ(problems[0].field, "beta");
+  EXPECT_NE(problems[0].message.find("(-1.57735, -0.42265] (35)"), std::string::npos) << problems[0].message;
+  EXPECT_EQ(problems[1].field, "forgetting");
+}
+
+TEST(Gains, ValidationReturnsEveryProblemAtOnce) {
+  Gains g;
+  g.rho = 2.0;
+  g.b = -1.0;
+  g.forgetting = 0.0;
+  g.alpha = 0.5;  // outside 2/nu_bar but a legal number
+  const auto problems = validate(g);
+  std::vector<std::string> fields;
+  for (const auto& p : problems) fields.push_back(p.field + (p.severity == GainProblem::Severity::error ? "!" : "?"));
+  EXPECT_EQ(fields, (std::vector<std::string>{"rho!", "b!", "forgetting!", "alpha?"}));
+  g = Gains{};
+  g.beta = std::nan("");
+  const auto nan = validate(g);
+  ASSERT_EQ(nan.size(), 1u);
+  EXPECT_EQ(nan[0].message, "beta must be a finite number");
+  EXPECT_TRUE(validate(Gains{}).empty());  // the paper's gains are inside every proof
+}
+
+TEST(Gains, JsonRoundTrip) {
+  Gains g;
+  g.beta = -0.7;
+  g.displacement_output = DisplacementOutputMode::raw;
+  g.rules = 3;
+  g.conservative_mirror = false;
+  EXPECT_EQ(parse_gains(gains_to_json(g), "gains", Gains{}), g);
+  EXPECT_EQ(gains_to_json(g)["displacement_output"], "raw");
+}
+
+}  // namespace
+}  // namespace encircle
