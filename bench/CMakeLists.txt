@@ -1,1 +1,2 @@
-
+add_executable(encircle_bench loop_bench.cpp)
+target_link_libraries(encircle_bench PRIVATE encircle_core encircle_sensors benchmark::benchmark)

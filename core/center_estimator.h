@@ -14,15 +14,13 @@ class CenterRls {
   Vec3 correct(const Vec3& center_prediction, const Vec3& p12, double psi);
 
   const Mat3& covariance() const { return xi_; }
-  double covariance_min() const { return eig_min_; }
-  double covariance_max() const { return eig_max_; }
 
  private:
   void bound_covariance();
+  void bound_block(int i, int j);  ///< clamps the eigenvalues of the 2x2 block on axes i, j
 
   Gains g_;
   Mat3 xi_;
-  double eig_min_ = 0.0, eig_max_ = 0.0;
 };
 
 }  // namespace encircle

@@ -95,8 +95,7 @@ StepResult EncirclementLoop::step(const Frame& f) {
   out.center_estimate = center;
   out.displacement_prediction = h;
   out.radius = radius;
-  out.covariance_min = rls_.covariance_min();
-  out.covariance_max = rls_.covariance_max();
+  out.covariance = rls_.covariance();
 
   // Errors, ALGORITHM.md §3.
   out.errors_from_truth = f.has_truth;

@@ -7,46 +7,58 @@ namespace encircle {
 
 namespace {
 
-double xy_norm(const Vec3& v) { return std::hypot(v.x(), v.y()); }
+double xy_norm(const Vec3& v) { return std::sqrt(v.x() * v.x() + v.y() * v.y()); }
 
-/// Angle at agent 2 between agent 1 and a point at `to_point` from agent 2 and `from_agent1` from agent 1
-/// (law of cosines). Zero lengths make the angle irrelevant (it multiplies a zero length), so return 0.
-double angle_at_agent2(double to_point, double ell12, double from_agent1) {
+/// cos and sin of the angle at agent 2 between agent 1 and a point `to_point` from agent 2 and `from_agent1` from
+/// agent 1 (law of cosines), clamped as acos's argument would be. The angle lies in [0, pi], so sin >= 0. A zero
+/// length makes the angle irrelevant (it multiplies that length), so return angle 0.
+struct Angle { double cos, sin; };
+Angle angle_at_agent2(double to_point, double ell12, double from_agent1) {
   const double denom = 2.0 * to_point * ell12;
-  if (!(denom > 1e-12)) return 0.0;
-  const double c = (to_point * to_point + ell12 * ell12 - from_agent1 * from_agent1) / denom;
-  return std::acos(std::clamp(c, -1.0, 1.0));
+  if (!(denom > 1e-12)) return {1.0, 0.0};
+  const double c = std::clamp((to_point * to_point + ell12 * ell12 - from_agent1 * from_agent1) / denom, -1.0, 1.0);
+  return {c, std::sqrt(1.0 - c * c)};
 }
+
+/// The per-frame part of (19): lengths that do not depend on the target.
+struct Geometry {
+  double lhat2c, ell12, dz1, dz2;
+  Angle th_c;
+  Geometry(const Vec3& x1, const Vec3& x2, const Vec3& c)
+      : lhat2c(xy_norm(x2 - c)), ell12(xy_norm(x1 - x2)), dz1(x1.z() - c.z()), dz2(x2.z() - c.z()),
+        th_c(angle_at_agent2(lhat2c, ell12, xy_norm(x1 - c))) {}
+
+  double distance(double l1j, double l2j, bool conservative_mirror) const {
+    // Ground-plane projection of the range, taking the target's height as C_hat's. The paper writes z_2 for
+    // both agents, which is the same when they share a height; each agent's own z is right when they do not.
+    const double lt1 = std::sqrt(std::max(0.0, l1j * l1j - dz1 * dz1));
+    const double lt2 = std::sqrt(std::max(0.0, l2j * l2j - dz2 * dz2));
+    if (!(ell12 > 1e-9)) return lt2 + lhat2c;  // agents coincide in plane: no angle, use the triangle bound
+    const Angle th_j = angle_at_agent2(lt2, ell12, lt1);
+    // cos(th_C -+ th_j) expanded, so no acos or cos is evaluated; the same numbers as (19) as written.
+    const double cos_diff = th_c.cos * th_j.cos + th_c.sin * th_j.sin;
+    const double cos_sum = th_c.cos * th_j.cos - th_c.sin * th_j.sin;
+    auto dist = [&](double cos_angle) {
+      return std::sqrt(std::max(0.0, lt2 * lt2 + lhat2c * lhat2c - 2.0 * lt2 * lhat2c * cos_angle));  // (19)
+    };
+    // Decision (mirror ambiguity): acos is unsigned, so a target across the agents' line from C_hat is at
+    // cos(th_C + th_j). The conservative reading takes the larger distance.
+    return conservative_mirror ? std::max(dist(cos_diff), dist(cos_sum)) : dist(cos_diff);
+  }
+};
 
 }  // namespace
 
 double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& c, double l1j, double l2j,
                                    bool conservative_mirror) {
-  const double lhat1c = xy_norm(x1 - c);
-  const double lhat2c = xy_norm(x2 - c);
-  const double ell12 = xy_norm(x1 - x2);
-  // Ground-plane projection of the range, taking the target's height as C_hat's. The paper writes z_2 for both
-  // agents, which is the same when they share a height; each agent's own z is right when they do not.
-  const double dz1 = x1.z() - c.z(), dz2 = x2.z() - c.z();
-  const double lt1 = std::sqrt(std::max(0.0, l1j * l1j - dz1 * dz1));
-  const double lt2 = std::sqrt(std::max(0.0, l2j * l2j - dz2 * dz2));
-  if (!(ell12 > 1e-9)) return lt2 + lhat2c;  // agents coincide in plane: no angle, use the triangle bound
-  const double th_c = angle_at_agent2(lhat2c, ell12, lhat1c);
-  const double th_j = angle_at_agent2(lt2, ell12, lt1);
-  auto dist = [&](double angle) {
-    return std::sqrt(std::max(0.0, lt2 * lt2 + lhat2c * lhat2c - 2.0 * lt2 * lhat2c * std::cos(angle)));  // (19)
-  };
-  const double same_side = dist(th_c - th_j);
-  // Decision (mirror ambiguity): acos is unsigned, so a target across the agents' line from C_hat is at
-  // cos(th_C + th_j). The conservative reading takes the larger distance.
-  return conservative_mirror ? std::max(same_side, dist(th_c + th_j)) : same_side;
+  return Geometry(x1, x2, c).distance(l1j, l2j, conservative_mirror);
 }
 
 double radius_requirement(const Frame& f, const Vec3& c, bool conservative_mirror) {
+  const Geometry geometry(f.agents[0], f.agents[1], c);
   double worst = 0.0;
   for (std::size_t j = 0; j < f.target_count(); ++j)
-    worst = std::max(worst, target_distance_from_center(f.agents[0], f.agents[1], c, f.range(0, j), f.range(1, j),
-                                                        conservative_mirror));
+    worst = std::max(worst, geometry.distance(f.range(0, j), f.range(1, j), conservative_mirror));
   return worst;
 }
 

@@ -67,8 +67,7 @@ struct StepResult {
   Vec3 center_error = Vec3::Zero();            ///< e_s = C - C_hat (16); zero without truth
   Vec3 displacement_error = Vec3::Zero();      ///< e_h = h - h_hat; zero without truth
   double clearance = 0.0;                      ///< least agent-to-target distance; +inf when none known
-  double covariance_min = 0.0;                 ///< smallest and largest eigenvalue of xi(k)
-  double covariance_max = 0.0;
+  Mat3 covariance = Mat3::Zero();              ///< xi(k) (15), eigenvalues within the configured bounds
 
   bool has(StepFlag f) const { return (flags & f) != 0; }
 };

@@ -2,6 +2,8 @@
 
 #include "sensors/scenario.h"
 
+#include <Eigen/Eigenvalues>
+
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -16,6 +18,11 @@ namespace {
 
 json pair(const std::array<Vec3, 2>& a) { return json::array({vec(a[0]), vec(a[1])}); }
 json number_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+json eigenvalues(const Mat3& m) {
+  Eigen::SelfAdjointEigenSolver<Mat3> eig;
+  eig.computeDirect(m, Eigen::EigenvaluesOnly);
+  return vec(eig.eigenvalues());
+}
 
 }  // namespace
 
@@ -74,7 +81,7 @@ json frame(const Frame& f, const StepResult& r, const std::vector<std::string>& 
          {"as_error", vec(r.as_error)},
          {"agent_errors", pair(r.agent_errors)},
          {"clearance", number_or_null(r.clearance)},
-         {"covariance_eigenvalues", json::array({r.covariance_min, r.covariance_max})},
+         {"covariance_eigenvalues", eigenvalues(r.covariance)},
          {"flags", flag_names(r.flags)},
          {"gains_outside_proof", gains_outside_proof}};
   if (f.has_truth) {

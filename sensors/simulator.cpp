@@ -17,7 +17,7 @@ std::uint64_t mix(std::uint64_t seed, std::uint64_t stream) {  // splitmix64: in
 }  // namespace
 
 TargetMotion::TargetMotion(const TargetSpec& spec, double dt, std::uint64_t seed)
-    : spec_(spec), dt_(dt), rng_(seed), walk_(spec.start) {}
+    : spec_(spec), dt_(dt), sin_phase_(std::sin(spec.motion.phase)), rng_(seed), walk_(spec.start) {}
 
 Vec3 TargetMotion::at_step(double k) const {
   const double t = k * dt_;
@@ -28,7 +28,7 @@ Vec3 TargetMotion::at_step(double k) const {
     case MotionSpec::Type::velocity: return spec_.start + m.velocity * t;
     case MotionSpec::Type::sinusoid: {
       const double w = 2.0 * M_PI / m.period;
-      return spec_.start + m.amplitude * (std::sin(w * t + m.phase) - std::sin(m.phase));
+      return spec_.start + m.amplitude * (std::sin(w * t + m.phase) - sin_phase_);
     }
     case MotionSpec::Type::circle: {
       const double a = 2.0 * M_PI * t / m.period + m.phase;

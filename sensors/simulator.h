@@ -19,6 +19,7 @@ class TargetMotion {
   Vec3 at_step(double k) const;
   TargetSpec spec_;
   double dt_;
+  double sin_phase_;  ///< sinusoids start at `start`: s = start + A (sin(w t + phase) - sin(phase))
   std::mt19937_64 rng_;
   Vec3 walk_;
   std::size_t track_cursor_ = 0;

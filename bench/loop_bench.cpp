@@ -1,0 +1,92 @@
+// One closed-loop step (estimator + radius + controller + simulated world) at several target counts, beside
+// the simulated world alone as the baseline measured in the same run. Allocations are counted per step.
+#include "core/encirclement_loop.h"
+#include "sensors/scenario.h"
+#include "sensors/simulator.h"
+
+#include <benchmark/benchmark.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdlib>
+#include <new>
+
+namespace {
+std::atomic<std::size_t> g_allocations{0};
+}  // namespace
+
+void* operator new(std::size_t n) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }  // NOLINT: pairs with the malloc above
+
+namespace encircle {
+namespace {
+
+/// M targets spread over a 4 m disc around (2, 0), moving smoothly (sinusoids), as in the paper's set-up.
+Scenario scenario_with(int m) {
+  Scenario s;
+  s.agents = {Vec3(0, 3, 0.5), Vec3(0, 6, 0.5)};
+  s.center_estimate = Vec3(0, 0, 0.5);
+  for (int j = 0; j < m; ++j) {
+    TargetSpec t;
+    const double a = 2.399963 * j, r = 2.0 * std::sqrt((j + 0.5) / m);  // sunflower layout
+    t.start = Vec3(2 + r * std::cos(a), r * std::sin(a), 0.5);
+    t.motion.type = MotionSpec::Type::sinusoid;
+    t.motion.amplitude = Vec3(0.2, 0.1, 0.0);
+    t.motion.period = 20.0 + j % 7;
+    s.targets.push_back(t);
+  }
+  return s;
+}
+
+void BM_LoopStep(benchmark::State& state) {
+  const Scenario s = scenario_with(static_cast<int>(state.range(0)));
+  Simulator sim(s);
+  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+  for (int k = 0; k < 200; ++k) sim.apply(loop.step(sim.frame()).commands);  // past the start transient
+  const std::size_t before = g_allocations.load();
+  for (auto _ : state) {
+    const StepResult r = loop.step(sim.frame());
+    sim.apply(r.commands);
+    benchmark::DoNotOptimize(r.center_estimate.data());
+  }
+  state.counters["allocs_per_step"] =
+      benchmark::Counter(double(g_allocations.load() - before) / double(state.iterations()));
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_LoopStep)->Arg(3)->Arg(10)->Arg(100)->Arg(1000);
+
+void BM_WorldOnly(benchmark::State& state) {  // baseline: the simulator with the commands of a recorded step
+  const Scenario s = scenario_with(static_cast<int>(state.range(0)));
+  Simulator sim(s);
+  const std::array<Vec3, 2> u = {Vec3(0.01, 0.02, 0), Vec3(-0.01, -0.02, 0)};
+  for (auto _ : state) {
+    sim.apply(u);
+    benchmark::DoNotOptimize(sim.frame().ranges.data());
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_WorldOnly)->Arg(3)->Arg(10)->Arg(100)->Arg(1000);
+
+void BM_LoopOnly(benchmark::State& state) {  // the estimate-control step alone, on a fixed recorded frame
+  const Scenario s = scenario_with(static_cast<int>(state.range(0)));
+  Simulator sim(s);
+  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+  for (int k = 0; k < 200; ++k) sim.apply(loop.step(sim.frame()).commands);
+  const Frame f = sim.frame();
+  for (auto _ : state) {
+    const StepResult r = loop.step(f);
+    benchmark::DoNotOptimize(r.center_estimate.data());
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_LoopOnly)->Arg(3)->Arg(10)->Arg(100)->Arg(1000);
+
+}  // namespace
+}  // namespace encircle
+
+BENCHMARK_MAIN();
