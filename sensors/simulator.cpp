@@ -61,7 +61,7 @@ Vec3 TargetMotion::advance_to(std::int64_t k) {
 }
 
 Simulator::Simulator(const Scenario& s, std::uint64_t seed)
-    : noise_(s.noise), dt_(s.dt), agent_max_step_(s.agent_max_step > 0 ? s.agent_max_step : s.gains.max_step),
+    : name_(s.file.empty() ? s.name : s.file.string()), noise_(s.noise), seed_(seed), dt_(s.dt), agent_max_step_(s.agent_max_step > 0 ? s.agent_max_step : s.gains.max_step),
       gamma_(s.target_weights()), agents_true_(s.agents), agents_dead_reckoned_(s.agents), rng_(mix(seed, 0)) {
   const std::size_t m = s.targets.size();
   motions_.reserve(m);
@@ -75,6 +75,8 @@ Simulator::Simulator(const Scenario& s, std::uint64_t seed)
   frame_.has_truth = true;
   measure();
 }
+
+std::string Simulator::describe() const { return "simulator: " + name_ + ", seed " + std::to_string(seed_); }
 
 void Simulator::measure() {
   Frame& f = frame_;

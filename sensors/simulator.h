@@ -3,6 +3,7 @@
 // limit, and the sensors a real agent carries (noisy ranges with dropouts and outliers, noisy odometry that
 // makes dead reckoning drift). Owns the ground truth. Closed loop: frame() -> loop -> apply(commands).
 #include "core/types.h"
+#include "sensors/range_source.h"
 #include "sensors/scenario.h"
 
 #include <random>
@@ -25,23 +26,26 @@ class TargetMotion {
   std::size_t track_cursor_ = 0;
 };
 
-class Simulator {
+class Simulator final : public RangeSource {
  public:
   /// `seed` overrides scenario.noise.seed.
   Simulator(const Scenario& scenario, std::uint64_t seed);
   explicit Simulator(const Scenario& scenario) : Simulator(scenario, scenario.noise.seed) {}
 
   /// Measurements and truth at the current step.
-  const Frame& frame() const { return frame_; }
+  const Frame& frame() const override { return frame_; }
   /// Moves the agents by the commands (clipped to the vehicles' limit) and the targets by one step.
-  void apply(const std::array<Vec3, 2>& commands);
+  void apply(const std::array<Vec3, 2>& commands) override;
+  std::string describe() const override;
 
   std::int64_t k() const { return frame_.k; }
 
  private:
   void measure();
 
+  std::string name_;
   NoiseSpec noise_;
+  std::uint64_t seed_;
   double dt_;
   double agent_max_step_;
   std::vector<double> gamma_;

@@ -1,5 +1,6 @@
 // encircle: the program. Subcommands live in their own files; this only dispatches.
 #include "server/run_command.h"
+#include "server/serve_command.h"
 
 #include <csignal>
 #include <cstdio>
@@ -31,6 +32,7 @@ int main(int argc, char** argv) {
   const std::string cmd = argv[1];
   const std::vector<std::string> args(argv + 2, argv + argc);
   if (cmd == "run") return encircle::run_command(args);
+  if (cmd == "serve") return encircle::serve_command(args);
   if (cmd == "--help" || cmd == "-h" || cmd == "help") {
     usage(stdout);
     return 0;

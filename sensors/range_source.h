@@ -1,0 +1,24 @@
+#pragma once
+// What the loop reads from: a Frame per step, and (for closed-loop sources) the commands it computed.
+#include "core/types.h"
+
+#include <array>
+#include <cstdint>
+#include <string>
+
+namespace encircle {
+
+class RangeSource {
+ public:
+  virtual ~RangeSource() = default;
+  /// Measurements (and truth, if known) at the current step.
+  virtual const Frame& frame() const = 0;
+  /// Advances one step. Closed-loop sources move the agents by `commands`; open-loop ones ignore them.
+  virtual void apply(const std::array<Vec3, 2>& commands) = 0;
+  /// Steps this source can give; -1 when it has no end.
+  virtual std::int64_t length() const { return -1; }
+  /// A one-line description for people ("simulator: scenarios/paper.json, seed 1").
+  virtual std::string describe() const = 0;
+};
+
+}  // namespace encircle

@@ -1,0 +1,42 @@
+#pragma once
+// One HTTP connection: static files from web/ (GET and HEAD only, no listings, nothing outside web/), and the
+// upgrade to WebSocket on /ws after the Origin check.
+#include "server/server_context.h"
+
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+
+#include <optional>
+
+namespace encircle {
+
+class HttpSession : public std::enable_shared_from_this<HttpSession> {
+ public:
+  HttpSession(boost::asio::ip::tcp::socket&& socket, Server::Context& context);
+  void run();
+
+  static constexpr std::size_t kHeaderLimit = 8 * 1024;
+  static constexpr std::size_t kBodyLimit = 16 * 1024;
+  static constexpr std::chrono::seconds kRequestTimeout{15};  ///< also ends a slowloris that trickles headers
+
+ private:
+  void do_read();
+  void on_read(boost::beast::error_code ec, std::size_t bytes);
+  void upgrade();
+  template <class Response>
+  void send(Response&& response);
+  void on_write(bool keep_alive, boost::beast::error_code ec, std::size_t bytes);
+
+  boost::beast::tcp_stream stream_;
+  boost::beast::flat_buffer buffer_;
+  Server::Context& context_;
+  std::optional<boost::beast::http::request_parser<boost::beast::http::string_body>> parser_;
+  std::shared_ptr<void> response_;  ///< keeps the response alive while it is written
+};
+
+/// The file a request target maps to inside web_root, or empty when there is none to serve (not found,
+/// a directory, a path that would leave web_root). Exposed for tests.
+std::filesystem::path resolve_static(const std::filesystem::path& web_root, std::string_view target);
+std::string_view content_type(const std::filesystem::path& file);
+
+}  // namespace encircle

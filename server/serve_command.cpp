@@ -1,0 +1,150 @@
+#include "server/serve_command.h"
+
+#include "sensors/json_read.h"
+#include "server/server.h"
+
+#include <boost/asio/ip/address.hpp>
+
+#include <csignal>
+#include <cstring>
+#include <unistd.h>
+
+namespace encircle {
+
+namespace {
+
+/// The folder that holds build/encircle's parent: the project, whatever the working directory.
+std::filesystem::path project_dir() {
+  std::error_code ec;
+  const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec) return std::filesystem::current_path();
+  return exe.parent_path().parent_path();
+}
+
+void help(std::FILE* to) {
+  std::fprintf(to,
+               "usage: encircle serve [--host 127.0.0.1] [--port 8080] [--scenario FILE] [options]\n"
+               "  --host ADDR           address to listen on (default loopback; anything else is your choice)\n"
+               "  --port N              port, 0 for any free one (default 8080)\n"
+               "  --scenario FILE       the first run (default scenarios/paper.json)\n"
+               "  --scenarios DIR       scenarios the dashboard can pick (default scenarios/)\n"
+               "  --web DIR             dashboard files (default web/)\n"
+               "  --record DIR          record every run as a log in DIR (docs/log-format.md)\n"
+               "  --control-token T     only clients that present T may command; others watch\n"
+               "  --allow-origin O      also accept WebSocket upgrades from origin O (repeatable)\n"
+               "  --speed X             times real time (default 1); 0 = as fast as possible\n"
+               "  --paused              start paused\n"
+               "  --repeat              start each run again when it ends\n"
+               "  --display-rate HZ     states per second at most (default 30)\n"
+               "  --threads N           network threads (default 1)\n");
+}
+
+bool parse_number(const std::string& text, double low, double high, double& out) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || *end != '\0' || !(v >= low && v <= high)) return false;
+  out = v;
+  return true;
+}
+
+}  // namespace
+
+int serve_command(const std::vector<std::string>& args) {
+  const auto root = project_dir();
+  ServerOptions o;
+  o.web_root = root / "web";
+  o.session.scenarios_dir = root / "scenarios";
+  o.session.scenario = root / "scenarios" / "paper.json";
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "--help" || a == "-h") {
+      help(stdout);
+      return 0;
+    }
+    const bool takes_value = a != "--paused" && a != "--repeat";
+    if (takes_value && i + 1 >= args.size()) {
+      std::fprintf(stderr, "encircle serve: %s needs a value (see encircle serve --help)\n", a.c_str());
+      return 2;
+    }
+    const std::string v = takes_value ? args[++i] : "";
+    double n = 0;
+    auto bad = [&](const char* what) {
+      std::fprintf(stderr, "encircle serve: %s '%s' is not %s\n", a.c_str(), v.c_str(), what);
+      return 2;
+    };
+    if (a == "--host") {
+      boost::system::error_code ec;
+      boost::asio::ip::make_address(v, ec);
+      if (ec) return bad("an IP address");
+      o.host = v;
+    } else if (a == "--port") {
+      if (!parse_number(v, 0, 65535, n) || n != static_cast<int>(n)) return bad("a port number 0..65535");
+      o.port = static_cast<unsigned short>(n);
+    } else if (a == "--scenario") {
+      o.session.scenario = v;
+    } else if (a == "--scenarios") {
+      o.session.scenarios_dir = v;
+    } else if (a == "--web") {
+      o.web_root = v;
+    } else if (a == "--record") {
+      o.session.record_dir = v;
+    } else if (a == "--control-token") {
+      if (v.empty()) return bad("a non-empty token");
+      o.control_token = v;
+    } else if (a == "--allow-origin") {
+      o.allowed_origins.push_back(v);
+    } else if (a == "--speed") {
+      if (!parse_number(v, 0, 1000, n) || (n > 0 && n < 0.05)) return bad("0 or a factor from 0.05 to 1000");
+      o.session.speed = n;
+    } else if (a == "--display-rate") {
+      if (!parse_number(v, 0.1, 240, n)) return bad("a rate from 0.1 to 240 Hz");
+      o.session.display_rate_hz = n;
+    } else if (a == "--threads") {
+      if (!parse_number(v, 1, 64, n) || n != static_cast<int>(n)) return bad("a thread count 1..64");
+      o.threads = static_cast<int>(n);
+    } else if (a == "--paused") {
+      o.session.start_playing = false;
+    } else if (a == "--repeat") {
+      o.session.repeat = true;
+    } else {
+      std::fprintf(stderr, "encircle serve: unknown option '%s' (see encircle serve --help)\n", a.c_str());
+      return 2;
+    }
+  }
+  if (!std::filesystem::is_regular_file(o.web_root / "index.html"))
+    std::fprintf(stderr, "encircle serve: warning: %s has no index.html; the dashboard will not load\n",
+                 o.web_root.c_str());
+
+  // Block the signals before any thread starts, so that only sigwait below receives them.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  std::unique_ptr<Server> server;
+  unsigned short port = 0;
+  try {
+    server = std::make_unique<Server>(o);
+    port = server->start();
+  } catch (const json_read::Error& e) {
+    std::fprintf(stderr, "encircle serve: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "encircle serve: cannot listen on %s:%u (%s)\n", o.host.c_str(), unsigned(o.port), e.what());
+    return 1;
+  }
+  const bool loopback = boost::asio::ip::make_address(o.host).is_loopback();
+  if (!loopback)
+    std::fprintf(stderr, "encircle serve: listening on %s, reachable from other machines%s\n", o.host.c_str(),
+                 o.control_token.empty() ? "; anyone who reaches it may command (see --control-token)" : "");
+  std::printf("encircle: serving http://%s:%u/\n", o.host.c_str(), unsigned(port));
+  std::fflush(stdout);
+  int received = 0;
+  sigwait(&signals, &received);
+  std::fprintf(stderr, "encircle serve: %s, stopping\n", strsignal(received));
+  server->stop();
+  return 0;
+}
+
+}  // namespace encircle

@@ -1,0 +1,141 @@
+#include "server/server.h"
+
+#include "server/http_session.h"
+#include "server/server_context.h"
+#include "server/websocket_session.h"
+
+#include <boost/beast/websocket.hpp>
+
+#include <cstdio>
+
+namespace encircle {
+
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+
+void report_failure(boost::system::error_code ec, const char* what) {
+  namespace websocket = boost::beast::websocket;
+  if (ec == net::error::operation_aborted || ec == websocket::error::closed || ec == net::error::eof ||
+      ec == net::error::connection_reset || ec == boost::beast::error::timeout || ec == net::error::broken_pipe ||
+      ec == net::error::bad_descriptor)
+    return;
+  std::fprintf(stderr, "encircle: %s: %s\n", what, ec.message().c_str());
+}
+
+std::vector<std::shared_ptr<WebSocketSession>> Server::Context::snapshot_clients() const {
+  std::vector<std::shared_ptr<WebSocketSession>> out;
+  std::lock_guard lock(clients_mutex);
+  out.reserve(clients.size());
+  for (const auto& [id, weak] : clients)
+    if (auto s = weak.lock()) out.push_back(std::move(s));
+  return out;
+}
+
+namespace {
+
+class Listener : public std::enable_shared_from_this<Listener> {
+ public:
+  Listener(Server::Context& context, tcp::endpoint endpoint) : context_(context), acceptor_(context.ioc) {
+    acceptor_.open(endpoint.protocol());
+    acceptor_.set_option(net::socket_base::reuse_address(true));
+    acceptor_.bind(endpoint);
+    acceptor_.listen(net::socket_base::max_listen_connections);
+  }
+  unsigned short port() const { return acceptor_.local_endpoint().port(); }
+  void run() { accept(); }
+  void close() {
+    net::post(acceptor_.get_executor(), [self = shared_from_this()] {
+      boost::system::error_code ec;
+      self->acceptor_.close(ec);
+    });
+  }
+
+ private:
+  void accept() {
+    acceptor_.async_accept(net::make_strand(context_.ioc), [self = shared_from_this()](boost::system::error_code ec, tcp::socket socket) {
+      if (ec) {
+        if (ec == net::error::operation_aborted) return;
+        report_failure(ec, "accept");
+        // Out of descriptors: back off a little instead of spinning.
+        auto timer = std::make_shared<net::steady_timer>(self->context_.ioc, std::chrono::milliseconds(50));
+        return timer->async_wait([self, timer](boost::system::error_code) { self->accept(); });
+      }
+      std::make_shared<HttpSession>(std::move(socket), self->context_)->run();
+      self->accept();
+    });
+  }
+
+  Server::Context& context_;
+  tcp::acceptor acceptor_;
+};
+
+}  // namespace
+
+struct Server::Runtime {
+  std::shared_ptr<Listener> listener;
+  std::optional<net::executor_work_guard<net::io_context::executor_type>> work;
+  std::vector<std::thread> threads;
+};
+
+Server::Server(ServerOptions options) : context_(std::make_shared<Context>(std::move(options))) {
+  std::error_code ec;
+  context_->web_root = std::filesystem::canonical(context_->options.web_root, ec);
+  if (ec) context_->web_root = std::filesystem::absolute(context_->options.web_root);
+  std::weak_ptr<Context> weak = context_;
+  SessionHandlers handlers;
+  handlers.state = [weak](SharedText text) {
+    if (auto c = weak.lock())
+      for (auto& client : c->snapshot_clients()) client->send_state(text);
+  };
+  handlers.broadcast = [weak](SharedText text) {
+    if (auto c = weak.lock())
+      for (auto& client : c->snapshot_clients()) client->send(text);
+  };
+  handlers.reply = [weak](ClientId to, SharedText text) {
+    auto c = weak.lock();
+    if (!c) return;
+    std::shared_ptr<WebSocketSession> client;
+    {
+      std::lock_guard lock(c->clients_mutex);
+      if (auto it = c->clients.find(to); it != c->clients.end()) client = it->second.lock();
+    }
+    if (client) client->send(std::move(text));
+  };
+  context_->session = std::make_unique<Session>(context_->options.session, std::move(handlers));
+}
+
+Server::~Server() { stop(); }
+
+unsigned short Server::start() {
+  if (runtime_) return runtime_->listener->port();
+  auto rt = std::make_unique<Runtime>();
+  const auto address = net::ip::make_address(context_->options.host);
+  rt->listener = std::make_shared<Listener>(*context_, tcp::endpoint{address, context_->options.port});
+  const unsigned short port = rt->listener->port();
+  rt->listener->run();
+  rt->work.emplace(context_->ioc.get_executor());
+  for (int i = 0; i < std::max(1, context_->options.threads); ++i)
+    rt->threads.emplace_back([c = context_] { c->ioc.run(); });
+  context_->session->start();
+  runtime_ = std::move(rt);
+  return port;
+}
+
+void Server::stop() {
+  if (!runtime_) return;
+  auto rt = std::move(runtime_);
+  context_->session->stop();
+  rt->listener->close();
+  rt->work.reset();
+  context_->ioc.stop();
+  for (auto& t : rt->threads) t.join();
+}
+
+Session& Server::session() { return *context_->session; }
+
+std::size_t Server::client_count() const {
+  std::lock_guard lock(context_->clients_mutex);
+  return context_->clients.size();
+}
+
+}  // namespace encircle

@@ -1,0 +1,34 @@
+#pragma once
+// State shared by the listener, HTTP and WebSocket sessions of one Server. Internal to server/.
+#include "server/server.h"
+
+#include <boost/asio.hpp>
+
+#include <atomic>
+#include <mutex>
+#include <unordered_map>
+
+namespace encircle {
+
+class WebSocketSession;
+
+struct Server::Context {
+  explicit Context(ServerOptions o) : options(std::move(o)) {}
+
+  // Declaration order is destruction order reversed: the registry must outlive the io_context, whose pending
+  // handlers destroy WebSocketSessions that unregister themselves.
+  ServerOptions options;
+  std::filesystem::path web_root;  ///< canonical
+  mutable std::mutex clients_mutex;
+  std::unordered_map<ClientId, std::weak_ptr<WebSocketSession>> clients;
+  std::atomic<ClientId> next_client{1};
+  boost::asio::io_context ioc;
+  std::unique_ptr<Session> session;
+
+  std::vector<std::shared_ptr<WebSocketSession>> snapshot_clients() const;
+};
+
+/// Quiet for the errors of a normal close; everything else goes to stderr with what was being done.
+void report_failure(boost::system::error_code ec, const char* what);
+
+}  // namespace encircle

@@ -1,0 +1,114 @@
+#pragma once
+// The live session: which source, which gains, running or paused. The loop runs on the session's own thread at
+// the source's rate times a speed factor; commands from clients are queued and applied between steps; states
+// are serialised once and handed to the network through the handlers, which must never block.
+#include "core/encirclement_loop.h"
+#include "replay/log_writer.h"
+#include "sensors/range_source.h"
+#include "sensors/scenario.h"
+#include "server/protocol.h"
+
+#include <nlohmann/json.hpp>
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+namespace encircle {
+
+using ClientId = std::uint64_t;
+using SharedText = std::shared_ptr<const std::string>;
+
+struct SessionOptions {
+  std::filesystem::path scenarios_dir = "scenarios";  ///< select_source picks scenarios by name from here
+  std::filesystem::path scenario = "scenarios/paper.json";  ///< the first run
+  double display_rate_hz = 30.0;   ///< states go out at most this often
+  double speed = 1.0;              ///< times real time; 0 = as fast as possible
+  bool start_playing = true;
+  bool repeat = false;             ///< start the run again when it reaches its last step
+  std::filesystem::path record_dir;  ///< record every run here; empty: no recording
+};
+
+/// Called on the session thread. Each must hand the text over and return at once.
+struct SessionHandlers {
+  std::function<void(SharedText)> state;               ///< the newest state; may be coalesced per client
+  std::function<void(SharedText)> broadcast;           ///< events: to every client, never dropped
+  std::function<void(ClientId, SharedText)> reply;     ///< an ack or error for one client
+};
+
+class Session {
+ public:
+  /// Loads the first scenario; throws json_read::Error when it is bad.
+  Session(SessionOptions options, SessionHandlers handlers);
+  ~Session();
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+
+  void start();
+  void stop();
+
+  /// Thread-safe. The command is applied on the session thread before the next step.
+  void submit(ClientId from, protocol::Command command);
+
+  /// Thread-safe: the hello message for a client that just connected.
+  std::string hello(bool can_control, bool needs_token) const;
+  /// Thread-safe: the newest state, for a client that just connected.
+  SharedText latest_state() const;
+
+  std::int64_t steps_done() const { return steps_done_.load(); }
+
+  static constexpr std::size_t kMaxPendingCommands = 4096;
+  static constexpr std::size_t kRecentEvents = 50;
+
+ private:
+  struct Run;
+
+  void thread_main();
+  void handle(ClientId from, const protocol::Command& c);
+  void handle_control(ClientId from, const protocol::Command& c);
+  void handle_set_gains(ClientId from, const protocol::Command& c);
+  void handle_select_source(ClientId from, const protocol::Command& c);
+  /// Starts a run of `scenario` with `gains`; computes its step 0.
+  void begin_run(const Scenario& scenario, const Gains& gains);
+  void step_once();
+  void publish_state();
+  void emit_event(nlohmann::json body);
+  void reply(ClientId to, std::string text);
+  nlohmann::json list_sources() const;
+  nlohmann::json play_json() const;
+  void refresh_hello();
+  void open_recording();
+
+  SessionOptions options_;
+  SessionHandlers handlers_;
+
+  // Session thread only.
+  std::unique_ptr<Run> run_;
+  bool playing_ = false;
+  double speed_ = 1.0;
+  std::int64_t run_id_ = 0;
+  bool dirty_ = false;
+  std::chrono::steady_clock::time_point last_publish_{};
+
+  // Shared with network threads.
+  mutable std::mutex inbox_mutex_;
+  std::condition_variable wake_;
+  std::deque<std::pair<ClientId, protocol::Command>> inbox_;
+  bool stopping_ = false;
+
+  mutable std::mutex snapshot_mutex_;
+  nlohmann::json hello_;          ///< everything of hello except the per-client fields
+  SharedText latest_state_;
+  std::deque<nlohmann::json> recent_events_;
+
+  std::atomic<std::int64_t> steps_done_{0};
+  std::thread thread_;
+};
+
+}  // namespace encircle

@@ -1,0 +1,185 @@
+#include "server/websocket_session.h"
+
+#include <cstdio>
+
+namespace encircle {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+using Clock = std::chrono::steady_clock;
+
+WebSocketSession::WebSocketSession(net::ip::tcp::socket&& socket, Server::Context& context, ClientId id, bool can_control)
+    : ws_(std::move(socket)), context_(context), id_(id), can_control_(can_control),
+      tokens_(context.options.command_burst), tokens_at_(Clock::now()) {}
+
+WebSocketSession::~WebSocketSession() {
+  std::lock_guard lock(context_.clients_mutex);
+  context_.clients.erase(id_);
+}
+
+void WebSocketSession::run(http::request<http::string_body> request) {
+  beast::get_lowest_layer(ws_).expires_never();  // the websocket's own timeouts take over
+  websocket::stream_base::timeout timeouts{};
+  timeouts.handshake_timeout = std::chrono::seconds(10);
+  timeouts.idle_timeout = context_.options.idle_timeout;
+  timeouts.keep_alive_pings = true;
+  ws_.set_option(timeouts);
+  ws_.set_option(websocket::stream_base::decorator(
+      [](websocket::response_type& res) { res.set(http::field::server, "encircle"); }));
+  ws_.read_message_max(protocol::kMaxMessageBytes);
+  ws_.async_accept(request, beast::bind_front_handler(&WebSocketSession::on_accept, shared_from_this()));
+}
+
+void WebSocketSession::on_accept(beast::error_code ec) {
+  if (ec) return report_failure(ec, "websocket accept");
+  open_ = true;
+  {
+    std::lock_guard lock(context_.clients_mutex);
+    context_.clients[id_] = weak_from_this();
+  }
+  ws_.text(true);
+  const bool needs_token = !context_.options.control_token.empty();
+  enqueue(std::make_shared<const std::string>(context_.session->hello(can_control_, needs_token)));
+  if (auto s = context_.session->latest_state()) pending_state_ = s;
+  write_next();
+  do_read();
+}
+
+void WebSocketSession::do_read() {
+  ws_.async_read(buffer_, beast::bind_front_handler(&WebSocketSession::on_read, shared_from_this()));
+}
+
+void WebSocketSession::on_read(beast::error_code ec, std::size_t) {
+  if (ec) {
+    open_ = false;
+    // message_too_big and invalid UTF-8 are answered by Beast with a close frame and its code (1009, 1007).
+    return report_failure(ec, "websocket read");
+  }
+  if (!ws_.got_text()) {
+    enqueue(std::make_shared<const std::string>(protocol::error(nullptr, "binary frames are not accepted; send JSON text")));
+  } else {
+    handle_text(beast::buffers_to_string(buffer_.data()));
+  }
+  buffer_.consume(buffer_.size());
+  do_read();
+}
+
+bool WebSocketSession::take_command_token() {
+  const auto now = Clock::now();
+  const double elapsed = std::chrono::duration<double>(now - tokens_at_).count();
+  tokens_at_ = now;
+  tokens_ = std::min(context_.options.command_burst, tokens_ + elapsed * context_.options.commands_per_second);
+  if (tokens_ < 1.0) return false;
+  tokens_ -= 1.0;
+  return true;
+}
+
+void WebSocketSession::handle_text(const std::string& text) {
+  auto reply = [&](std::string t) { enqueue(std::make_shared<const std::string>(std::move(t))); };
+  protocol::Parsed parsed = protocol::parse_command(text);
+  if (!take_command_token()) {
+    char reason[96];
+    std::snprintf(reason, sizeof reason, "rate limit: at most %.0f commands per second; this one was ignored",
+                  context_.options.commands_per_second);
+    return reply(protocol::error(parsed.id, reason));
+  }
+  if (!parsed.command) return reply(protocol::error(parsed.id, parsed.error));
+  protocol::Command& c = *parsed.command;
+  if (c.type == protocol::Command::Type::auth) {
+    const std::string& expected = context_.options.control_token;
+    if (expected.empty()) return reply(protocol::ack(c.id, {{"can_control", true}}));
+    if (c.token != expected) return reply(protocol::error(c.id, "wrong control token"));
+    can_control_ = true;
+    return reply(protocol::ack(c.id, {{"can_control", true}}));
+  }
+  if (!can_control_ && c.type != protocol::Command::Type::list)
+    return reply(protocol::error(c.id, "this connection may watch but not command: the server was started with "
+                                       "--control-token; send {\"type\": \"auth\", \"id\": 1, \"token\": ...} first"));
+  context_.session->submit(id_, std::move(c));
+}
+
+void WebSocketSession::send_state(SharedText state) {
+  net::post(ws_.get_executor(), [self = shared_from_this(), state = std::move(state)]() mutable {
+    if (!self->open_) return;
+    if (self->writing_ && Clock::now() - self->write_started_ > self->context_.options.write_stall_limit)
+      return self->drop("a write made no progress within the stall limit");
+    self->pending_state_ = std::move(state);
+    self->write_next();
+  });
+}
+
+void WebSocketSession::send(SharedText message) {
+  net::post(ws_.get_executor(), [self = shared_from_this(), message = std::move(message)]() mutable {
+    self->enqueue(std::move(message));
+  });
+}
+
+void WebSocketSession::enqueue(SharedText message) {
+  if (!open_ || closing_) return;
+  queued_bytes_ += message->size();
+  queue_.push_back(std::move(message));
+  if (queue_.size() > context_.options.max_queued_messages || queued_bytes_ > context_.options.max_queued_bytes) {
+    queue_.clear();
+    queued_bytes_ = 0;
+    return close_with(websocket::close_code::policy_error, "too far behind: replies and events piled up unread");
+  }
+  write_next();
+}
+
+void WebSocketSession::write_next() {
+  if (writing_ || !open_) return;
+  if (closing_) {
+    writing_ = true;
+    ws_.async_close(websocket::close_reason(close_code_, close_reason_),
+                    [self = shared_from_this()](beast::error_code ec) {
+                      self->writing_ = false;
+                      self->open_ = false;
+                      if (ec) report_failure(ec, "websocket close");
+                    });
+    return;
+  }
+  if (!queue_.empty()) {
+    in_flight_ = std::move(queue_.front());
+    queue_.pop_front();
+    queued_bytes_ -= in_flight_->size();
+  } else if (pending_state_) {
+    in_flight_ = std::move(pending_state_);
+    pending_state_.reset();
+  } else {
+    return;
+  }
+  writing_ = true;
+  write_started_ = Clock::now();
+  ws_.async_write(net::buffer(*in_flight_), beast::bind_front_handler(&WebSocketSession::on_write, shared_from_this()));
+}
+
+void WebSocketSession::on_write(beast::error_code ec, std::size_t) {
+  writing_ = false;
+  in_flight_.reset();
+  if (ec) {
+    open_ = false;
+    return report_failure(ec, "websocket write");
+  }
+  write_next();
+}
+
+void WebSocketSession::close_with(websocket::close_code code, const std::string& reason) {
+  if (closing_) return;
+  closing_ = true;
+  close_code_ = code;
+  close_reason_ = reason.substr(0, 120);  // a close reason must fit in a control frame
+  pending_state_.reset();
+  write_next();
+}
+
+void WebSocketSession::drop(const char* why) {
+  std::fprintf(stderr, "encircle: closing client %llu: %s\n", static_cast<unsigned long long>(id_), why);
+  open_ = false;
+  pending_state_.reset();
+  queue_.clear();
+  beast::get_lowest_layer(ws_).close();  // the client is not reading: a close frame would never be sent
+}
+
+}  // namespace encircle

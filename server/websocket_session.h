@@ -1,0 +1,59 @@
+#pragma once
+// One browser on /ws. Sends are queued on the connection's strand with exactly one write in flight:
+// states coalesce to the newest (a slow client skips states, never falls behind on them); acks, errors and
+// events are never dropped, and a client that lets too many of them pile up, or whose writes stall, is closed.
+#include "server/server_context.h"
+
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+
+#include <deque>
+
+namespace encircle {
+
+class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
+ public:
+  WebSocketSession(boost::asio::ip::tcp::socket&& socket, Server::Context& context, ClientId id, bool can_control);
+  ~WebSocketSession();
+
+  void run(boost::beast::http::request<boost::beast::http::string_body> request);
+  /// Thread-safe. The newest state replaces an unsent older one.
+  void send_state(SharedText state);
+  /// Thread-safe. Delivered in order, never dropped.
+  void send(SharedText message);
+
+  ClientId id() const { return id_; }
+
+ private:
+  void on_accept(boost::system::error_code ec);
+  void do_read();
+  void on_read(boost::system::error_code ec, std::size_t bytes);
+  void handle_text(const std::string& text);
+  void enqueue(SharedText message);
+  void write_next();
+  void on_write(boost::system::error_code ec, std::size_t bytes);
+  void close_with(boost::beast::websocket::close_code code, const std::string& reason);
+  void drop(const char* why);
+  bool take_command_token();
+
+  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  Server::Context& context_;
+  const ClientId id_;
+  bool can_control_;
+  boost::beast::flat_buffer buffer_;
+  std::deque<SharedText> queue_;
+  std::size_t queued_bytes_ = 0;
+  SharedText pending_state_;
+  SharedText in_flight_;
+  bool writing_ = false;
+  bool open_ = false;
+  bool closing_ = false;
+  std::string close_reason_;
+  boost::beast::websocket::close_code close_code_ = boost::beast::websocket::close_code::normal;
+  std::chrono::steady_clock::time_point write_started_{};
+  double tokens_;
+  std::chrono::steady_clock::time_point tokens_at_;
+};
+
+}  // namespace encircle

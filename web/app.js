@@ -1,0 +1,453 @@
+// encircle dashboard: one WebSocket to /ws (docs/protocol.md), drawing once per animation frame.
+'use strict';
+(() => {
+  const MAIN_GAINS = {  // slider range and step; the proven range comes from the server's hello
+    beta: [-1.99, -0.01, 0.01], rho: [0.005, 0.5, 0.005], b: [0.1, 3, 0.05],
+    forgetting: [0.01, 1, 0.01], information: [0.01, 1, 0.01], alpha: [0, 0.99, 0.001],
+  };
+  const PLOT_POINTS = 1500;  // points kept per plotted series
+  const TRAIL_POINTS = 600;  // positions kept per trail
+  const PLOT_HEIGHT = 150;
+  const COLORS = { a1: '#1f6feb', a2: '#d1242f', tg: '#57606a', ce: '#e36209', ct: '#1a7f37', grid: '#e6e6ea', axis: '#8c8c94' };
+
+  const $ = (id) => document.getElementById(id);
+
+  /// Fixed-capacity ring of numbers: no reallocation per state.
+  class Ring {
+    constructor(n) { this.a = new Float64Array(n); this.n = n; this.len = 0; this.head = 0; }
+    push(v) { this.a[this.head] = v; this.head = (this.head + 1) % this.n; if (this.len < this.n) this.len++; }
+    at(i) { return this.a[(this.head - this.len + i + this.n) % this.n]; }
+    toArray() { const out = new Array(this.len); for (let i = 0; i < this.len; i++) out[i] = this.at(i); return out; }
+    clear() { this.len = 0; this.head = 0; }
+  }
+
+  const series = {};
+  for (const name of ['k', 'e', 'e1', 'e2', 'r', 'req', 'clr', 'b', 'es']) series[name] = new Ring(PLOT_POINTS);
+  const trails = { a1x: new Ring(TRAIL_POINTS), a1y: new Ring(TRAIL_POINTS), a2x: new Ring(TRAIL_POINTS), a2y: new Ring(TRAIL_POINTS),
+                   cx: new Ring(TRAIL_POINTS), cy: new Ring(TRAIL_POINTS) };
+
+  let ws = null, retries = 0, nextId = 1, dirty = true;
+  let hello = null, latest = null, runId = null, lastK = null, canControl = false;
+  let gains = {}, ranges = {}, outside = [];
+  const pending = new Map();
+
+  // ---- messages to the person ----
+  function showMessage(text, kind = 'error', ms = 6000) {
+    const box = document.createElement('div');
+    box.className = 'msg ' + (kind === 'info' ? 'info' : '');
+    box.textContent = text;
+    $('messages').appendChild(box);
+    while ($('messages').children.length > 5) $('messages').firstChild.remove();
+    setTimeout(() => box.remove(), ms);
+  }
+
+  function setConnection(kind, text) {
+    const el = $('connection');
+    el.className = 'conn ' + kind;
+    el.textContent = text;
+  }
+
+  // ---- connection ----
+  function connect() {
+    const token = new URLSearchParams(location.search).get('token');
+    const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws` +
+                (token ? `?token=${encodeURIComponent(token)}` : '');
+    setConnection('connecting', 'connecting…');
+    ws = new WebSocket(url);
+    ws.onopen = () => { retries = 0; setConnection('connected', 'connected'); };
+    ws.onmessage = (ev) => {
+      let m;
+      try { m = JSON.parse(ev.data); } catch (e) { return showMessage('The server sent something that is not JSON'); }
+      onMessage(m);
+    };
+    ws.onclose = (ev) => {
+      const delay = Math.min(10000, 500 * 2 ** retries++);
+      setConnection('disconnected', `disconnected, retrying in ${Math.round(delay / 1000)} s`);
+      if (ev.reason) showMessage('Connection closed by the server: ' + ev.reason);
+      setTimeout(connect, delay);
+    };
+  }
+
+  function send(command) {
+    if (!ws || ws.readyState !== WebSocket.OPEN) { showMessage('Not connected to the server'); return null; }
+    command.id = nextId++;
+    pending.set(command.id, command);
+    ws.send(JSON.stringify(command));
+    return command.id;
+  }
+
+  function onMessage(m) {
+    switch (m.type) {
+      case 'hello': onHello(m); break;
+      case 'state': onState(m); break;
+      case 'ack': {
+        const c = pending.get(m.id); pending.delete(m.id);
+        if (c && c.type === 'set_gains' && m.problems)
+          for (const p of m.problems) if (p.severity === 'outside_proof') showMessage(p.message, 'info');
+        break;
+      }
+      case 'error': {
+        const c = pending.get(m.id); pending.delete(m.id);
+        showMessage((c ? `${c.type}${c.action ? ' ' + c.action : ''}: ` : '') + m.reason);
+        if (c && c.type === 'set_gains') renderGains();  // put the sliders back to the gains in force
+        break;
+      }
+      case 'event': onEvent(m); break;
+    }
+  }
+
+  function onHello(m) {
+    hello = m;
+    canControl = m.can_control;
+    $('gain-role').textContent = canControl ? '' : '(watching only: this server needs a control token)';
+    ranges = {};
+    for (const r of m.gain_catalogue.proven_ranges) ranges[r.field] = r;
+    gains = m.gains;
+    outside = m.gains_outside_proof || [];
+    const select = $('source');
+    select.innerHTML = '';
+    for (const s of m.sources) {
+      const o = document.createElement('option');
+      o.value = s.name;
+      o.textContent = s.error ? `${s.name} (unreadable)` : `${s.name} (M = ${s.targets})`;
+      o.title = s.error || s.description || '';
+      o.disabled = !!s.error;
+      select.appendChild(o);
+    }
+    select.value = m.source.name;
+    for (const el of document.querySelectorAll('.controls button, .controls select, #source')) el.disabled = !canControl;
+    buildGains(m.gain_catalogue.fields);
+    if (m.run !== runId) clearRun(m.run);
+  }
+
+  function onEvent(m) {
+    if (m.event === 'gains') { gains = m.gains; outside = (m.problems || []).map((p) => p.field); renderGains(); }
+    else if (m.event === 'finished') showMessage(`The run finished at step ${m.k}; Reset or pick a source to run again.`, 'info');
+    else if (m.event === 'recording' && m.error) showMessage('Recording: ' + m.error);
+    else if (m.event === 'source') { $('source').value = m.source.name; showMessage(`Source: ${m.source.name}`, 'info', 2500); }
+  }
+
+  function clearRun(id) {
+    runId = id;
+    lastK = null;
+    for (const s of Object.values(series)) s.clear();
+    for (const t of Object.values(trails)) t.clear();
+    view.auto = true;
+    view.box = null;
+    dirty = true;
+  }
+
+  function onState(m) {
+    if (m.run !== undefined && m.run !== runId) clearRun(m.run);
+    latest = m;
+    if (m.gains) { gains = m.gains; outside = m.gains_outside_proof || []; }
+    if (m.k === null) { dirty = true; return; }
+    if (lastK !== null && m.k < lastK) clearRun(m.run);
+    if (m.k !== lastK) {
+      lastK = m.k;
+      series.k.push(m.k); series.e.push(m.as_error_norm);
+      series.e1.push(m.agent_error_norms[0]); series.e2.push(m.agent_error_norms[1]);
+      series.r.push(m.radius); series.req.push(m.radius_requirement);
+      series.clr.push(m.clearance === null ? NaN : m.clearance); series.b.push(m.gains.b);
+      series.es.push(m.center_error_norm === null ? NaN : m.center_error_norm);
+      const a = m.agents_true || m.agents;
+      trails.a1x.push(a[0][0]); trails.a1y.push(a[0][1]); trails.a2x.push(a[1][0]); trails.a2y.push(a[1][1]);
+      trails.cx.push(m.center_estimate[0]); trails.cy.push(m.center_estimate[1]);
+    }
+    dirty = true;
+  }
+
+  // ---- gains panel ----
+  const gainInputs = {};
+  function fmt(v) { return typeof v === 'number' ? String(+v.toPrecision(6)) : String(v); }
+
+  function buildGains(fields) {
+    const main = $('gains-main'), more = $('gains-more');
+    main.innerHTML = ''; more.innerHTML = '';
+    for (const f of fields) {
+      const wrap = document.createElement('div');
+      wrap.dataset.gain = f.name;
+      wrap.title = f.help;
+      let input, slider = null;
+      if (MAIN_GAINS[f.name]) {
+        const [lo, hi, step] = MAIN_GAINS[f.name];
+        wrap.className = 'gain';
+        wrap.innerHTML = `<label><span>${f.name}</span></label><div class="row"></div><div class="range"></div>`;
+        slider = Object.assign(document.createElement('input'), { type: 'range', min: lo, max: hi, step });
+        slider.setAttribute('aria-label', f.name + ' slider');
+        input = Object.assign(document.createElement('input'), { type: 'number', step: 'any' });
+        input.setAttribute('aria-label', f.name);
+        wrap.querySelector('.row').append(slider, input);
+        let timer = null;
+        slider.addEventListener('input', () => {
+          input.value = slider.value;
+          clearTimeout(timer);  // at most a few commands a second while the slider moves
+          timer = setTimeout(() => setGain(f.name, +slider.value), 150);
+        });
+        main.appendChild(wrap);
+      } else {
+        wrap.className = 'gain simple';
+        wrap.innerHTML = `<span>${f.name}</span>`;
+        if (f.kind === 'boolean') input = Object.assign(document.createElement('input'), { type: 'checkbox' });
+        else if (f.kind === 'choice') {
+          input = document.createElement('select');
+          for (const c of f.choices) input.appendChild(Object.assign(document.createElement('option'), { value: c, textContent: c }));
+        } else input = Object.assign(document.createElement('input'), { type: 'number', step: 'any' });
+        input.setAttribute('aria-label', f.name);
+        wrap.appendChild(input);
+        more.appendChild(wrap);
+      }
+      input.addEventListener('change', () => {
+        let v;
+        if (f.kind === 'boolean') v = input.checked;
+        else if (f.kind === 'choice') v = input.value;
+        else {
+          v = Number(input.value);
+          if (input.value.trim() === '' || !Number.isFinite(v)) { showMessage(`${f.name}: "${input.value}" is not a number`); return renderGains(); }
+        }
+        setGain(f.name, v);
+      });
+      gainInputs[f.name] = { wrap, input, slider, kind: f.kind };
+    }
+    renderGains();
+  }
+
+  function setGain(name, value) { send({ type: 'set_gains', gains: { [name]: value } }); }
+
+  function renderGains() {
+    for (const [name, g] of Object.entries(gainInputs)) {
+      const v = gains[name];
+      if (v === undefined) continue;
+      if (document.activeElement !== g.input) {
+        if (g.kind === 'boolean') g.input.checked = !!v; else g.input.value = fmt(v);
+      }
+      if (g.slider && document.activeElement !== g.slider) g.slider.value = v;
+      g.input.disabled = !canControl;
+      if (g.slider) g.slider.disabled = !canControl;
+      const flagged = outside.includes(name);
+      g.wrap.classList.toggle('outside', flagged);
+      const rangeEl = g.wrap.querySelector('.range');
+      if (rangeEl) rangeEl.textContent = ranges[name] ? (flagged ? 'outside the proven range ' : 'proven for ') + ranges[name].text : '';
+    }
+  }
+
+  // ---- top and side views ----
+  const view = { auto: true, box: null, drag: null };
+
+  function fitCanvas(canvas) {
+    const dpr = window.devicePixelRatio || 1;
+    const w = Math.round(canvas.clientWidth * dpr), h = Math.round(canvas.clientHeight * dpr);
+    if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
+    return { w, h, dpr };
+  }
+
+  function sceneBounds(m) {
+    const xs = [], ys = [];
+    const add = (p) => { if (p) { xs.push(p[0]); ys.push(p[1]); } };
+    m.agents.forEach(add); (m.agents_true || []).forEach(add); (m.targets_true || []).forEach(add);
+    add(m.center_true);
+    const c = m.center_estimate;
+    xs.push(c[0] - m.radius, c[0] + m.radius); ys.push(c[1] - m.radius, c[1] + m.radius);
+    return { x0: Math.min(...xs), x1: Math.max(...xs), y0: Math.min(...ys), y1: Math.max(...ys) };
+  }
+
+  function updateAutoFit(m, aspect) {
+    const b = sceneBounds(m);
+    const pad = 0.12 * Math.max(b.x1 - b.x0, b.y1 - b.y0, 2);
+    let want = { x0: b.x0 - pad, x1: b.x1 + pad, y0: b.y0 - pad, y1: b.y1 + pad };
+    // Same scale on both axes: widen the narrower side to the canvas's aspect.
+    const w = want.x1 - want.x0, h = want.y1 - want.y0;
+    if (w / h < aspect) { const d = (h * aspect - w) / 2; want.x0 -= d; want.x1 += d; }
+    else { const d = (w / aspect - h) / 2; want.y0 -= d; want.y1 += d; }
+    const cur = view.box;
+    if (!cur) { view.box = want; return; }
+    const contained = want.x0 >= cur.x0 && want.x1 <= cur.x1 && want.y0 >= cur.y0 && want.y1 <= cur.y1;
+    const k = contained ? 0.03 : 0.35;  // grow quickly, shrink slowly: a steady picture
+    for (const key of ['x0', 'x1', 'y0', 'y1']) cur[key] += (want[key] - cur[key]) * k;
+  }
+
+  function niceStep(span, ticks) {
+    const raw = span / ticks, p = 10 ** Math.floor(Math.log10(raw)), n = raw / p;
+    return (n < 1.5 ? 1 : n < 3.5 ? 2 : n < 7.5 ? 5 : 10) * p;
+  }
+
+  function drawGrid(ctx, tx, ty, box, w, h, dpr, xLabel, yLabel) {
+    ctx.strokeStyle = COLORS.grid; ctx.fillStyle = COLORS.axis; ctx.lineWidth = 1;
+    ctx.font = `${11 * dpr}px system-ui, sans-serif`;
+    // About one grid line per 70 px across and 35 px down.
+    const sx = niceStep(box.x1 - box.x0, Math.max(2, w / (70 * dpr))), sy = niceStep(box.y1 - box.y0, Math.max(2, h / (35 * dpr)));
+    for (let x = Math.ceil(box.x0 / sx) * sx; x <= box.x1; x += sx) {
+      ctx.beginPath(); ctx.moveTo(tx(x), 0); ctx.lineTo(tx(x), h); ctx.stroke();
+      ctx.fillText(+x.toFixed(6) + '', tx(x) + 3 * dpr, h - 4 * dpr);
+    }
+    for (let y = Math.ceil(box.y0 / sy) * sy; y <= box.y1; y += sy) {
+      ctx.beginPath(); ctx.moveTo(0, ty(y)); ctx.lineTo(w, ty(y)); ctx.stroke();
+      ctx.fillText(+y.toFixed(6) + '', 3 * dpr, ty(y) - 3 * dpr);
+    }
+    ctx.fillText(xLabel, w - 60 * dpr, 14 * dpr); ctx.fillText(yLabel, 40 * dpr, 14 * dpr);
+  }
+
+  function dot(ctx, x, y, r, color, fill = true) {
+    ctx.beginPath(); ctx.arc(x, y, r, 0, 2 * Math.PI);
+    if (fill) { ctx.fillStyle = color; ctx.fill(); } else { ctx.strokeStyle = color; ctx.lineWidth = 2; ctx.stroke(); }
+  }
+  function cross(ctx, x, y, r, color) {
+    ctx.strokeStyle = color; ctx.lineWidth = 2.5;
+    ctx.beginPath(); ctx.moveTo(x - r, y); ctx.lineTo(x + r, y); ctx.moveTo(x, y - r); ctx.lineTo(x, y + r); ctx.stroke();
+  }
+  function trail(ctx, xs, ys, tx, ty, color) {
+    if (xs.len < 2) return;
+    ctx.strokeStyle = color; ctx.globalAlpha = 0.45; ctx.lineWidth = 1.5; ctx.beginPath();
+    for (let i = 0; i < xs.len; i++) { const X = tx(xs.at(i)), Y = ty(ys.at(i)); i ? ctx.lineTo(X, Y) : ctx.moveTo(X, Y); }
+    ctx.stroke(); ctx.globalAlpha = 1;
+  }
+
+  function drawTop() {
+    const canvas = $('top'), ctx = canvas.getContext('2d');
+    const { w, h, dpr } = fitCanvas(canvas);
+    ctx.clearRect(0, 0, w, h);
+    const m = latest;
+    if (!m || m.k === null) return;
+    if (view.auto || !view.box) updateAutoFit(m, w / h);
+    const box = view.box, scale = w / (box.x1 - box.x0);
+    const tx = (x) => (x - box.x0) * scale, ty = (y) => h - (y - box.y0) * scale;
+    drawGrid(ctx, tx, ty, box, w, h, dpr, 'x [m]', 'y [m]');
+    const b = m.gains.b;
+    for (const s of m.targets_true || []) {  // each target with its clearance disc of radius b
+      ctx.beginPath(); ctx.arc(tx(s[0]), ty(s[1]), b * scale, 0, 2 * Math.PI);
+      ctx.fillStyle = 'rgba(87,96,106,0.07)'; ctx.fill();
+      dot(ctx, tx(s[0]), ty(s[1]), 4.5 * dpr, COLORS.tg);
+    }
+    trail(ctx, trails.cx, trails.cy, tx, ty, COLORS.ce);
+    trail(ctx, trails.a1x, trails.a1y, tx, ty, COLORS.a1);
+    trail(ctx, trails.a2x, trails.a2y, tx, ty, COLORS.a2);
+    const c = m.center_estimate;
+    ctx.setLineDash([6 * dpr, 5 * dpr]); ctx.strokeStyle = COLORS.ce; ctx.lineWidth = 1.5;
+    ctx.beginPath(); ctx.arc(tx(c[0]), ty(c[1]), m.radius * scale, 0, 2 * Math.PI); ctx.stroke(); ctx.setLineDash([]);
+    // Each agent's point on the circle: agent 1 goes to C_hat - Upsilon, agent 2 to C_hat + Upsilon.
+    const u = m.upsilon;
+    dot(ctx, tx(c[0] - u[0]), ty(c[1] - u[1]), 6 * dpr, COLORS.a1, false);
+    dot(ctx, tx(c[0] + u[0]), ty(c[1] + u[1]), 6 * dpr, COLORS.a2, false);
+    if (m.center_true) cross(ctx, tx(m.center_true[0]), ty(m.center_true[1]), 7 * dpr, COLORS.ct);
+    cross(ctx, tx(c[0]), ty(c[1]), 7 * dpr, COLORS.ce);
+    const a = m.agents_true || m.agents;
+    dot(ctx, tx(a[0][0]), ty(a[0][1]), 6 * dpr, COLORS.a1);
+    dot(ctx, tx(a[1][0]), ty(a[1][1]), 6 * dpr, COLORS.a2);
+  }
+
+  function drawSide() {
+    const canvas = $('side'), ctx = canvas.getContext('2d');
+    const { w, h, dpr } = fitCanvas(canvas);
+    ctx.clearRect(0, 0, w, h);
+    const m = latest;
+    if (!m || m.k === null || !view.box) return;
+    const a = m.agents_true || m.agents;
+    const zs = [a[0][2], a[1][2], m.center_estimate[2], ...(m.targets_true || []).map((s) => s[2])];
+    const z0 = Math.min(...zs) - 0.5, z1 = Math.max(...zs) + 0.5;
+    const box = { x0: view.box.x0, x1: view.box.x1, y0: z0, y1: z1 };
+    const tx = (x) => (x - box.x0) * w / (box.x1 - box.x0), ty = (z) => h - (z - z0) * h / (z1 - z0);
+    drawGrid(ctx, tx, ty, box, w, h, dpr, 'x [m]', 'z [m]');
+    for (const s of m.targets_true || []) dot(ctx, tx(s[0]), ty(s[2]), 4 * dpr, COLORS.tg);
+    if (m.center_true) cross(ctx, tx(m.center_true[0]), ty(m.center_true[2]), 6 * dpr, COLORS.ct);
+    cross(ctx, tx(m.center_estimate[0]), ty(m.center_estimate[2]), 6 * dpr, COLORS.ce);
+    dot(ctx, tx(a[0][0]), ty(a[0][2]), 5 * dpr, COLORS.a1);
+    dot(ctx, tx(a[1][0]), ty(a[1][2]), 5 * dpr, COLORS.a2);
+  }
+
+  function installPanZoom() {
+    const canvas = $('top');
+    canvas.addEventListener('wheel', (ev) => {
+      if (!view.box) return;
+      ev.preventDefault();
+      view.auto = false;
+      const r = canvas.getBoundingClientRect(), f = Math.exp(ev.deltaY * 0.0015), b = view.box;
+      const px = b.x0 + (ev.clientX - r.left) / r.width * (b.x1 - b.x0);
+      const py = b.y1 - (ev.clientY - r.top) / r.height * (b.y1 - b.y0);
+      view.box = { x0: px + (b.x0 - px) * f, x1: px + (b.x1 - px) * f, y0: py + (b.y0 - py) * f, y1: py + (b.y1 - py) * f };
+      dirty = true;
+    }, { passive: false });
+    canvas.addEventListener('pointerdown', (ev) => { if (view.box) { view.drag = { x: ev.clientX, y: ev.clientY }; canvas.setPointerCapture(ev.pointerId); } });
+    canvas.addEventListener('pointermove', (ev) => {
+      if (!view.drag) return;
+      view.auto = false;
+      const r = canvas.getBoundingClientRect(), b = view.box;
+      const dx = (ev.clientX - view.drag.x) / r.width * (b.x1 - b.x0), dy = (ev.clientY - view.drag.y) / r.height * (b.y1 - b.y0);
+      view.box = { x0: b.x0 - dx, x1: b.x1 - dx, y0: b.y0 + dy, y1: b.y1 + dy };
+      view.drag = { x: ev.clientX, y: ev.clientY };
+      dirty = true;
+    });
+    canvas.addEventListener('pointerup', () => { view.drag = null; });
+    canvas.addEventListener('dblclick', () => { view.auto = true; view.box = null; dirty = true; });
+  }
+
+  // ---- plots (uPlot) ----
+  const plots = {};
+  function makePlot(id, title, names, colors, dashes = []) {
+    const el = $(id);
+    const opts = {
+      title, width: Math.max(300, el.clientWidth), height: PLOT_HEIGHT,
+      scales: { x: { time: false } }, legend: { live: false },
+      axes: [{ label: 'k (step)' }, { label: 'm', size: 50 }],
+      series: [{ label: 'k' }, ...names.map((n, i) => ({ label: n, stroke: colors[i], width: 1.5, dash: dashes[i] || undefined, spanGaps: false }))],
+    };
+    plots[id] = new uPlot(opts, [[], ...names.map(() => [])], el);
+  }
+
+  function drawPlots() {
+    if (series.k.len === 0) return;
+    const k = series.k.toArray();
+    plots['plot-as'].setData([k, series.e.toArray(), series.e1.toArray(), series.e2.toArray()]);
+    plots['plot-radius'].setData([k, series.r.toArray(), series.req.toArray(), series.clr.toArray(), series.b.toArray()]);
+    plots['plot-center'].setData([k, series.es.toArray()]);
+  }
+
+  function drawReadout() {
+    const m = latest;
+    const el = $('readout');
+    if (!m || m.k === null) { el.textContent = 'waiting for the first step…'; return; }
+    const f = (v, d = 3) => (v === null || v === undefined || !Number.isFinite(v) ? '–' : v.toFixed(d));
+    const est = m.errors_from_truth ? '' : ' (est.)';
+    const under = m.clearance !== null && m.clearance < m.gains.b;
+    el.innerHTML = `<span>k <b>${m.k}</b>${m.length > 0 ? ' / ' + m.length : ''}</span>` +
+      `<span>|e|${est} <b>${f(m.as_error_norm)}</b> m</span><span>r <b>${f(m.radius, 2)}</b> m</span>` +
+      `<span>|e_s| <b>${f(m.center_error_norm)}</b> m</span>` +
+      `<span class="${under ? 'bad' : ''}">clearance <b>${f(m.clearance)}</b> m${under ? ' &lt; b' : ''}</span>` +
+      `<span>${m.flags.includes('agent1_saturated') || m.flags.includes('agent2_saturated') ? 'speed-limited' : ''}</span>`;
+    const play = m.finished ? 'finished' : m.playing ? `playing ${m.speed === 0 ? 'max' : m.speed + '×'}` : 'paused';
+    $('status').textContent = `${hello ? hello.source.name : ''} · ${play}` + (m.recording ? ` · recording ${m.recording.file}` : '');
+  }
+
+  function frame() {
+    if (dirty) {
+      dirty = false;
+      drawTop(); drawSide(); drawPlots(); drawReadout(); renderGains();
+    }
+    requestAnimationFrame(frame);
+  }
+
+  // ---- controls ----
+  function wireControls() {
+    for (const action of ['play', 'pause', 'step', 'reset'])
+      $(action).addEventListener('click', () => send({ type: 'control', action }));
+    $('speed').addEventListener('change', () => {
+      const v = $('speed').value;
+      send({ type: 'control', action: 'speed', value: v === 'max' ? 'max' : Number(v) });
+    });
+    $('source').addEventListener('change', () => send({ type: 'select_source', source: { kind: 'scenario', name: $('source').value } }));
+    window.addEventListener('resize', () => {
+      for (const [id, p] of Object.entries(plots)) p.setSize({ width: Math.max(300, $(id).clientWidth), height: PLOT_HEIGHT });
+      dirty = true;
+    });
+  }
+
+  makePlot('plot-as', 'AS error', ['|e|', '|e_1|', '|e_2|'], ['#24292f', COLORS.a1, COLORS.a2]);
+  makePlot('plot-radius', 'Radius and clearance', ['r(k)', 'max d_j', 'clearance', 'b'],
+           [COLORS.ce, '#b08800', COLORS.ct, COLORS.tg], [null, [4, 3], null, [2, 4]]);
+  makePlot('plot-center', 'Centre estimation error', ['|e_s|'], [COLORS.ct]);
+  installPanZoom();
+  wireControls();
+  connect();
+  requestAnimationFrame(frame);
+  // For tests and the curious: the latest state as received.
+  window.encircle = { latest: () => latest, hello: () => hello, send };
+})();
