@@ -60,6 +60,10 @@ class Listener : public std::enable_shared_from_this<Listener> {
         auto timer = std::make_shared<net::steady_timer>(self->context_.ioc, std::chrono::milliseconds(50));
         return timer->async_wait([self, timer](boost::system::error_code) { self->accept(); });
       }
+      if (self->context_.options.send_buffer_bytes > 0) {
+        boost::system::error_code ignored;
+        socket.set_option(net::socket_base::send_buffer_size(self->context_.options.send_buffer_bytes), ignored);
+      }
       std::make_shared<HttpSession>(std::move(socket), self->context_)->run();
       self->accept();
     });

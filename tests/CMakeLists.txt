@@ -12,3 +12,14 @@ encircle_test(equations_test equations_test.cpp)
 encircle_test(loop_test loop_test.cpp)
 encircle_test(scenario_test scenario_test.cpp)
 encircle_test(cli_test cli_test.cpp)
+encircle_test(server_test server_test.cpp)
+
+# Browser end to end (needs Debian's chromium and web/node_modules, both installed by scripts/dev).
+find_program(NODE node)
+if(NODE AND EXISTS /usr/bin/chromium AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules/playwright-core)
+  add_test(NAME browser.dashboard COMMAND ${NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/e2e/dashboard.test.js)
+  set_tests_properties(browser.dashboard PROPERTIES TIMEOUT 120
+    ENVIRONMENT "ENCIRCLE_BINARY=$<TARGET_FILE:encircle>;NODE_PATH=${PROJECT_SOURCE_DIR}/web/node_modules;ENCIRCLE_SCREENSHOT_DIR=${PROJECT_BINARY_DIR}/screenshots")
+else()
+  message(WARNING "browser test skipped: needs node, /usr/bin/chromium and web/node_modules (scripts/dev deps)")
+endif()

@@ -124,7 +124,11 @@
     if (m.event === 'gains') { gains = m.gains; outside = (m.problems || []).map((p) => p.field); renderGains(); }
     else if (m.event === 'finished') showMessage(`The run finished at step ${m.k}; Reset or pick a source to run again.`, 'info');
     else if (m.event === 'recording' && m.error) showMessage('Recording: ' + m.error);
-    else if (m.event === 'source') { $('source').value = m.source.name; showMessage(`Source: ${m.source.name}`, 'info', 2500); }
+    else if (m.event === 'source') {
+      if (hello) hello.source = m.source;
+      $('source').value = m.source.name;
+      showMessage(`Source: ${m.source.name}`, 'info', 2500);
+    }
   }
 
   function clearRun(id) {
@@ -179,10 +183,14 @@
         input.setAttribute('aria-label', f.name);
         wrap.querySelector('.row').append(slider, input);
         let timer = null;
+        // A range input snaps to min + n step in floating point (-1.99 + 129 * 0.01 = -0.7000000000000002):
+        // round to the step's decimals so that the gain sent is the number shown.
+        const decimals = Math.max(0, -Math.floor(Math.log10(step)));
         slider.addEventListener('input', () => {
-          input.value = slider.value;
+          const value = +(+slider.value).toFixed(decimals);
+          input.value = value;
           clearTimeout(timer);  // at most a few commands a second while the slider moves
-          timer = setTimeout(() => setGain(f.name, +slider.value), 150);
+          timer = setTimeout(() => setGain(f.name, value), 150);
         });
         main.appendChild(wrap);
       } else {
@@ -413,6 +421,10 @@
       `<span>|e_s| <b>${f(m.center_error_norm)}</b> m</span>` +
       `<span class="${under ? 'bad' : ''}">clearance <b>${f(m.clearance)}</b> m${under ? ' &lt; b' : ''}</span>` +
       `<span>${m.flags.includes('agent1_saturated') || m.flags.includes('agent2_saturated') ? 'speed-limited' : ''}</span>`;
+    const speedValue = m.speed === 0 ? 'max' : String(m.speed);
+    const speedSelect = $('speed');
+    if (document.activeElement !== speedSelect && [...speedSelect.options].some((o) => o.value === speedValue))
+      speedSelect.value = speedValue;
     const play = m.finished ? 'finished' : m.playing ? `playing ${m.speed === 0 ? 'max' : m.speed + '×'}` : 'paused';
     $('status').textContent = `${hello ? hello.source.name : ''} · ${play}` + (m.recording ? ` · recording ${m.recording.file}` : '');
   }
@@ -449,5 +461,6 @@
   connect();
   requestAnimationFrame(frame);
   // For tests and the curious: the latest state as received.
-  window.encircle = { latest: () => latest, hello: () => hello, send };
+  window.encircle = { latest: () => latest, hello: () => hello, send, plotted: () => series.k.len,
+                      plotData: (id) => plots[id].data };
 })();

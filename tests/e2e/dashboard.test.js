@@ -1,0 +1,107 @@
+// Browser end to end: Debian's chromium driven by playwright-core against a server this test starts on port 0.
+'use strict';
+const { test, before, after } = require('node:test');
+const assert = require('node:assert');
+const { spawn } = require('node:child_process');
+const path = require('node:path');
+const fs = require('node:fs');
+const { chromium } = require('playwright-core');
+
+const binary = process.env.ENCIRCLE_BINARY;
+const screenshotDir = process.env.ENCIRCLE_SCREENSHOT_DIR || path.dirname(binary);
+let server, port, browser, page;
+const pageErrors = [];
+
+function startServer() {
+  return new Promise((resolve, reject) => {
+    server = spawn(binary, ['serve', '--port', '0', '--speed', '3', '--repeat'], { stdio: ['ignore', 'pipe', 'inherit'] });
+    let out = '';
+    const timer = setTimeout(() => reject(new Error('server did not start: ' + out)), 15000);
+    server.stdout.on('data', (d) => {
+      out += d;
+      const m = /serving http:\/\/127\.0\.0\.1:(\d+)\//.exec(out);
+      if (m) { clearTimeout(timer); resolve(Number(m[1])); }
+    });
+    server.on('exit', (code) => reject(new Error('server exited with ' + code)));
+  });
+}
+
+async function until(what, fn, ms = 15000) {
+  const t0 = Date.now();
+  for (;;) {
+    const v = await fn();
+    if (v) return v;
+    if (Date.now() - t0 > ms) throw new Error('timed out waiting for ' + what);
+    await new Promise((r) => setTimeout(r, 100));
+  }
+}
+
+before(async () => {
+  port = await startServer();
+  browser = await chromium.launch({
+    executablePath: '/usr/bin/chromium',
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
+           '--disable-component-update', '--disable-sync', '--no-first-run'],
+  });
+  page = await browser.newPage({ viewport: { width: 1280, height: 720 } });
+  page.on('pageerror', (e) => pageErrors.push(String(e)));
+  page.on('console', (m) => { if (m.type() === 'error') pageErrors.push(m.text()); });
+  await page.goto(`http://127.0.0.1:${port}/`);
+});
+
+after(async () => {
+  if (browser) await browser.close();
+  if (server) server.kill('SIGTERM');
+});
+
+test('the page loads, connects and draws without errors', async () => {
+  await until('connected', () => page.evaluate(() => document.getElementById('connection').textContent === 'connected'));
+  assert.strictEqual(await page.evaluate(() => document.querySelectorAll('.uplot').length), 3);
+  assert.match(await page.title(), /encircle/);
+});
+
+test('the plots\' values change over time', async () => {
+  const first = await until('plotted points', () => page.evaluate(() => window.encircle.plotted() >= 3 && window.encircle.latest().k));
+  const later = await until('newer steps', () => page.evaluate((k) => (window.encircle.latest().k > k + 5 ? window.encircle.latest().k : 0), first));
+  assert.ok(later > first);
+  const xs = await page.evaluate(() => window.encircle.plotData('plot-as')[0]);
+  assert.ok(xs.length >= 5 && xs[xs.length - 1] > xs[0], 'the AS error plot has advancing steps');
+  assert.match(await page.textContent('#readout'), /k \d+/);
+  // The picture in the README: the paper's scenario once the agents circle.
+  await until('k >= 80', () => page.evaluate(() => window.encircle.latest().k >= 80));
+  fs.mkdirSync(screenshotDir, { recursive: true });
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard.png') });
+});
+
+test('moving a gain slider changes the gain the server reports', async () => {
+  await page.locator('[aria-label="beta slider"]').evaluate((el) => {
+    el.value = '-0.7';
+    el.dispatchEvent(new Event('input', { bubbles: true }));
+  });
+  await until('server beta -0.7', () => page.evaluate(() => window.encircle.latest().gains.beta === -0.7));
+  // The number field takes an exact value; outside the proven range it is accepted and flagged with the range.
+  await page.fill('[aria-label="beta"]', '-1.7');
+  await page.press('[aria-label="beta"]', 'Enter');
+  await until('server beta -1.7', () => page.evaluate(() => window.encircle.latest().gains.beta === -1.7));
+  await until('flag shown', () => page.evaluate(() => document.querySelector('[data-gain="beta"]').classList.contains('outside')));
+  assert.match(await page.textContent('[data-gain="beta"] .range'), /outside the proven range \(-1\.57735, -0\.42265\]/);
+  // A refused value is shown to the person and the field returns to the gain in force.
+  await page.fill('[aria-label="beta"]', '0.5');
+  await page.press('[aria-label="beta"]', 'Enter');
+  await until('error shown', () => page.evaluate(() => document.getElementById('messages').textContent.includes('|1 + beta| >= 1')));
+  assert.strictEqual(await page.evaluate(() => window.encircle.latest().gains.beta), -1.7);
+});
+
+test('switching the source to another scenario restarts the view', async () => {
+  const runBefore = await page.evaluate(() => window.encircle.latest().run);
+  await page.selectOption('#source', 'paper-drift');
+  await until('new run', () => page.evaluate((r) => window.encircle.latest().run !== r, runBefore));
+  await until('new source in hello', () => page.evaluate(() => window.encircle.hello().source.name === 'paper-drift'));
+  const k = await page.evaluate(() => window.encircle.latest().k);
+  assert.ok(k < 50, `the view restarted from the new run's first steps (k = ${k})`);
+  const plottedFrom = await page.evaluate(() => window.encircle.plotData('plot-as')[0][0]);
+  assert.ok(plottedFrom < 50, 'the plots were cleared for the new run');
+  await until('the new run plays', () => page.evaluate(() => window.encircle.latest().k >= 10));
+  assert.strictEqual(await page.inputValue('#speed'), '3', 'the speed picker shows the server\'s speed');
+  assert.deepStrictEqual(pageErrors, []);
+});

@@ -1,0 +1,407 @@
+// The live server through a real client: Beast WebSocket and raw HTTP on loopback, port 0.
+#include "server/server.h"
+#include "test_support.h"
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <sys/socket.h>
+
+namespace encircle {
+namespace {
+
+namespace net = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = net::ip::tcp;
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+void set_timeouts(tcp::socket& s, std::chrono::milliseconds t) {
+  timeval tv{static_cast<time_t>(t.count() / 1000), static_cast<suseconds_t>((t.count() % 1000) * 1000)};
+  ::setsockopt(s.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  ::setsockopt(s.native_handle(), SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
+}
+
+/// A synchronous WebSocket client whose reads give up after a timeout instead of hanging the test.
+class Client {
+ public:
+  explicit Client(unsigned short port, const std::string& target = "/ws", const std::string& origin = "",
+                  bool read_timeouts = true) {
+    tcp::socket& s = ws_.next_layer();
+    s.connect({net::ip::make_address("127.0.0.1"), port});
+    if (read_timeouts) set_timeouts(s, 5s);
+    ws_.set_option(websocket::stream_base::decorator([origin](websocket::request_type& req) {
+      if (!origin.empty()) req.set(http::field::origin, origin);
+    }));
+    ws_.read_message_max(8u << 20);
+    ws_.handshake(response_, "127.0.0.1:" + std::to_string(port), target);
+  }
+
+  /// Next message, or null on timeout or close (error() says which).
+  json read() {
+    beast::flat_buffer b;
+    ws_.read(b, ec_);
+    if (ec_) return nullptr;
+    return json::parse(beast::buffers_to_string(b.data()));
+  }
+  /// Reads until a message satisfies `pred`, giving up after `limit` messages.
+  json read_until(const std::function<bool(const json&)>& pred, int limit = 2000) {
+    for (int i = 0; i < limit; ++i) {
+      json m = read();
+      if (m.is_null() || pred(m)) return m;
+    }
+    return nullptr;
+  }
+  json reply_to(int id) { return read_until([id](const json& m) { return m.value("id", json()) == id; }); }
+  json next_state() { return read_until([](const json& m) { return m["type"] == "state"; }); }
+
+  void send(const json& j) { ws_.write(net::buffer(j.dump())); }
+  void send_text(const std::string& t) { ws_.text(true); ws_.write(net::buffer(t), ec_); }
+  void send_binary(const std::string& t) { ws_.binary(true); ws_.write(net::buffer(t), ec_); ws_.text(true); }
+
+  beast::error_code error() const { return ec_; }
+  websocket::close_reason close_reason() const { return ws_.reason(); }
+
+ private:
+  net::io_context ioc_;
+  websocket::stream<tcp::socket> ws_{ioc_};
+  websocket::response_type response_;
+  beast::error_code ec_;
+};
+
+struct HttpResult { int status; std::string content_type, body; };
+
+HttpResult http_get(unsigned short port, const std::string& target, http::verb verb = http::verb::get) {
+  net::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect({net::ip::make_address("127.0.0.1"), port});
+  set_timeouts(s, 5s);
+  http::request<http::empty_body> req{verb, target, 11};
+  req.set(http::field::host, "127.0.0.1");
+  http::write(s, req);
+  beast::flat_buffer b;
+  http::response_parser<http::string_body> parser;
+  parser.skip(verb == http::verb::head);  // a HEAD response announces a length but has no body
+  beast::error_code ec;
+  http::read(s, b, parser, ec);
+  if (ec) return {0, "", ec.message()};
+  const auto& res = parser.get();
+  return {static_cast<int>(res.result_int()), std::string(res[http::field::content_type]), res.body()};
+}
+
+class ServerTest : public ::testing::Test {
+ protected:
+  ServerOptions options() {
+    ServerOptions o;
+    o.host = "127.0.0.1";
+    o.port = 0;
+    o.web_root = test::source_dir() + "/web";
+    o.session.scenarios_dir = test::source_dir() + "/scenarios";
+    o.session.scenario = test::source_dir() + "/scenarios/paper.json";
+    o.session.speed = 10.0;  // 100 steps a second
+    o.session.repeat = true;
+    return o;
+  }
+  unsigned short start(ServerOptions o) {
+    server_ = std::make_unique<Server>(std::move(o));
+    return server_->start();
+  }
+  void TearDown() override {
+    if (server_) server_->stop();
+  }
+  std::unique_ptr<Server> server_;
+};
+
+TEST_F(ServerTest, HelloFirstThenStatesThatAdvance) {
+  const auto port = start(options());
+  Client c(port);
+  const json hello = c.read();
+  ASSERT_EQ(hello["type"], "hello");
+  EXPECT_EQ(hello["protocol"], 1);
+  EXPECT_EQ(hello["source"]["name"], "paper");
+  EXPECT_EQ(hello["gains"]["beta"], -0.85);
+  EXPECT_TRUE(hello["can_control"]);
+  EXPECT_GE(hello["sources"].size(), 6u);
+  bool found_beta_range = false;
+  for (const auto& r : hello["gain_catalogue"]["proven_ranges"]) found_beta_range |= r["field"] == "beta";
+  EXPECT_TRUE(found_beta_range);
+  const json s1 = c.next_state();
+  json s2;
+  for (int i = 0; i < 5; ++i) s2 = c.next_state();
+  ASSERT_TRUE(s1.is_object() && s2.is_object());
+  EXPECT_GT(s2["k"].get<int>(), s1["k"].get<int>());
+  for (const char* key : {"k", "agents", "center_estimate", "radius", "as_error", "gains", "targets_true", "run"})
+    EXPECT_TRUE(s2.contains(key)) << key;
+}
+
+TEST_F(ServerTest, SetGainsTakesEffectAtTheAckedStepAndEveryClientSeesIt) {
+  const auto port = start(options());
+  Client a(port), b(port);
+  a.read();
+  b.read();
+  // Past the start transient, so that r(k) tracks the requirement.
+  a.read_until([](const json& m) { return m["type"] == "state" && m["k"].get<int>() >= 80; });
+  a.send({{"type", "set_gains"}, {"id", 7}, {"gains", {{"b", 1.5}}}});
+  const json ack = a.reply_to(7);
+  ASSERT_EQ(ack["type"], "ack") << ack.dump();
+  const int at = ack["applied_at_step"];
+  EXPECT_EQ(ack["gains"]["b"], 1.5);
+  // Client b gets the event, and from the acked step on every state carries b = 1.5 and a radius 1.5 m above
+  // the requirement, plus at most what the quantised ceiling with hysteresis holds (q + fall margin).
+  const json ev = b.read_until([](const json& m) { return m["type"] == "event" && m["event"] == "gains"; });
+  ASSERT_TRUE(ev.is_object());
+  EXPECT_EQ(ev["k"], at);
+  EXPECT_EQ(ev["changed"]["b"], 1.5);
+  const json st = b.read_until([at](const json& m) { return m["type"] == "state" && m["k"].get<int>() >= at; });
+  ASSERT_TRUE(st.is_object());
+  EXPECT_EQ(st["gains"]["b"], 1.5);
+  const double margin = st["radius"].get<double>() - st["radius_requirement"].get<double>();
+  EXPECT_GE(margin, 1.5 - 1e-9);
+  EXPECT_LE(margin, 1.5 + 0.1 + 0.05 + 1e-9);
+}
+
+TEST_F(ServerTest, EachKindOfBadInputGetsItsErrorAndTheServerGoesOn) {
+  const auto port = start(options());
+  Client c(port);
+  c.read();
+  auto error_for = [&](const std::string& text) {
+    c.send_text(text);
+    return c.read_until([](const json& m) { return m["type"] == "error"; });
+  };
+  EXPECT_EQ(error_for("{not json")["reason"], "not valid JSON");
+  EXPECT_EQ(error_for("[1,2]")["reason"], "a command must be a JSON object with a \"type\"");
+  EXPECT_EQ(error_for(R"({"type": "control", "action": "pause"})")["reason"].get<std::string>().rfind("missing \"id\"", 0), 0u);
+  json e = error_for(R"({"type": "fly", "id": 1})");
+  EXPECT_EQ(e["id"], 1);
+  EXPECT_NE(e["reason"].get<std::string>().find("unknown type \"fly\""), std::string::npos);
+  e = error_for(R"({"type": "control", "id": 2, "action": "warp"})");
+  EXPECT_NE(e["reason"].get<std::string>().find("unknown action \"warp\""), std::string::npos);
+  e = error_for(R"({"type": "control", "id": 3, "action": "speed", "value": -4})");
+  EXPECT_NE(e["reason"].get<std::string>().find("0.05 to 1000"), std::string::npos);
+  e = error_for(R"({"type": "set_gains", "id": 4, "gains": {"rho": 1.5, "b": -1}})");
+  EXPECT_NE(e["reason"].get<std::string>().find("rho = 1.5 is outside (0, 1)"), std::string::npos);
+  EXPECT_NE(e["reason"].get<std::string>().find("b = -1 must be > 0"), std::string::npos);  // every problem at once
+  e = error_for(R"({"type": "set_gains", "id": 5, "gains": {"beta": "fast"}})");
+  EXPECT_NE(e["reason"].get<std::string>().find("gains.beta: expected a number"), std::string::npos);
+  e = error_for(R"({"type": "set_gains", "id": 6, "gains": {"betta": -0.5}})");
+  EXPECT_NE(e["reason"].get<std::string>().find("unknown gain"), std::string::npos);
+  e = error_for(R"({"type": "select_source", "id": 8, "source": {"kind": "scenario", "name": "../../etc/passwd"}})");
+  EXPECT_EQ(e["id"], 8);
+  e = error_for(R"({"type": "select_source", "id": 9, "source": {"kind": "scenario", "name": "nope"}})");
+  EXPECT_NE(e["reason"].get<std::string>().find("no scenario \"nope\""), std::string::npos);
+  c.send_binary("\x01\x02");
+  EXPECT_EQ(c.read_until([](const json& m) { return m["type"] == "error"; })["reason"],
+            "binary frames are not accepted; send JSON text");
+  // The gains in force are unchanged by all of that.
+  EXPECT_EQ(c.next_state()["gains"]["beta"], -0.85);
+
+  // An oversize frame closes that connection with 1009; another client is untouched.
+  Client other(port);
+  other.read();
+  c.send_text(std::string(protocol::kMaxMessageBytes + 10, ' '));
+  const json after = c.read_until([](const json&) { return false; }, 200);
+  EXPECT_TRUE(after.is_null());
+  EXPECT_EQ(c.error(), websocket::error::closed);
+  EXPECT_EQ(c.close_reason().code, websocket::close_code::too_big);
+  EXPECT_TRUE(other.next_state().is_object());
+}
+
+TEST_F(ServerTest, InvalidUtf8ClosesThatConnectionOnly) {
+  const auto port = start(options());
+  Client c(port), other(port);
+  c.read();
+  other.read();
+  c.send_text("{\"type\": \"list\", \"id\": \"\xff\xfe\"}");
+  c.read_until([](const json&) { return false; }, 200);
+  EXPECT_EQ(c.close_reason().code, websocket::close_code::bad_payload);
+  EXPECT_TRUE(other.next_state().is_object());
+}
+
+TEST_F(ServerTest, StaticFilesNoTraversalNoListing) {
+  const auto port = start(options());
+  const HttpResult index = http_get(port, "/");
+  EXPECT_EQ(index.status, 200);
+  EXPECT_EQ(index.content_type, "text/html; charset=utf-8");
+  EXPECT_NE(index.body.find("<title>encircle</title>"), std::string::npos);
+  EXPECT_EQ(http_get(port, "/app.js").content_type, "text/javascript; charset=utf-8");
+  EXPECT_EQ(http_get(port, "/style.css").content_type, "text/css; charset=utf-8");
+  EXPECT_EQ(http_get(port, "/vendor/uplot/uPlot.iife.min.js").status, 200);
+  for (const char* bad : {"/../CMakeLists.txt", "/../../etc/passwd", "/%2e%2e/CMakeLists.txt", "/vendor/uplot/../../../package.json",
+                          "/vendor/", "/node_modules/ws/package.json", "/package.json", "/nope.html", "/.", "//etc/passwd"})
+    EXPECT_EQ(http_get(port, bad).status, 404) << bad;
+  EXPECT_EQ(http_get(port, "/", http::verb::post).status, 405);
+  EXPECT_EQ(http_get(port, "/app.js", http::verb::head).status, 200);
+}
+
+TEST_F(ServerTest, TwentyClientsAllReceiveStates) {
+  const auto port = start(options());
+  std::vector<std::unique_ptr<Client>> clients;
+  for (int i = 0; i < 20; ++i) clients.push_back(std::make_unique<Client>(port));
+  for (auto& c : clients) {
+    ASSERT_EQ(c->read()["type"], "hello");
+    const json s1 = c->next_state(), s2 = c->next_state();
+    ASSERT_TRUE(s1.is_object() && s2.is_object());
+    EXPECT_GT(s2["k"].get<int>(), s1["k"].get<int>());
+  }
+  EXPECT_EQ(server_->client_count(), 20u);
+}
+
+TEST_F(ServerTest, AClientThatNeverReadsDoesNotStallOthersAndIsClosed) {
+  // Big states (300 targets, ~20 kB each at 30 Hz) and small socket buffers fill the silent client's path fast.
+  const auto dir = std::filesystem::temp_directory_path() / ("encircle_big_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  json targets = json::array();
+  for (int j = 0; j < 300; ++j)
+    targets.push_back({{"start", {1 + 0.01 * j, 0.003 * j, 0.5}}, {"motion", {{"type", "static"}}}});
+  std::ofstream(dir / "big.json") << json{{"agents", {{0, 3, 0.5}, {0, 6, 0.5}}}, {"center_estimate", {0, 0, 0.5}},
+                                          {"targets", targets}, {"steps", 100000}}.dump();
+  ServerOptions o = options();
+  o.session.scenarios_dir = dir;
+  o.session.scenario = dir / "big.json";
+  o.session.speed = 10.0;
+  o.send_buffer_bytes = 16 * 1024;
+  o.write_stall_limit = 1000ms;
+  o.idle_timeout = std::chrono::seconds(3);
+  const auto port = start(o);
+
+  net::io_context ioc;
+  websocket::stream<tcp::socket> silent(ioc);
+  silent.next_layer().connect({net::ip::make_address("127.0.0.1"), port});
+  silent.next_layer().set_option(net::socket_base::receive_buffer_size(4096));
+  silent.handshake("127.0.0.1", "/ws");  // and then never reads again
+
+  Client reader(port);
+  reader.read();
+  const auto t0 = std::chrono::steady_clock::now();
+  int states = 0;
+  while (std::chrono::steady_clock::now() - t0 < 4s)
+    if (reader.next_state().is_object()) ++states;
+  EXPECT_GE(states, 4 * 30 * 0.7) << "the reader's frame rate dropped";  // display rate 30 Hz; steps at 100 Hz
+  EXPECT_EQ(server_->client_count(), 1u) << "the silent client was not closed";
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, WithATokenViewersWatchButDoNotCommand) {
+  ServerOptions o = options();
+  o.control_token = "s3cret";
+  const auto port = start(o);
+  Client viewer(port);
+  const json hello = viewer.read();
+  EXPECT_FALSE(hello["can_control"]);
+  EXPECT_TRUE(hello["needs_token"]);
+  viewer.send({{"type", "control"}, {"id", 1}, {"action", "pause"}});
+  const json refused = viewer.reply_to(1);
+  EXPECT_EQ(refused["type"], "error");
+  EXPECT_NE(refused["reason"].get<std::string>().find("may watch but not command"), std::string::npos);
+  viewer.send({{"type", "list"}, {"id", 2}});
+  EXPECT_EQ(viewer.reply_to(2)["type"], "ack");  // listing is watching
+  viewer.send({{"type", "auth"}, {"id", 3}, {"token", "guess"}});
+  EXPECT_EQ(viewer.reply_to(3)["reason"], "wrong control token");
+  viewer.send({{"type", "auth"}, {"id", 4}, {"token", "s3cret"}});
+  EXPECT_EQ(viewer.reply_to(4)["type"], "ack");
+  viewer.send({{"type", "control"}, {"id", 5}, {"action", "pause"}});
+  EXPECT_EQ(viewer.reply_to(5)["type"], "ack");
+
+  Client with_query(port, "/ws?token=s3cret");
+  EXPECT_TRUE(with_query.read()["can_control"]);
+}
+
+TEST_F(ServerTest, ForeignOriginsAreRefusedUnlessAllowed) {
+  ServerOptions o = options();
+  o.allowed_origins = {"http://dashboard.test:9000"};
+  const auto port = start(o);
+  EXPECT_THROW(Client(port, "/ws", "http://evil.test"), beast::system_error);
+  Client own(port, "/ws", "http://127.0.0.1:" + std::to_string(port));
+  EXPECT_EQ(own.read()["type"], "hello");
+  Client allowed(port, "/ws", "http://dashboard.test:9000");
+  EXPECT_EQ(allowed.read()["type"], "hello");
+}
+
+TEST_F(ServerTest, PauseStepPlayResetSpeedAndSource) {
+  const auto port = start(options());
+  Client c(port);
+  c.read();
+  c.send({{"type", "control"}, {"id", 1}, {"action", "pause"}});
+  const json paused = c.reply_to(1);
+  ASSERT_EQ(paused["type"], "ack");
+  const int k = paused["k"];
+  std::this_thread::sleep_for(300ms);
+  c.send({{"type", "control"}, {"id", 2}, {"action", "step"}});
+  EXPECT_EQ(c.reply_to(2)["k"], k + 1);
+  const json st = c.read_until([&](const json& m) { return m["type"] == "state" && m["k"] == k + 1; });
+  EXPECT_FALSE(st["playing"]);
+  c.send({{"type", "control"}, {"id", 3}, {"action", "speed"}, {"value", "max"}});
+  EXPECT_EQ(c.reply_to(3)["speed"], 0.0);
+  c.send({{"type", "control"}, {"id", 4}, {"action", "play"}});
+  c.reply_to(4);
+  const json fast = c.read_until([&](const json& m) { return m["type"] == "state" && m["k"].get<int>() > k + 100; });
+  EXPECT_TRUE(fast.is_object()) << "max speed did not advance";
+  c.send({{"type", "control"}, {"id", 5}, {"action", "reset"}});
+  EXPECT_EQ(c.reply_to(5)["k"], 0);  // a reset starts the run again and shows its step 0
+  c.send({{"type", "select_source"}, {"id", 6}, {"source", {{"kind", "scenario"}, {"name", "paper-drift"}}}});
+  const json ack = c.reply_to(6);
+  ASSERT_EQ(ack["type"], "ack");
+  const int new_run = ack["run"];
+  const json first = c.read_until([&](const json& m) { return m["type"] == "state" && m["run"] == new_run; });
+  ASSERT_TRUE(first.is_object());
+  EXPECT_LT(first["k"].get<int>(), 100);
+  EXPECT_EQ(first["gains"]["b"], 0.8);
+}
+
+TEST_F(ServerTest, CommandFloodsAreRateLimited) {
+  const auto port = start(options());
+  Client c(port);
+  c.read();
+  for (int i = 0; i < 400; ++i) c.send({{"type", "list"}, {"id", i}});
+  int acks = 0, limited = 0;
+  for (int i = 0; i < 4000 && acks + limited < 400; ++i) {
+    const json m = c.read();
+    if (m.is_null()) break;
+    if (m["type"] == "ack") ++acks;
+    if (m["type"] == "error" && m["reason"].get<std::string>().rfind("rate limit", 0) == 0) ++limited;
+  }
+  EXPECT_GT(limited, 0);
+  EXPECT_GE(acks, 100);  // the burst
+  EXPECT_EQ(acks + limited, 400);  // every command was answered one way or the other
+}
+
+TEST_F(ServerTest, RecordsEveryRunWithItsEvents) {
+  const auto dir = std::filesystem::temp_directory_path() / ("encircle_rec_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  ServerOptions o = options();
+  o.session.record_dir = dir;
+  const auto port = start(o);
+  {
+    Client c(port);
+    c.read();
+    c.send({{"type", "set_gains"}, {"id", 1}, {"gains", {{"beta", -0.7}}}});
+    c.reply_to(1);
+    c.next_state();
+  }
+  server_->stop();
+  std::vector<std::filesystem::path> logs;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) logs.push_back(e.path());
+  ASSERT_EQ(logs.size(), 1u);
+  std::ifstream in(logs[0]);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(json::parse(line)["type"], "header");
+  int frames = 0, gain_events = 0;
+  while (std::getline(in, line)) {
+    const json j = json::parse(line);
+    frames += j["type"] == "frame";
+    gain_events += j["type"] == "event" && j["event"] == "gains";
+  }
+  EXPECT_GT(frames, 1);
+  EXPECT_EQ(gain_events, 1);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace encircle
