@@ -133,7 +133,7 @@ json gain_catalogue(const Gains& g) {
 std::string state(const StateView& v) {
   using log_format::vec;
   json j = {{"type", "state"},     {"playing", v.playing}, {"finished", v.finished},
-            {"speed", v.speed},    {"length", v.length},   {"server_time_ms", v.server_time_ms},
+            {"speed", v.speed},    {"length", v.length},   {"server_time_us", v.server_time_us},
             {"recording", v.recording}};
   if (!v.started) {
     j["k"] = nullptr;

@@ -57,7 +57,7 @@ struct StateView {
   bool finished = false;
   double speed = 1.0;
   std::int64_t length = -1;
-  std::int64_t server_time_ms = 0;
+  std::int64_t server_time_us = 0;  ///< wall clock when the state was serialised, for delivery latency
   nlohmann::json recording;  ///< null or {"file": ..., "lines": ...}
 };
 std::string state(const StateView& v);

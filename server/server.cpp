@@ -52,7 +52,11 @@ class Listener : public std::enable_shared_from_this<Listener> {
 
  private:
   void accept() {
-    acceptor_.async_accept(net::make_strand(context_.ioc), [self = shared_from_this()](boost::system::error_code ec, tcp::socket socket) {
+    // A strand per connection when several threads run the io_context; with one thread the io_context itself
+    // already serialises everything, and the state broadcast relies on that (see handlers.state).
+    auto executor = context_.options.threads == 1 ? net::any_io_executor(context_.ioc.get_executor())
+                                                  : net::any_io_executor(net::make_strand(context_.ioc));
+    acceptor_.async_accept(executor, [self = shared_from_this()](boost::system::error_code ec, tcp::socket socket) {
       if (ec) {
         if (ec == net::error::operation_aborted) return;
         report_failure(ec, "accept");
@@ -88,8 +92,17 @@ Server::Server(ServerOptions options) : context_(std::make_shared<Context>(std::
   std::weak_ptr<Context> weak = context_;
   SessionHandlers handlers;
   handlers.state = [weak](SharedText text) {
-    if (auto c = weak.lock())
-      for (auto& client : c->snapshot_clients()) client->send_state(text);
+    auto c = weak.lock();
+    if (!c) return;
+    if (c->options.threads == 1) {
+      // One network thread runs every connection, so one handler can deliver to all of them: a post per
+      // client per state (a thousand allocations and queue operations at 30 Hz) is the cost this saves.
+      net::post(c->ioc, [clients = c->snapshot_clients(), text = std::move(text)] {
+        for (const auto& client : clients) client->deliver_state(text);
+      });
+      return;
+    }
+    for (auto& client : c->snapshot_clients()) client->send_state(text);
   };
   handlers.broadcast = [weak](SharedText text) {
     if (auto c = weak.lock())

@@ -33,8 +33,8 @@ struct Session::Run {
 
 namespace {
 
-std::int64_t wall_ms() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+std::int64_t wall_us() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
 std::vector<std::string> outside_proof_fields(const Gains& g) {
@@ -243,7 +243,7 @@ void Session::publish_state() {
   v.finished = r.finished;
   v.speed = speed_;
   v.length = r.scenario.steps;
-  v.server_time_ms = wall_ms();
+  v.server_time_us = wall_us();
   v.recording = r.recorder.is_open()
                     ? json{{"file", r.recorder.path().filename().string()}, {"lines", r.recorder.lines()}}
                     : json(nullptr);

@@ -102,12 +102,16 @@ void WebSocketSession::handle_text(const std::string& text) {
 
 void WebSocketSession::send_state(SharedText state) {
   net::post(ws_.get_executor(), [self = shared_from_this(), state = std::move(state)]() mutable {
-    if (!self->open_) return;
-    if (self->writing_ && Clock::now() - self->write_started_ > self->context_.options.write_stall_limit)
-      return self->drop("a write made no progress within the stall limit");
-    self->pending_state_ = std::move(state);
-    self->write_next();
+    self->deliver_state(std::move(state));
   });
+}
+
+void WebSocketSession::deliver_state(SharedText state) {
+  if (!open_) return;
+  if (writing_ && Clock::now() - write_started_ > context_.options.write_stall_limit)
+    return drop("a write made no progress within the stall limit");
+  pending_state_ = std::move(state);
+  write_next();
 }
 
 void WebSocketSession::send(SharedText message) {

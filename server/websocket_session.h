@@ -20,6 +20,8 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   void run(boost::beast::http::request<boost::beast::http::string_body> request);
   /// Thread-safe. The newest state replaces an unsent older one.
   void send_state(SharedText state);
+  /// The same, for a caller already on this connection's executor (the single network thread).
+  void deliver_state(SharedText state);
   /// Thread-safe. Delivered in order, never dropped.
   void send(SharedText message);
 
