@@ -257,7 +257,6 @@ void Session::publish_state() {
   }
   handlers_.state(shared);
   dirty_ = false;
-  last_publish_ = Clock::now();
 }
 
 void Session::emit_event(json body) {
@@ -405,6 +404,7 @@ void Session::thread_main() {
   auto next_step = Clock::now();
   auto last_flush = Clock::now();
   publish_state();
+  auto next_publish = Clock::now() + publish_interval;
   std::unique_lock lock(inbox_mutex_);
   while (!stopping_) {
     while (!inbox_.empty()) {
@@ -432,7 +432,13 @@ void Session::thread_main() {
       next_step = now;
     }
     now = Clock::now();
-    if (dirty_ && now - last_publish_ >= publish_interval) publish_state();
+    // Publish on a fixed grid of display ticks: "an interval after the last publish" would let wake-up
+    // jitter accumulate and deliver fewer than display_rate_hz states a second.
+    if (dirty_ && now >= next_publish) {
+      publish_state();
+      next_publish += publish_interval;
+      if (next_publish <= now) next_publish = now + publish_interval;
+    }
     if (run_->recorder.is_open() && now - last_flush > std::chrono::milliseconds(200)) {
       last_flush = now;
       if (!run_->recorder.flush()) {
@@ -442,7 +448,7 @@ void Session::thread_main() {
 
     auto wake_at = now + std::chrono::milliseconds(200);
     if (playing_ && !run_->finished) wake_at = std::min(wake_at, speed_ == 0.0 ? now : next_step);
-    if (dirty_) wake_at = std::min(wake_at, last_publish_ + publish_interval);
+    if (dirty_) wake_at = std::min(wake_at, next_publish);
     lock.lock();
     if (inbox_.empty() && !stopping_) wake_.wait_until(lock, wake_at);
   }

@@ -94,7 +94,6 @@ class Session {
   double speed_ = 1.0;
   std::int64_t run_id_ = 0;
   bool dirty_ = false;
-  std::chrono::steady_clock::time_point last_publish_{};
 
   // Shared with network threads.
   mutable std::mutex inbox_mutex_;
