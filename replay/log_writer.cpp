@@ -43,9 +43,9 @@ void LogWriter::fail(const std::string& what) {
   file_ = nullptr;
 }
 
-bool LogWriter::write(const nlohmann::json& line) {
+bool LogWriter::write(const nlohmann::ordered_json& line) {
   if (!file_) return false;
-  const std::string text = line.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
+  const std::string text = line.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) + "\n";
   if (std::fwrite(text.data(), 1, text.size(), file_) != text.size()) {
     fail("write failed");
     return false;

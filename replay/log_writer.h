@@ -21,7 +21,7 @@ class LogWriter {
   /// Creates `path` (fails if it exists). "-" writes to stdout. Returns false and sets error() on failure.
   bool open(const std::filesystem::path& path);
   /// Appends one JSON line; false once the recording has stopped on an error.
-  bool write(const nlohmann::json& line);
+  bool write(const nlohmann::ordered_json& line);
   bool flush();
   void close();
 

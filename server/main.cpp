@@ -1,4 +1,5 @@
 // encircle: the program. Subcommands live in their own files; this only dispatches.
+#include "server/export_command.h"
 #include "server/run_command.h"
 #include "server/serve_command.h"
 
@@ -15,7 +16,8 @@ void usage(std::FILE* to) {
                "encircle %s: two drones encircle moving targets from ranges alone\n"
                "usage: encircle <command> [options]\n"
                "  run     run a scenario headless (encircle run --help)\n"
-               "  serve   start the dashboard server (encircle serve --help)\n",
+               "  serve   start the dashboard server (encircle serve --help)\n"
+               "  export  write a log as CSV (encircle export --help)\n",
                ENCIRCLE_VERSION);
 }
 
@@ -33,6 +35,7 @@ int main(int argc, char** argv) {
   const std::vector<std::string> args(argv + 2, argv + argc);
   if (cmd == "run") return encircle::run_command(args);
   if (cmd == "serve") return encircle::serve_command(args);
+  if (cmd == "export") return encircle::export_command(args);
   if (cmd == "--help" || cmd == "-h" || cmd == "help") {
     usage(stdout);
     return 0;

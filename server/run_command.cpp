@@ -158,6 +158,7 @@ int run_command(const std::vector<std::string>& args) {
     h.estimator = scenario.estimator;
     h.targets = scenario.targets.size();
     h.dt = scenario.dt;
+    h.setup = {scenario.center_estimate, scenario.target_weights()};
     log.write(log_format::header(h));
   }
 

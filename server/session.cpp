@@ -200,6 +200,7 @@ void Session::open_recording() {
   h.estimator = r.scenario.estimator;
   h.targets = r.scenario.targets.size();
   h.dt = r.scenario.dt;
+  h.setup = {r.scenario.center_estimate, r.scenario.target_weights()};
   r.recorder.write(log_format::header(h));
 }
 
@@ -261,8 +262,7 @@ void Session::publish_state() {
 
 void Session::emit_event(json body) {
   if (run_ && run_->recorder.is_open()) {
-    json line = log_format::event(body.value("k", std::int64_t{0}), body.value("event", ""), body);
-    run_->recorder.write(line);
+    run_->recorder.write(log_format::event(body.value("k", std::int64_t{0}), body.value("event", ""), body));
   }
   {
     std::lock_guard lock(snapshot_mutex_);

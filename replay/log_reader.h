@@ -1,0 +1,70 @@
+#pragma once
+// Reads a log written by LogWriter: indexes it once (byte offset of every frame, found from each line's first
+// bytes) and then reads any step directly. Problems name the file and the line.
+#include "replay/log_format.h"
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace encircle {
+
+/// what() is "FILE:LINE: problem" (or "FILE: problem").
+class LogError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class LogReader {
+ public:
+  /// Opens and indexes; throws LogError when the file is not a readable log (not a log, a newer version, a
+  /// malformed line other than a truncated last one, no frames).
+  explicit LogReader(const std::filesystem::path& file);
+  ~LogReader();
+  LogReader(const LogReader&) = delete;
+  LogReader& operator=(const LogReader&) = delete;
+
+  const log_format::Header& header() const { return header_; }
+  const nlohmann::json& header_json() const { return header_json_; }
+  const std::filesystem::path& path() const { return path_; }
+
+  std::size_t frame_count() const { return frames_.size(); }
+  std::int64_t step_of(std::size_t index) const { return frames_[index].k; }
+  std::size_t line_of(std::size_t index) const { return frames_[index].line; }
+  /// Index of the first frame with step >= k (frame_count() when none).
+  std::size_t index_of_step(std::int64_t k) const;
+
+  /// Reads frame `index`; throws LogError naming the line when it does not decode.
+  void read(std::size_t index, log_format::Record& out) const;
+  nlohmann::json read_json(std::size_t index) const;
+
+  struct Event { std::int64_t k; std::size_t line; nlohmann::json body; };
+  const std::vector<Event>& events() const { return events_; }
+  /// The gains in force at step k: the header's, changed by every "gains" event up to and including k.
+  Gains gains_at(std::int64_t k) const;
+
+  /// Set when the last line was cut off (a recording that stopped mid-write); the rest reads normally.
+  const std::string& warning() const { return warning_; }
+
+  /// Decodes every frame once; throws LogError at the first bad one. For export and uploads.
+  void validate_all() const;
+
+ private:
+  struct FrameIndex { std::uint64_t offset; std::uint32_t length; std::size_t line; std::int64_t k; };
+  std::string read_line(const FrameIndex& at) const;
+  std::string where(std::size_t line) const;
+
+  std::filesystem::path path_;
+  int fd_ = -1;
+  log_format::Header header_;
+  nlohmann::json header_json_;
+  std::vector<FrameIndex> frames_;
+  std::vector<Event> events_;
+  std::string warning_;
+};
+
+}  // namespace encircle

@@ -1,0 +1,320 @@
+// Logs: written, read back bit for bit, indexed, replayed, and used again as recorded range input.
+#include "replay/log_reader.h"
+#include "replay/log_writer.h"
+#include "replay/player_clock.h"
+#include "replay/recorded_source.h"
+#include "test_support.h"
+
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+namespace encircle {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path temp_path(const std::string& name) {
+  const auto p = fs::temp_directory_path() / ("encircle_replay_" + std::to_string(::getpid()) + "_" + name);
+  fs::remove(p);
+  return p;
+}
+
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+#define EXPECT_BITS(a, b) EXPECT_TRUE(same_bits(a, b)) << #a << " = " << (a) << " vs " << (b)
+void expect_bits(const Vec3& a, const Vec3& b) {
+  for (int i = 0; i < 3; ++i) EXPECT_BITS(a[i], b[i]);
+}
+
+Scenario noisy_paper() {
+  Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  s.noise.range_sigma = 0.02;
+  s.noise.dropout = 0.1;  // missing ranges become nulls in the log
+  s.noise.displacement_sigma = 0.001;
+  return s;
+}
+
+struct Written { std::vector<Frame> frames; std::vector<StepResult> results; };
+
+/// Runs `s` for `steps` and writes the log to `path`, keeping what was written.
+Written write_log(const Scenario& s, std::int64_t steps, const fs::path& path) {
+  LogWriter w;
+  EXPECT_TRUE(w.open(path)) << w.error();
+  log_format::Header h;
+  h.program = "test";
+  h.source = {{"kind", "simulator"}};
+  h.scenario = s.document;
+  h.gains = s.gains;
+  h.targets = s.targets.size();
+  h.dt = s.dt;
+  h.setup = {s.center_estimate, s.target_weights()};
+  w.write(log_format::header(h));
+  Written out;
+  test::run_closed_loop(s, steps, [&](const Frame& f, const StepResult& r) {
+    w.write(log_format::frame(f, r, {}));
+    out.frames.push_back(f);
+    out.results.push_back(r);
+  });
+  w.close();
+  EXPECT_TRUE(w.error().empty()) << w.error();
+  return out;
+}
+
+void expect_same(const Frame& a, const Frame& b, const StepResult& ra, const StepResult& rb) {
+  EXPECT_EQ(a.k, b.k);
+  EXPECT_BITS(a.t, b.t);
+  for (int i = 0; i < 2; ++i) {
+    expect_bits(a.agents[i], b.agents[i]);
+    expect_bits(a.displacements[i], b.displacements[i]);
+    expect_bits(a.agents_true[i], b.agents_true[i]);
+    expect_bits(ra.commands[i], rb.commands[i]);
+    expect_bits(ra.agent_errors[i], rb.agent_errors[i]);
+  }
+  ASSERT_EQ(a.ranges.size(), b.ranges.size());
+  for (std::size_t i = 0; i < a.ranges.size(); ++i) {
+    EXPECT_EQ(a.range_valid[i] != 0, b.range_valid[i] != 0);
+    if (a.range_valid[i]) EXPECT_BITS(a.ranges[i], b.ranges[i]);
+  }
+  EXPECT_EQ(a.has_truth, b.has_truth);
+  ASSERT_EQ(a.targets_true.size(), b.targets_true.size());
+  for (std::size_t j = 0; j < a.targets_true.size(); ++j) expect_bits(a.targets_true[j], b.targets_true[j]);
+  expect_bits(a.center_true, b.center_true);
+  expect_bits(a.center_displacement_true, b.center_displacement_true);
+  expect_bits(ra.center_estimate, rb.center_estimate);
+  expect_bits(ra.displacement_prediction, rb.displacement_prediction);
+  EXPECT_TRUE(same_bits(ra.psi, rb.psi) || (std::isnan(ra.psi) && std::isnan(rb.psi)));
+  EXPECT_TRUE(same_bits(ra.displacement_output, rb.displacement_output) ||
+              (std::isnan(ra.displacement_output) && std::isnan(rb.displacement_output)));
+  EXPECT_BITS(ra.radius, rb.radius);
+  EXPECT_BITS(ra.radius_requirement, rb.radius_requirement);
+  expect_bits(ra.upsilon, rb.upsilon);
+  EXPECT_EQ(ra.errors_from_truth, rb.errors_from_truth);
+  expect_bits(ra.as_error, rb.as_error);
+  expect_bits(ra.center_error, rb.center_error);
+  expect_bits(ra.displacement_error, rb.displacement_error);
+  EXPECT_BITS(ra.clearance, rb.clearance);
+  EXPECT_EQ(ra.flags, rb.flags);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) EXPECT_BITS(ra.covariance(i, j), rb.covariance(i, j));
+}
+
+TEST(Log, RoundTripIsBitForBit) {
+  const auto path = temp_path("roundtrip.jsonl");
+  const Written w = write_log(noisy_paper(), 300, path);
+  const LogReader reader(path);
+  ASSERT_EQ(reader.frame_count(), 300u);
+  EXPECT_TRUE(reader.warning().empty());
+  EXPECT_EQ(reader.header().gains, noisy_paper().gains);
+  EXPECT_EQ(reader.header().setup.target_weights, noisy_paper().target_weights());
+  log_format::Record rec;
+  int missing = 0;
+  for (std::size_t i = 0; i < reader.frame_count(); ++i) {
+    reader.read(i, rec);
+    SCOPED_TRACE("frame " + std::to_string(i));
+    expect_same(w.frames[i], rec.frame, w.results[i], rec.result);
+    for (auto v : rec.frame.range_valid) missing += v == 0;
+  }
+  EXPECT_GT(missing, 0) << "the test should include missing ranges";
+  fs::remove(path);
+}
+
+TEST(Log, IndexAndSeekAtFirstLastAndRandomSteps) {
+  const auto path = temp_path("seek.jsonl");
+  const Written w = write_log(noisy_paper(), 500, path);
+  const LogReader reader(path);
+  std::mt19937 rng(7);
+  std::vector<std::size_t> picks = {0, 499, 1, 498};
+  for (int i = 0; i < 50; ++i) picks.push_back(rng() % 500);
+  log_format::Record rec;
+  for (std::size_t i : picks) {
+    reader.read(i, rec);
+    EXPECT_EQ(rec.frame.k, static_cast<std::int64_t>(i));
+    expect_bits(rec.result.center_estimate, w.results[i].center_estimate);
+  }
+  EXPECT_EQ(reader.index_of_step(250), 250u);
+  EXPECT_EQ(reader.index_of_step(-5), 0u);
+  EXPECT_EQ(reader.index_of_step(10'000), 500u);
+  EXPECT_THROW(reader.read(500, rec), std::out_of_range);
+  fs::remove(path);
+}
+
+TEST(Log, RecordedInputReproducesTheRecordingExactlyWithTheSameGains) {
+  const auto path = temp_path("recorded.jsonl");
+  write_log(noisy_paper(), 300, path);
+  auto reader = std::make_shared<const LogReader>(path);
+  auto rerun = [&](const Gains& g, const std::function<void(const StepResult&, const StepResult&)>& each) {
+    RecordedSource source(reader);
+    EncirclementLoop loop(g, reader->header().setup);
+    for (std::int64_t k = 0; k < source.length(); ++k) {
+      const StepResult r = loop.step(source.frame());
+      each(r, source.recorded().result);
+      source.apply(r.commands);
+    }
+  };
+  int compared = 0;
+  rerun(reader->header().gains, [&](const StepResult& now, const StepResult& then) {
+    expect_bits(now.center_estimate, then.center_estimate);
+    EXPECT_BITS(now.radius, then.radius);
+    expect_bits(now.commands[0], then.commands[0]);
+    ++compared;
+  });
+  EXPECT_EQ(compared, 300);
+  Gains other = reader->header().gains;
+  other.forgetting = 0.3;
+  other.b = 1.2;
+  double largest_difference = 0.0, radius_difference = 0.0;
+  rerun(other, [&](const StepResult& now, const StepResult& then) {
+    largest_difference = std::max(largest_difference, (now.center_estimate - then.center_estimate).norm());
+    radius_difference = std::max(radius_difference, std::abs(now.radius - then.radius));
+  });
+  EXPECT_GT(largest_difference, 1e-4);
+  EXPECT_NEAR(radius_difference, 0.4, 0.2);
+  std::printf("recorded input with forgetting 0.3, b 1.2: centre estimates differ by up to %.4f m, radius by %.2f m\n",
+              largest_difference, radius_difference);
+  fs::remove(path);
+}
+
+TEST(Log, GainEventsGiveTheGainsInForceAtEachStep) {
+  const auto path = temp_path("events.jsonl");
+  write_log(noisy_paper(), 20, path);
+  {
+    std::ofstream out(path, std::ios::app);
+    out << R"({"type":"event","k":20,"event":"gains","gains":{"beta":-0.7}})" << "\n";
+  }
+  const LogReader reader(path);
+  ASSERT_EQ(reader.events().size(), 1u);
+  EXPECT_EQ(reader.gains_at(19).beta, -0.85);
+  EXPECT_EQ(reader.gains_at(20).beta, -0.7);
+  fs::remove(path);
+}
+
+std::string log_error(const std::string& content, const std::string& name) {
+  const auto path = temp_path(name);
+  { std::ofstream(path, std::ios::binary) << content; }
+  try {
+    LogReader r(path);
+    r.validate_all();
+  } catch (const LogError& e) {
+    fs::remove(path);
+    return std::string(e.what()).substr(path.string().size());
+  }
+  fs::remove(path);
+  return "(no error)";
+}
+
+TEST(Log, EachBadInputGetsAMessageNamingTheFileAndLine) {
+  const auto good = temp_path("good.jsonl");
+  write_log(noisy_paper(), 5, good);
+  std::vector<std::string> lines;
+  {
+    std::ifstream in(good);
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+  }
+  fs::remove(good);
+  auto join = [](const std::vector<std::string>& ls) {
+    std::string s;
+    for (const auto& l : ls) s += l + "\n";
+    return s;
+  };
+  EXPECT_EQ(log_error("", "empty"), ": empty file, not an encircle log");
+  EXPECT_EQ(log_error("hello world\n", "text"), ":1: not an encircle log (the first line is not a JSON header)");
+  EXPECT_EQ(log_error("{\"type\": \"frame\"}\n", "nohead").rfind(":1: not an encircle log", 0), 0u);
+  std::string newer = lines[0];
+  newer.replace(newer.find("\"version\":1"), 11, "\"version\":9");
+  EXPECT_EQ(log_error(newer + "\n" + lines[1] + "\n", "newer"),
+            ":1: header.version: log format version 9 is newer than this program reads (1); use a newer encircle");
+  EXPECT_EQ(log_error(lines[0] + "\n", "noframes"), ": the log has a header but no frames");
+  auto middle = lines;
+  middle[3] = middle[3].substr(0, 100);
+  EXPECT_EQ(log_error(join(middle), "malformed"), ":4: malformed line (a frame that does not end with '}')");
+  auto garbage = lines;
+  garbage[2] = "{\"hello\": 1}";
+  EXPECT_EQ(log_error(join(garbage), "unknown"), ":3: unknown line type \"\" (expected frame or event)");
+  auto wrong_m = lines;
+  const auto at = wrong_m[2].find("\"ranges\":[[");
+  wrong_m[2].replace(at, 11, "\"ranges\":[[1.0,");
+  EXPECT_EQ(log_error(join(wrong_m), "targets"),
+            ":3: frame.ranges[0]: expected 3 ranges (the header's target count), got 4");
+  auto order = lines;
+  std::swap(order[2], order[3]);
+  EXPECT_EQ(log_error(join(order), "order"), ":4: step 1 after step 2: frames must be in increasing order");
+  auto binary = lines[0] + "\n" + std::string("\x00\x01\x02\xff garbage", 13) + "\n";
+  EXPECT_EQ(log_error(binary, "binary"), ":2: malformed line (not a JSON object)");
+}
+
+TEST(Log, ATruncatedLastLineIsReportedAndTheRestReplays) {
+  const auto path = temp_path("truncated.jsonl");
+  write_log(noisy_paper(), 50, path);
+  fs::resize_file(path, fs::file_size(path) - 300);  // cut inside the last frame, as a crash would
+  const LogReader reader(path);
+  EXPECT_EQ(reader.frame_count(), 49u);
+  EXPECT_NE(reader.warning().find(":51: the last line is truncated (the recording was cut off)"), std::string::npos)
+      << reader.warning();
+  log_format::Record rec;
+  reader.read(48, rec);
+  EXPECT_EQ(rec.frame.k, 48);
+  fs::remove(path);
+}
+
+TEST(Log, ReadingARecordingInProgressDoesNotDisturbIt) {
+  const auto path = temp_path("live.jsonl");
+  const Scenario s = noisy_paper();
+  LogWriter w;
+  ASSERT_TRUE(w.open(path));
+  log_format::Header h;
+  h.gains = s.gains;
+  h.targets = 3;
+  h.setup = {s.center_estimate, s.target_weights()};
+  w.write(log_format::header(h));
+  int written = 0;
+  test::run_closed_loop(s, 200, [&](const Frame& f, const StepResult& r) {
+    w.write(log_format::frame(f, r, {}));
+    if (++written == 100) {
+      w.flush();
+      const LogReader mid(path);  // a replay opened while the recording goes on
+      EXPECT_EQ(mid.frame_count(), 100u);
+    }
+  });
+  w.close();
+  EXPECT_EQ(LogReader(path).frame_count(), 200u);
+  fs::remove(path);
+}
+
+TEST(PlayerClock, PlaysAtSpeedPausesSeeksStepsAndLoops) {
+  PlayerClock c(100, 0.1);  // 100 frames of 0.1 s
+  EXPECT_EQ(c.advance(1.0), 0u) << "paused by default";
+  c.play();
+  EXPECT_EQ(c.advance(1.0), 10u);  // 1 s at 1x = 10 frames
+  c.set_speed(2.0);
+  EXPECT_EQ(c.advance(0.5), 20u);  // 0.5 s at 2x
+  c.set_speed(0.1);
+  EXPECT_EQ(c.advance(1.0), 21u);  // 1 s at 0.1x = 1 frame
+  c.set_speed(50.0);
+  EXPECT_EQ(c.speed(), 20.0) << "speed clamps to 20x";
+  c.pause();
+  EXPECT_EQ(c.advance(10.0), 21u);
+  c.seek(70);
+  EXPECT_EQ(c.position(), 70u);
+  c.step();
+  EXPECT_EQ(c.position(), 71u);
+  EXPECT_FALSE(c.playing());
+  c.seek(1000);
+  EXPECT_EQ(c.position(), 99u) << "seek clamps to the last frame";
+  c.step();
+  EXPECT_EQ(c.position(), 99u);
+  c.set_speed(1.0);
+  c.seek(95);
+  c.play();
+  EXPECT_EQ(c.advance(2.0), 99u);
+  EXPECT_FALSE(c.playing()) << "stops at the end without loop";
+  c.play();
+  EXPECT_EQ(c.position(), 0u) << "play at the end starts again";
+  c.set_loop(true);
+  c.seek(95);
+  EXPECT_EQ(c.advance(1.0), 5u) << "wraps when looping: 95 + 10 - 100";
+  EXPECT_TRUE(c.playing());
+}
+
+}  // namespace
+}  // namespace encircle
