@@ -16,6 +16,7 @@ std::string dump(const json& j) { return j.dump(-1, ' ', false, json::error_hand
 Parsed fail(json id, std::string reason) { return Parsed{std::nullopt, std::move(id), std::move(reason)}; }
 
 const char* kTypes = "set_gains, control, select_source, list, auth";
+const char* kActions = "play, pause, step, reset, speed, seek, loop, record";
 
 }  // namespace
 
@@ -48,9 +49,9 @@ Parsed parse_command(std::string_view text) {
     c.type = Command::Type::set_gains;
     c.gains = j["gains"];
   } else if (type == "control") {
-    if (auto e = allow({"action", "value"}); !e.empty()) return fail(id, e);
+    if (auto e = allow({"action", "value", "time"}); !e.empty()) return fail(id, e);
     if (!j.contains("action") || !j["action"].is_string())
-      return fail(id, "control needs \"action\": one of play, pause, step, reset, speed");
+      return fail(id, std::string("control needs \"action\": one of ") + kActions);
     const std::string a = j["action"];
     c.type = Command::Type::control;
     if (a == "play") c.action = Command::Action::play;
@@ -68,10 +69,28 @@ Parsed parse_command(std::string_view text) {
       } else {
         return fail(id, "speed needs \"value\": a number from 0.05 to 1000 (times real time) or \"max\"");
       }
+    } else if (a == "seek") {
+      c.action = Command::Action::seek;
+      const json& v = j.contains("value") ? j["value"] : json(nullptr);
+      const json& t = j.contains("time") ? j["time"] : json(nullptr);
+      if (v.is_number_integer() && v.get<std::int64_t>() >= 0 && t.is_null()) {
+        c.seek_step = v.get<std::int64_t>();
+      } else if (v.is_null() && t.is_number() && std::isfinite(t.get<double>()) && t.get<double>() >= 0) {
+        c.seek_time = t.get<double>();
+      } else {
+        return fail(id, "seek needs \"value\": a step K >= 0, or \"time\": seconds >= 0 (one of the two)");
+      }
+    } else if (a == "loop" || a == "record") {
+      c.action = a == "loop" ? Command::Action::loop : Command::Action::record;
+      if (!j.contains("value") || !j["value"].is_boolean()) return fail(id, a + " needs \"value\": true or false");
+      c.on = j["value"].get<bool>();
     } else {
-      return fail(id, "unknown action \"" + a + "\" (one of play, pause, step, reset, speed)");
+      return fail(id, "unknown action \"" + a + "\" (one of " + kActions + ")");
     }
-    if (c.action != Command::Action::speed && j.contains("value")) return fail(id, "\"value\" belongs to the speed action only");
+    const bool takes_value = c.action == Command::Action::speed || c.action == Command::Action::seek ||
+                             c.action == Command::Action::loop || c.action == Command::Action::record;
+    if (!takes_value && j.contains("value")) return fail(id, "\"value\" does not belong to the " + a + " action");
+    if (c.action != Command::Action::seek && j.contains("time")) return fail(id, "\"time\" belongs to the seek action only");
   } else if (type == "select_source") {
     if (auto e = allow({"source"}); !e.empty()) return fail(id, e);
     if (!j.contains("source") || !j["source"].is_object())
@@ -134,7 +153,7 @@ std::string state(const StateView& v) {
   using log_format::vec;
   json j = {{"type", "state"},     {"playing", v.playing}, {"finished", v.finished},
             {"speed", v.speed},    {"length", v.length},   {"server_time_us", v.server_time_us},
-            {"recording", v.recording}};
+            {"recording", v.recording}, {"replay", v.replay}};
   if (!v.started) {
     j["k"] = nullptr;
     return dump(j);
@@ -168,6 +187,7 @@ std::string state(const StateView& v) {
   } else {
     j["center_error_norm"] = nullptr;
   }
+  if (!v.recorded.is_null()) j["recorded"] = v.recorded;
   return dump(j);
 }
 

@@ -17,12 +17,15 @@ constexpr std::size_t kMaxMessageBytes = 64 * 1024;  ///< larger frames close th
 
 struct Command {
   enum class Type { set_gains, control, select_source, list, auth };
-  enum class Action { play, pause, step, reset, speed };
+  enum class Action { play, pause, step, reset, speed, seek, loop, record };
   Type type = Type::list;
   nlohmann::json id;          ///< echoed in the ack or error; an integer or a string
   nlohmann::json gains;       ///< set_gains: {name: value}, validated against the current gains by the session
   Action action = Action::play;
   double speed = 1.0;         ///< control speed: factor of real time; 0 means as fast as possible
+  std::int64_t seek_step = 0; ///< control seek: to step K ...
+  double seek_time = -1.0;    ///< ... or, when >= 0, to this recorded time [s]
+  bool on = false;            ///< control loop / record: on or off
   nlohmann::json source;      ///< select_source: {"kind": "scenario", "name": "paper-drift"}
   std::string token;          ///< auth
 };
@@ -57,6 +60,8 @@ struct StateView {
   bool finished = false;
   double speed = 1.0;
   std::int64_t length = -1;
+  nlohmann::json replay;     ///< null, or {"mode", "log", "position", "frames", "loop"} for log sources
+  nlohmann::json recorded;   ///< recorded input: what the recording computed at this frame
   std::int64_t server_time_us = 0;  ///< wall clock when the state was serialised, for delivery latency
   nlohmann::json recording;  ///< null or {"file": ..., "lines": ...}
 };

@@ -1,5 +1,6 @@
 #include "server/serve_command.h"
 
+#include "replay/log_reader.h"
 #include "sensors/json_read.h"
 #include "server/server.h"
 
@@ -28,8 +29,11 @@ void help(std::FILE* to) {
                "  --port N              port, 0 for any free one (default 8080)\n"
                "  --scenario FILE       the first run (default scenarios/paper.json)\n"
                "  --scenarios DIR       scenarios the dashboard can pick (default scenarios/)\n"
+               "  --log FILE            start by replaying FILE instead of running a scenario\n"
+               "  --logs DIR            logs the dashboard can replay or use as recorded input, and where the\n"
+               "                        record button writes (default logs/)\n"
                "  --web DIR             dashboard files (default web/)\n"
-               "  --record DIR          record every run as a log in DIR (docs/log-format.md)\n"
+               "  --record DIR          record every live run from the start, into DIR (docs/log-format.md)\n"
                "  --control-token T     only clients that present T may command; others watch\n"
                "  --allow-origin O      also accept WebSocket upgrades from origin O (repeatable)\n"
                "  --speed X             times real time (default 1); 0 = as fast as possible\n"
@@ -55,6 +59,7 @@ int serve_command(const std::vector<std::string>& args) {
   o.web_root = root / "web";
   o.session.scenarios_dir = root / "scenarios";
   o.session.scenario = root / "scenarios" / "paper.json";
+  o.session.logs_dir = root / "logs";
   for (std::size_t i = 0; i < args.size(); ++i) {
     const std::string& a = args[i];
     if (a == "--help" || a == "-h") {
@@ -84,6 +89,10 @@ int serve_command(const std::vector<std::string>& args) {
       o.session.scenario = v;
     } else if (a == "--scenarios") {
       o.session.scenarios_dir = v;
+    } else if (a == "--log") {
+      o.session.log = v;
+    } else if (a == "--logs") {
+      o.session.logs_dir = v;
     } else if (a == "--web") {
       o.web_root = v;
     } else if (a == "--record") {
@@ -128,6 +137,9 @@ int serve_command(const std::vector<std::string>& args) {
     server = std::make_unique<Server>(o);
     port = server->start();
   } catch (const json_read::Error& e) {
+    std::fprintf(stderr, "encircle serve: %s\n", e.what());
+    return 1;
+  } catch (const LogError& e) {
     std::fprintf(stderr, "encircle serve: %s\n", e.what());
     return 1;
   } catch (const std::exception& e) {

@@ -1,9 +1,12 @@
 #include "server/session.h"
 
 #include "replay/log_format.h"
+#include "replay/player_clock.h"
+#include "replay/recorded_source.h"
 #include "sensors/json_read.h"
 #include "sensors/simulator.h"
 
+#include <optional>
 #include <regex>
 
 namespace encircle {
@@ -11,24 +14,39 @@ namespace encircle {
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
+/// One run: a live simulation, a recomputation on a log's measurements, or a replay of a log.
 struct Session::Run {
-  Scenario scenario;
-  std::string source_name;           ///< the scenario's name in the scenarios folder, or its path
+  enum class Mode { live, recorded_input, replay };
+  Mode mode = Mode::live;
+  std::string source_name;             ///< the scenario's or log's file name without folder
+  json source_json;
+  std::int64_t length = 0;             ///< steps (live) or frames (logs)
+  double dt = 0.1;
+
+  // live and recorded input
+  std::optional<Scenario> scenario;
   std::unique_ptr<RangeSource> source;
+  RecordedSource* recorded_source = nullptr;  ///< source, when it plays a log
   std::unique_ptr<EncirclementLoop> loop;
+  LoopSetup setup;
+
+  // replay and recorded input
+  std::shared_ptr<const LogReader> log;
+  std::optional<PlayerClock> clock;    ///< replay
+  std::size_t shown = 0;               ///< replay: the frame on screen
+  Clock::time_point last_tick{};
+
   Gains gains;
   std::vector<std::string> outside_proof;
-  Frame frame;                       ///< the frame of the last computed step
+  Frame frame;                         ///< the frame of the step on screen
   StepResult result;
+  StepResult recorded_result;          ///< recorded input: what the recording computed at that frame
+  std::int64_t steps = 0;              ///< steps computed in this run
   bool finished = false;
   LogWriter recorder;
-  bool recording_failed = false;
 
-  json source_json() const {
-    return {{"kind", "scenario"}, {"name", source_name}, {"description", scenario.description},
-            {"targets", scenario.targets.size()}, {"dt", scenario.dt}, {"steps", scenario.steps},
-            {"detail", source->describe()}};
-  }
+  bool replaying() const { return mode == Mode::replay; }
+  const char* mode_name() const { return mode == Mode::live ? "live" : mode == Mode::replay ? "replay" : "recorded_input"; }
 };
 
 namespace {
@@ -54,17 +72,31 @@ json problems_json(const std::vector<GainProblem>& problems) {
 }
 
 bool is_plain_name(const std::string& name) {
-  static const std::regex ok("[A-Za-z0-9][A-Za-z0-9._-]{0,99}");
+  static const std::regex ok("[A-Za-z0-9][A-Za-z0-9._-]{0,199}");
   return std::regex_match(name, ok) && name.find("..") == std::string::npos;
+}
+
+std::vector<std::filesystem::path> files_in(const std::filesystem::path& dir, const std::string& extension) {
+  std::vector<std::filesystem::path> out;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec))
+    if (e.path().extension() == extension && e.is_regular_file(ec)) out.push_back(e.path());
+  std::sort(out.begin(), out.end());
+  return out;
 }
 
 }  // namespace
 
 Session::Session(SessionOptions options, SessionHandlers handlers)
     : options_(std::move(options)), handlers_(std::move(handlers)), speed_(options_.speed) {
-  const Scenario first = load_scenario(options_.scenario);
   playing_ = options_.start_playing;
-  begin_run(first, first.gains);
+  record_ = !options_.record_dir.empty();
+  if (!options_.log.empty()) {
+    begin_log_run(std::make_shared<const LogReader>(options_.log), false, Gains{});
+  } else {
+    const Scenario first = load_scenario(options_.scenario);
+    begin_run(first, first.gains);
+  }
 }
 
 Session::~Session() { stop(); }
@@ -86,16 +118,14 @@ void Session::stop() {
 void Session::submit(ClientId from, protocol::Command command) {
   {
     std::lock_guard lock(inbox_mutex_);
-    if (inbox_.size() >= kMaxPendingCommands) {
-      const json id = command.id;
-      // Reply outside the lock's purpose but still cheap: the handler only queues.
-      handlers_.reply(from, std::make_shared<const std::string>(
-                                protocol::error(id, "server busy: too many commands waiting; try again")));
+    if (inbox_.size() < kMaxPendingCommands) {
+      inbox_.emplace_back(from, std::move(command));
+      wake_.notify_all();
       return;
     }
-    inbox_.emplace_back(from, std::move(command));
   }
-  wake_.notify_all();
+  handlers_.reply(from, std::make_shared<const std::string>(
+                            protocol::error(command.id, "server busy: too many commands waiting; try again")));
 }
 
 std::string Session::hello(bool can_control, bool needs_token) const {
@@ -114,12 +144,7 @@ SharedText Session::latest_state() const {
 
 json Session::list_sources() const {
   json out = json::array();
-  std::error_code ec;
-  std::vector<std::filesystem::path> files;
-  for (const auto& e : std::filesystem::directory_iterator(options_.scenarios_dir, ec))
-    if (e.path().extension() == ".json") files.push_back(e.path());
-  std::sort(files.begin(), files.end());
-  for (const auto& p : files) {
+  for (const auto& p : files_in(options_.scenarios_dir, ".json")) {
     json entry = {{"kind", "scenario"}, {"name", p.stem().string()}};
     try {
       const Scenario s = load_scenario(p);
@@ -130,24 +155,37 @@ json Session::list_sources() const {
     }
     out.push_back(std::move(entry));
   }
+  // Logs are listed by name and size only: indexing a large log takes a moment, so it waits until picked.
+  for (const auto& p : files_in(options_.logs_dir, ".jsonl")) {
+    std::error_code ec;
+    out.push_back({{"kind", "log"}, {"name", p.filename().string()}, {"bytes", std::filesystem::file_size(p, ec)}});
+  }
   return out;
 }
 
 json Session::play_json() const {
-  return {{"playing", playing_}, {"speed", speed_}, {"finished", run_->finished}};
+  json j = {{"playing", playing_}, {"speed", speed_}, {"finished", run_->finished}, {"mode", run_->mode_name()},
+            {"recording", run_->recorder.is_open()}};
+  if (run_->clock) {
+    j["playing"] = run_->clock->playing();
+    j["speed"] = run_->clock->speed();
+    j["loop"] = run_->clock->looping();
+  }
+  return j;
 }
 
 void Session::refresh_hello() {
   json h = {{"type", "hello"},
             {"protocol", protocol::kVersion},
             {"program", std::string("encircle ") + ENCIRCLE_VERSION},
-            {"source", run_->source_json()},
+            {"source", run_->source_json},
             {"run", run_id_},
             {"gains", gains_to_json(run_->gains)},
             {"gain_catalogue", protocol::gain_catalogue(run_->gains)},
             {"gains_outside_proof", run_->outside_proof},
             {"sources", list_sources()},
             {"play", play_json()},
+            {"can_record", true},
             {"limits", {{"max_message_bytes", protocol::kMaxMessageBytes}}}};
   std::lock_guard lock(snapshot_mutex_);
   hello_ = std::move(h);
@@ -156,70 +194,125 @@ void Session::refresh_hello() {
 void Session::begin_run(const Scenario& scenario, const Gains& gains) {
   if (run_) run_->recorder.close();
   auto run = std::make_unique<Run>();
+  run->mode = Run::Mode::live;
   run->scenario = scenario;
-  const auto rel = std::filesystem::relative(scenario.file, options_.scenarios_dir);
-  run->source_name = scenario.file.parent_path() == options_.scenarios_dir || rel.parent_path().empty()
-                         ? scenario.file.stem().string()
-                         : scenario.file.string();
+  run->source_name = scenario.file.empty() ? scenario.name : scenario.file.stem().string();
   run->source = std::make_unique<Simulator>(scenario);
+  run->length = scenario.steps;
+  run->dt = scenario.dt;
+  run->setup = {scenario.center_estimate, scenario.target_weights()};
   run->gains = gains;
-  run->outside_proof = outside_proof_fields(gains);
-  run->loop = std::make_unique<EncirclementLoop>(gains, LoopSetup{scenario.center_estimate, scenario.target_weights()});
+  run->loop = std::make_unique<EncirclementLoop>(gains, run->setup);
+  run->source_json = {{"kind", "scenario"}, {"name", run->source_name}, {"description", scenario.description},
+                      {"targets", scenario.targets.size()}, {"dt", scenario.dt}, {"steps", scenario.steps},
+                      {"detail", run->source->describe()}};
   run_ = std::move(run);
+  finish_begin();
+}
+
+void Session::begin_log_run(std::shared_ptr<const LogReader> log, bool recorded_input, const Gains& gains) {
+  if (run_) run_->recorder.close();
+  auto run = std::make_unique<Run>();
+  run->log = log;
+  run->source_name = log->path().filename().string();
+  run->length = static_cast<std::int64_t>(log->frame_count());
+  run->dt = log->header().dt;
+  run->setup = log->header().setup;
+  if (recorded_input) {
+    run->mode = Run::Mode::recorded_input;
+    auto source = std::make_unique<RecordedSource>(log);
+    run->recorded_source = source.get();
+    run->source = std::move(source);
+    run->gains = gains;
+    run->loop = std::make_unique<EncirclementLoop>(gains, run->setup);
+  } else {
+    run->mode = Run::Mode::replay;
+    run->clock.emplace(log->frame_count(), log->header().dt);
+    if (playing_) run->clock->play();
+    run->clock->set_speed(speed_ > 0 ? speed_ : PlayerClock::kMaxSpeed);
+    run->gains = log->gains_at(log->step_of(0));
+  }
+  run->source_json = {{"kind", "log"}, {"name", run->source_name}, {"mode", run->mode_name()},
+                      {"frames", log->frame_count()}, {"dt", log->header().dt}, {"targets", log->header().targets},
+                      {"recorded_source", log->header().source}, {"created", log->header().created}};
+  if (!log->warning().empty()) run->source_json["warning"] = log->warning();
+  run_ = std::move(run);
+  finish_begin();
+}
+
+void Session::finish_begin() {
+  Run& r = *run_;
+  r.outside_proof = outside_proof_fields(r.gains);
   ++run_id_;
-  open_recording();
-  step_once();  // every run shows its step 0 at once, playing or not
+  if (record_ && !r.replaying()) start_recording();
+  if (r.replaying()) {
+    show_replay_frame(0);
+    r.last_tick = Clock::now();
+  } else {
+    step_once();  // every run shows its step 0 at once, playing or not
+  }
+  if (!r.source_json.value("warning", "").empty())
+    emit_event({{"event", "warning"}, {"k", r.result.k}, {"message", r.source_json["warning"]}});
   refresh_hello();
 }
 
-void Session::open_recording() {
-  if (options_.record_dir.empty()) return;
+std::filesystem::path Session::recording_dir() const {
+  return options_.record_dir.empty() ? options_.logs_dir : options_.record_dir;
+}
+
+bool Session::start_recording() {
   Run& r = *run_;
+  if (r.recorder.is_open()) return true;
   std::error_code ec;
-  std::filesystem::create_directories(options_.record_dir, ec);
+  std::filesystem::create_directories(recording_dir(), ec);
   std::string stamp = log_format::utc_now_iso8601();
   std::replace(stamp.begin(), stamp.end(), ':', '-');
+  std::string base = r.source_name;
+  if (base.size() > 6 && base.substr(base.size() - 6) == ".jsonl") base.resize(base.size() - 6);
   bool opened = false;
-  for (int n = 0; n < 1000 && !opened; ++n) {
-    const auto name = r.source_name.substr(r.source_name.find_last_of('/') + 1) + "-" + stamp +
-                      (n ? "-" + std::to_string(n) : "") + ".jsonl";
-    opened = r.recorder.open(options_.record_dir / name);
+  for (int n = 0; n < 1000 && !opened; ++n) {  // a new recording never overwrites an old one
+    opened = r.recorder.open(recording_dir() / (base + "-" + stamp + (n ? "-" + std::to_string(n) : "") + ".jsonl"));
     if (!opened && r.recorder.error().find("File exists") == std::string::npos) break;
   }
   if (!opened) {
-    r.recording_failed = true;
-    emit_event({{"event", "recording"}, {"k", 0}, {"state", "failed"}, {"error", r.recorder.error()}});
-    return;
+    emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "failed"}, {"error", r.recorder.error()}});
+    return false;
   }
   log_format::Header h;
   h.program = std::string("encircle ") + ENCIRCLE_VERSION;
   h.created = log_format::utc_now_iso8601();
-  h.source = {{"kind", "simulator"}, {"scenario", r.scenario.file.string()}, {"seed", r.scenario.noise.seed}};
-  h.scenario = r.scenario.document;
+  if (r.scenario) {
+    h.source = {{"kind", "simulator"}, {"scenario", r.scenario->file.string()}, {"seed", r.scenario->noise.seed}};
+    h.scenario = r.scenario->document;
+    h.estimator = r.scenario->estimator;
+    h.targets = r.scenario->targets.size();
+  } else {
+    h.source = {{"kind", "recorded_input"}, {"log", r.log->path().string()}};
+    h.targets = r.log->header().targets;
+  }
   h.gains = r.gains;
-  h.estimator = r.scenario.estimator;
-  h.targets = r.scenario.targets.size();
-  h.dt = r.scenario.dt;
-  h.setup = {r.scenario.center_estimate, r.scenario.target_weights()};
+  h.dt = r.dt;
+  h.setup = r.setup;
   r.recorder.write(log_format::header(h));
+  emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "started"}, {"file", r.recorder.path().filename().string()}});
+  return true;
 }
 
 void Session::step_once() {
   Run& r = *run_;
-  if (r.finished) return;
+  if (r.finished || r.replaying()) return;
   r.frame = r.source->frame();
   r.result = r.loop->step(r.frame);
+  if (r.recorded_source) r.recorded_result = r.recorded_source->recorded().result;
   r.source->apply(r.result.commands);
+  ++r.steps;
   steps_done_.fetch_add(1);
   dirty_ = true;
-  if (r.recorder.is_open() && !r.recorder.write(log_format::frame(r.frame, r.result, r.outside_proof))) {
-    r.recording_failed = true;
+  if (r.recorder.is_open() && !r.recorder.write(log_format::frame(r.frame, r.result, r.outside_proof)))
     emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "stopped"}, {"error", r.recorder.error()}});
-  }
-  const std::int64_t length = std::max(r.scenario.steps, r.source->length());
-  if (r.result.k + 1 >= length) {
-    if (options_.repeat) {
-      const Scenario again = r.scenario;
+  if (r.steps >= r.length) {
+    if (options_.repeat && r.scenario) {
+      const Scenario again = *r.scenario;
       const Gains gains = r.gains;
       begin_run(again, gains);
       emit_event({{"event", "reset"}, {"k", 0}, {"run", run_id_}, {"reason", "repeat"}});
@@ -232,6 +325,29 @@ void Session::step_once() {
   }
 }
 
+void Session::show_replay_frame(std::size_t index) {
+  Run& r = *run_;
+  log_format::Record rec;
+  try {
+    r.log->read(index, rec);
+  } catch (const LogError& e) {
+    // One bad frame in a log is shown as an error and skipped; the replay goes on.
+    emit_event({{"event", "warning"}, {"k", r.log->step_of(index)}, {"message", e.what()}});
+    r.shown = index;
+    return;
+  }
+  r.shown = index;
+  r.frame = std::move(rec.frame);
+  r.result = rec.result;
+  const Gains g = r.log->gains_at(r.result.k);
+  if (!(g == r.gains)) {
+    r.gains = g;
+    r.outside_proof = outside_proof_fields(g);
+  }
+  r.finished = r.clock->at_end() && !r.clock->playing() && !r.clock->looping();
+  dirty_ = true;
+}
+
 void Session::publish_state() {
   const Run& r = *run_;
   protocol::StateView v;
@@ -240,14 +356,26 @@ void Session::publish_state() {
   v.gains = &r.gains;
   v.gains_outside_proof = &r.outside_proof;
   v.started = true;
-  v.playing = playing_;
+  v.playing = r.clock ? r.clock->playing() : playing_;
   v.finished = r.finished;
-  v.speed = speed_;
-  v.length = r.scenario.steps;
+  v.speed = r.clock ? r.clock->speed() : speed_;
+  v.length = r.length;
   v.server_time_us = wall_us();
   v.recording = r.recorder.is_open()
                     ? json{{"file", r.recorder.path().filename().string()}, {"lines", r.recorder.lines()}}
                     : json(nullptr);
+  if (r.log) {
+    v.replay = {{"mode", r.mode_name()}, {"log", r.source_name}, {"frames", r.log->frame_count()},
+                {"position", r.replaying() ? r.shown : r.recorded_source->index()},
+                {"first_k", r.log->step_of(0)}, {"last_k", r.log->step_of(r.log->frame_count() - 1)}};
+    if (r.clock) v.replay["loop"] = r.clock->looping();
+  }
+  if (r.recorded_source) {
+    const StepResult& rec = r.recorded_result;
+    v.recorded = {{"center_estimate", log_format::vec(rec.center_estimate)}, {"radius", rec.radius},
+                  {"as_error_norm", rec.as_error.norm()},
+                  {"estimate_difference", (r.result.center_estimate - rec.center_estimate).norm()}};
+  }
   std::string text = protocol::state(v);
   // Splice the run id in without a second serialisation pass.
   text.insert(text.size() - 1, ",\"run\":" + std::to_string(run_id_));
@@ -261,9 +389,8 @@ void Session::publish_state() {
 }
 
 void Session::emit_event(json body) {
-  if (run_ && run_->recorder.is_open()) {
+  if (run_ && run_->recorder.is_open())
     run_->recorder.write(log_format::event(body.value("k", std::int64_t{0}), body.value("event", ""), body));
-  }
   {
     std::lock_guard lock(snapshot_mutex_);
     recent_events_.push_back(body);
@@ -279,7 +406,10 @@ void Session::reply(ClientId to, std::string text) {
 void Session::handle(ClientId from, const protocol::Command& c) {
   using T = protocol::Command::Type;
   switch (c.type) {
-    case T::control: handle_control(from, c); break;
+    case T::control:
+      if (run_->replaying()) handle_replay_control(from, c);
+      else handle_control(from, c);
+      break;
     case T::set_gains: handle_set_gains(from, c); break;
     case T::select_source: handle_select_source(from, c); break;
     case T::list: reply(from, protocol::ack(c.id, {{"sources", list_sources()}})); break;
@@ -313,25 +443,93 @@ void Session::handle_control(ClientId from, const protocol::Command& c) {
       break;
     case A::reset: {
       action = "reset";
-      const Scenario s = r.scenario;
       const Gains g = r.gains;  // a reset keeps the gains the person tuned
-      begin_run(s, g);
+      if (r.scenario) {
+        const Scenario s = *r.scenario;
+        begin_run(s, g);
+      } else {
+        begin_log_run(r.log, true, g);
+      }
       break;
     }
     case A::speed: action = "speed"; speed_ = c.speed; break;
+    case A::record:
+      action = c.on ? "record start" : "record stop";
+      record_ = c.on;
+      if (c.on && !start_recording()) {
+        reply(from, protocol::error(c.id, "cannot record: " + run_->recorder.error()));
+        return;
+      }
+      if (!c.on && r.recorder.is_open()) {
+        r.recorder.close();
+        emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "stopped"},
+                    {"file", r.recorder.path().filename().string()}, {"lines", r.recorder.lines()}});
+      }
+      break;
+    case A::seek:
+    case A::loop:
+      reply(from, protocol::error(c.id, std::string(c.action == A::seek ? "seek" : "loop") +
+                                            " applies to replays; this source " +
+                                            (r.log ? "re-runs the loop on a log's measurements and can only reset"
+                                                   : "is a live simulation")));
+      return;
   }
   const std::int64_t k = run_->result.k;
   json detail = {{"action", action}, {"k", k}, {"play", play_json()}};
   if (c.action == A::speed) detail["speed"] = speed_;
   reply(from, protocol::ack(c.id, detail));
-  json ev = {{"event", "control"}, {"action", action}, {"k", k}, {"by", from}, {"play", play_json()}, {"run", run_id_}};
-  emit_event(std::move(ev));
+  emit_event({{"event", "control"}, {"action", action}, {"k", k}, {"by", from}, {"play", play_json()}, {"run", run_id_}});
+  refresh_hello();
+  publish_state();
+}
+
+void Session::handle_replay_control(ClientId from, const protocol::Command& c) {
+  using A = protocol::Command::Action;
+  Run& r = *run_;
+  PlayerClock& clock = *r.clock;
+  std::string action;
+  switch (c.action) {
+    case A::play: action = "play"; clock.play(); playing_ = true; break;
+    case A::pause: action = "pause"; clock.pause(); playing_ = false; break;
+    case A::step: action = "step"; clock.step(); playing_ = false; break;
+    case A::reset: action = "reset"; clock.seek(0); break;
+    case A::speed:
+      action = "speed";
+      if (c.speed != 0.0 && (c.speed < PlayerClock::kMinSpeed || c.speed > PlayerClock::kMaxSpeed)) {
+        reply(from, protocol::error(c.id, "a replay plays at 0.1x to 20x (or \"max\" for 20x)"));
+        return;
+      }
+      speed_ = c.speed;
+      clock.set_speed(c.speed == 0.0 ? PlayerClock::kMaxSpeed : c.speed);
+      break;
+    case A::seek: {
+      action = "seek";
+      const std::int64_t k = c.seek_time >= 0 ? static_cast<std::int64_t>(std::llround(c.seek_time / r.dt)) + r.log->step_of(0)
+                                              : c.seek_step;
+      clock.seek(std::min(r.log->index_of_step(k), r.log->frame_count() - 1));
+      break;
+    }
+    case A::loop: action = c.on ? "loop on" : "loop off"; clock.set_loop(c.on); break;
+    case A::record:
+      reply(from, protocol::error(c.id, "a replay is a recording already; recording applies to live and recorded-input runs"));
+      return;
+  }
+  r.last_tick = Clock::now();
+  show_replay_frame(clock.position());
+  json detail = {{"action", action}, {"k", r.result.k}, {"position", r.shown}, {"play", play_json()}};
+  reply(from, protocol::ack(c.id, detail));
+  emit_event({{"event", "control"}, {"action", action}, {"k", r.result.k}, {"by", from}, {"play", play_json()}, {"run", run_id_}});
   refresh_hello();
   publish_state();
 }
 
 void Session::handle_set_gains(ClientId from, const protocol::Command& c) {
   Run& r = *run_;
+  if (r.replaying()) {
+    reply(from, protocol::error(c.id, "a replay shows the gains that were recorded; pick the log as recorded input "
+                                      "to see what other gains would have done"));
+    return;
+  }
   Gains next;
   try {
     next = parse_gains(c.gains, "gains", r.gains);
@@ -352,11 +550,11 @@ void Session::handle_set_gains(ClientId from, const protocol::Command& c) {
   r.loop->set_gains(next);
   r.outside_proof = outside_proof_fields(next);
   const std::int64_t applied_at = r.result.k + 1;  // the next step computed is the first with these gains
+  const json all = gains_to_json(next);
   json changed = json::object();
-  for (const auto& [k, v] : c.gains.items()) changed[k] = gains_to_json(next)[k];
-  reply(from, protocol::ack(c.id, {{"applied_at_step", applied_at}, {"gains", gains_to_json(next)},
-                                   {"problems", problems_json(problems)}}));
-  emit_event({{"event", "gains"}, {"k", applied_at}, {"changed", changed}, {"gains", gains_to_json(next)},
+  for (const auto& [k, v] : c.gains.items()) changed[k] = all[k];
+  reply(from, protocol::ack(c.id, {{"applied_at_step", applied_at}, {"gains", all}, {"problems", problems_json(problems)}}));
+  emit_event({{"event", "gains"}, {"k", applied_at}, {"changed", changed}, {"gains", all},
               {"problems", problems_json(problems)}, {"by", from}});
   refresh_hello();
   publish_state();
@@ -365,36 +563,58 @@ void Session::handle_set_gains(ClientId from, const protocol::Command& c) {
 void Session::handle_select_source(ClientId from, const protocol::Command& c) {
   const json& s = c.source;
   const std::string kind = s.value("kind", "");
-  if (kind != "scenario") {
-    reply(from, protocol::error(c.id, "unknown source kind \"" + kind + "\" (available: scenario)"));
-    return;
-  }
-  if (!s.contains("name") || !s["name"].is_string() || !is_plain_name(s["name"])) {
-    reply(from, protocol::error(c.id, "a scenario source needs \"name\": a scenario's file name in " +
-                                          options_.scenarios_dir.string() + " without .json"));
+  if (kind != "scenario" && kind != "log") {
+    reply(from, protocol::error(c.id, "unknown source kind \"" + kind + "\" (available: scenario, log)"));
     return;
   }
   for (const auto& [key, value] : s.items())
-    if (key != "kind" && key != "name") {
-      reply(from, protocol::error(c.id, "unknown key \"" + key + "\" in source"));
+    if (key != "kind" && key != "name" && !(kind == "log" && key == "mode")) {
+      reply(from, protocol::error(c.id, "unknown key \"" + key + "\" in a " + kind + " source"));
       return;
     }
-  const auto path = options_.scenarios_dir / (s["name"].get<std::string>() + ".json");
+  const auto& dir = kind == "scenario" ? options_.scenarios_dir : options_.logs_dir;
+  if (!s.contains("name") || !s["name"].is_string() || !is_plain_name(s["name"])) {
+    reply(from, protocol::error(c.id, "a " + kind + " source needs \"name\": a file name in " + dir.string() +
+                                          (kind == "scenario" ? " without .json" : "")));
+    return;
+  }
+  const std::string name = s["name"];
+  const auto path = dir / (kind == "scenario" ? name + ".json" : name);
   if (!std::filesystem::is_regular_file(path)) {
-    reply(from, protocol::error(c.id, "no scenario \"" + s["name"].get<std::string>() + "\" in " +
-                                          options_.scenarios_dir.string()));
+    reply(from, protocol::error(c.id, "no " + kind + " \"" + name + "\" in " + dir.string()));
     return;
   }
-  Scenario scenario;
-  try {
-    scenario = load_scenario(path);
-  } catch (const json_read::Error& e) {
-    reply(from, protocol::error(c.id, e.what()));
-    return;
+  if (kind == "scenario") {
+    Scenario scenario;
+    try {
+      scenario = load_scenario(path);
+    } catch (const json_read::Error& e) {
+      reply(from, protocol::error(c.id, e.what()));
+      return;
+    }
+    begin_run(scenario, scenario.gains);
+  } else {
+    const std::string mode = s.value("mode", "replay");
+    if (mode != "replay" && mode != "recorded_input") {
+      reply(from, protocol::error(c.id, "a log source's \"mode\" is \"replay\" or \"recorded_input\""));
+      return;
+    }
+    std::shared_ptr<const LogReader> log;
+    try {
+      log = std::make_shared<const LogReader>(path);
+      if (mode == "recorded_input") {
+        log_format::Record first;
+        log->read(0, first);  // a log whose first frame does not decode cannot feed the loop
+      }
+    } catch (const LogError& e) {
+      reply(from, protocol::error(c.id, e.what()));
+      return;
+    }
+    // Recorded input starts from the gains that were recorded, so that unchanged gains reproduce the run.
+    begin_log_run(log, mode == "recorded_input", log->gains_at(log->step_of(0)));
   }
-  begin_run(scenario, scenario.gains);
-  reply(from, protocol::ack(c.id, {{"source", run_->source_json()}, {"run", run_id_}}));
-  emit_event({{"event", "source"}, {"k", 0}, {"source", run_->source_json()}, {"run", run_id_}, {"by", from}});
+  reply(from, protocol::ack(c.id, {{"source", run_->source_json}, {"run", run_id_}}));
+  emit_event({{"event", "source"}, {"k", run_->result.k}, {"source", run_->source_json}, {"run", run_id_}, {"by", from}});
   publish_state();
 }
 
@@ -417,19 +637,35 @@ void Session::thread_main() {
     lock.unlock();
 
     auto now = Clock::now();
-    const bool running = playing_ && !run_->finished;
-    if (running && speed_ == 0.0) {
-      const auto until = now + std::chrono::milliseconds(5);  // as fast as possible, but answer commands
-      while (playing_ && !run_->finished && Clock::now() < until) step_once();
-      next_step = Clock::now();
-    } else if (running && now >= next_step) {
-      step_once();
-      const auto interval = std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>(run_->scenario.dt / speed_));
-      next_step += interval;
-      if (now - next_step > std::chrono::seconds(1)) next_step = now + interval;  // fell behind: do not sprint
-    } else if (!running) {
-      next_step = now;
+    Run& r = *run_;
+    if (r.replaying()) {
+      // The player clock says which recorded frame belongs to this moment.
+      const double elapsed = std::chrono::duration<double>(now - r.last_tick).count();
+      r.last_tick = now;
+      const bool was_playing = r.clock->playing();
+      const std::size_t index = r.clock->advance(elapsed);
+      if (index != r.shown) show_replay_frame(index);
+      if (was_playing && !r.clock->playing()) {
+        r.finished = true;
+        emit_event({{"event", "finished"}, {"k", r.result.k}, {"run", run_id_}});
+        refresh_hello();
+        dirty_ = true;
+      }
+    } else {
+      const bool running = playing_ && !r.finished;
+      if (running && speed_ == 0.0) {
+        const auto until = now + std::chrono::milliseconds(5);  // as fast as possible, but answer commands
+        while (playing_ && !run_->finished && !run_->replaying() && Clock::now() < until) step_once();
+        next_step = Clock::now();
+      } else if (running && now >= next_step) {
+        step_once();
+        const auto interval =
+            std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(run_->dt / speed_));
+        next_step += interval;
+        if (now - next_step > std::chrono::seconds(1)) next_step = now + interval;  // fell behind: do not sprint
+      } else if (!running) {
+        next_step = now;
+      }
     }
     now = Clock::now();
     // Publish on a fixed grid of display ticks: "an interval after the last publish" would let wake-up
@@ -441,13 +677,17 @@ void Session::thread_main() {
     }
     if (run_->recorder.is_open() && now - last_flush > std::chrono::milliseconds(200)) {
       last_flush = now;
-      if (!run_->recorder.flush()) {
+      if (!run_->recorder.flush())
         emit_event({{"event", "recording"}, {"k", run_->result.k}, {"state", "stopped"}, {"error", run_->recorder.error()}});
-      }
     }
 
     auto wake_at = now + std::chrono::milliseconds(200);
-    if (playing_ && !run_->finished) wake_at = std::min(wake_at, speed_ == 0.0 ? now : next_step);
+    const Run& cur = *run_;
+    if (cur.replaying()) {
+      if (cur.clock->playing()) wake_at = std::min(wake_at, next_publish);
+    } else if (playing_ && !cur.finished) {
+      wake_at = std::min(wake_at, speed_ == 0.0 ? now : next_step);
+    }
     if (dirty_) wake_at = std::min(wake_at, next_publish);
     lock.lock();
     if (inbox_.empty() && !stopping_) wake_.wait_until(lock, wake_at);

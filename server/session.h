@@ -3,6 +3,7 @@
 // the source's rate times a speed factor; commands from clients are queued and applied between steps; states
 // are serialised once and handed to the network through the handlers, which must never block.
 #include "core/encirclement_loop.h"
+#include "replay/log_reader.h"
 #include "replay/log_writer.h"
 #include "sensors/range_source.h"
 #include "sensors/scenario.h"
@@ -27,12 +28,14 @@ using SharedText = std::shared_ptr<const std::string>;
 
 struct SessionOptions {
   std::filesystem::path scenarios_dir = "scenarios";  ///< select_source picks scenarios by name from here
-  std::filesystem::path scenario = "scenarios/paper.json";  ///< the first run
+  std::filesystem::path logs_dir = "logs";            ///< ... and logs (replay, recorded input) from here
+  std::filesystem::path scenario = "scenarios/paper.json";  ///< the first run, unless `log` is set
+  std::filesystem::path log;       ///< replay this log first instead of running `scenario`
   double display_rate_hz = 30.0;   ///< states go out at most this often
   double speed = 1.0;              ///< times real time; 0 = as fast as possible
   bool start_playing = true;
   bool repeat = false;             ///< start the run again when it reaches its last step
-  std::filesystem::path record_dir;  ///< record every run here; empty: no recording
+  std::filesystem::path record_dir;  ///< record every live run here from the start; empty: only on request
 };
 
 /// Called on the session thread. Each must hand the text over and return at once.
@@ -44,7 +47,7 @@ struct SessionHandlers {
 
 class Session {
  public:
-  /// Loads the first scenario; throws json_read::Error when it is bad.
+  /// Loads the first scenario (json_read::Error when it is bad) or the first log (LogError).
   Session(SessionOptions options, SessionHandlers handlers);
   ~Session();
   Session(const Session&) = delete;
@@ -74,16 +77,22 @@ class Session {
   void handle_control(ClientId from, const protocol::Command& c);
   void handle_set_gains(ClientId from, const protocol::Command& c);
   void handle_select_source(ClientId from, const protocol::Command& c);
-  /// Starts a run of `scenario` with `gains`; computes its step 0.
+  void handle_replay_control(ClientId from, const protocol::Command& c);
+  /// Starts a live run of `scenario` with `gains`; computes its step 0.
   void begin_run(const Scenario& scenario, const Gains& gains);
+  /// Starts a replay of `log` (recorded_input false) or a recomputation on its measurements with `gains`.
+  void begin_log_run(std::shared_ptr<const LogReader> log, bool recorded_input, const Gains& gains);
+  void finish_begin();
   void step_once();
+  void show_replay_frame(std::size_t index);
+  std::filesystem::path recording_dir() const;
+  bool start_recording();
   void publish_state();
   void emit_event(nlohmann::json body);
   void reply(ClientId to, std::string text);
   nlohmann::json list_sources() const;
   nlohmann::json play_json() const;
   void refresh_hello();
-  void open_recording();
 
   SessionOptions options_;
   SessionHandlers handlers_;
@@ -91,6 +100,7 @@ class Session {
   // Session thread only.
   std::unique_ptr<Run> run_;
   bool playing_ = false;
+  bool record_ = false;            ///< record the live and recorded-input runs
   double speed_ = 1.0;
   std::int64_t run_id_ = 0;
   bool dirty_ = false;

@@ -1,4 +1,5 @@
 // The live server through a real client: Beast WebSocket and raw HTTP on loopback, port 0.
+#include "replay/log_reader.h"
 #include "server/server.h"
 #include "test_support.h"
 
@@ -400,6 +401,150 @@ TEST_F(ServerTest, RecordsEveryRunWithItsEvents) {
   }
   EXPECT_GT(frames, 1);
   EXPECT_EQ(gain_events, 1);
+  std::filesystem::remove_all(dir);
+}
+
+/// A folder of logs written by `encircle run`: good.jsonl (400 steps), and notalog.jsonl.
+std::filesystem::path make_logs(const std::string& tag) {
+  const auto dir = std::filesystem::temp_directory_path() / ("encircle_logs_" + tag + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string cmd = std::string(ENCIRCLE_BINARY) + " run --scenario " + test::source_dir() +
+                          "/scenarios/paper.json --steps 400 --out " + (dir / "good.jsonl").string();
+  EXPECT_EQ(std::system(cmd.c_str()), 0);
+  std::ofstream(dir / "notalog.jsonl") << "this is not a log\n";
+  return dir;
+}
+
+TEST_F(ServerTest, ReplaysALogWithSeekSpeedAndLoop) {
+  const auto dir = make_logs("replay");
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  const auto port = start(o);
+  Client c(port);
+  const json hello = c.read();
+  bool listed = false;
+  for (const auto& src : hello["sources"]) listed |= src["kind"] == "log" && src["name"] == "good.jsonl";
+  EXPECT_TRUE(listed);
+  c.send({{"type", "select_source"}, {"id", 1}, {"source", {{"kind", "log"}, {"name", "good.jsonl"}}}});
+  const json ack = c.reply_to(1);
+  ASSERT_EQ(ack["type"], "ack") << ack.dump();
+  EXPECT_EQ(ack["source"]["mode"], "replay");
+  EXPECT_EQ(ack["source"]["frames"], 400);
+  c.send({{"type", "control"}, {"id", 2}, {"action", "pause"}});
+  c.reply_to(2);
+  c.send({{"type", "control"}, {"id", 3}, {"action", "seek"}, {"value", 250}});
+  const json seek = c.reply_to(3);
+  ASSERT_EQ(seek["type"], "ack") << seek.dump();
+  EXPECT_EQ(seek["k"], 250);
+  const json st = c.read_until([](const json& m) { return m["type"] == "state" && m["k"] == 250; });
+  ASSERT_TRUE(st.is_object());
+  EXPECT_EQ(st["replay"]["mode"], "replay");
+  EXPECT_EQ(st["replay"]["position"], 250);
+  EXPECT_EQ(st["replay"]["frames"], 400);
+  // The state shows exactly what was recorded at step 250.
+  LogReader reader(dir / "good.jsonl");
+  log_format::Record rec;
+  reader.read(250, rec);
+  EXPECT_EQ(st["center_estimate"][0].get<double>(), rec.result.center_estimate.x());
+  EXPECT_EQ(st["radius"].get<double>(), rec.result.radius);
+  c.send({{"type", "control"}, {"id", 4}, {"action", "seek"}, {"time", 10.0}});
+  EXPECT_EQ(c.reply_to(4)["k"], 100);  // dt = 0.1 s
+  c.send({{"type", "set_gains"}, {"id", 5}, {"gains", {{"beta", -0.7}}}});
+  EXPECT_NE(c.reply_to(5)["reason"].get<std::string>().find("a replay shows the gains that were recorded"), std::string::npos);
+  c.send({{"type", "control"}, {"id", 6}, {"action", "speed"}, {"value", 50}});
+  EXPECT_EQ(c.reply_to(6)["type"], "error");
+  c.send({{"type", "control"}, {"id", 7}, {"action", "speed"}, {"value", 20}});
+  EXPECT_EQ(c.reply_to(7)["type"], "ack");
+  c.send({{"type", "control"}, {"id", 8}, {"action", "loop"}, {"value", true}});
+  EXPECT_EQ(c.reply_to(8)["play"]["loop"], true);
+  c.send({{"type", "control"}, {"id", 9}, {"action", "seek"}, {"value", 390}});
+  c.reply_to(9);
+  c.send({{"type", "control"}, {"id", 10}, {"action", "play"}});
+  c.reply_to(10);
+  // At 20x (200 frames a second) the replay passes the end and wraps to the start.
+  const json wrapped = c.read_until([](const json& m) { return m["type"] == "state" && m["k"].get<int>() < 100; });
+  ASSERT_TRUE(wrapped.is_object());
+  EXPECT_TRUE(wrapped["playing"]);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, StartsReplayingWithServeLog) {
+  const auto dir = make_logs("start");
+  ServerOptions o = options();
+  o.session.log = dir / "good.jsonl";
+  o.session.logs_dir = dir;
+  const auto port = start(o);
+  Client c(port);
+  const json hello = c.read();
+  EXPECT_EQ(hello["source"]["kind"], "log");
+  EXPECT_EQ(hello["source"]["mode"], "replay");
+  EXPECT_EQ(c.next_state()["replay"]["frames"], 400);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, RecordedInputRecomputesWithTheGainsSetNow) {
+  const auto dir = make_logs("input");
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  c.send({{"type", "select_source"}, {"id", 1}, {"source", {{"kind", "log"}, {"name", "good.jsonl"}, {"mode", "recorded_input"}}}});
+  const json ack = c.reply_to(1);
+  ASSERT_EQ(ack["type"], "ack") << ack.dump();
+  // Same gains as recorded: the recomputation matches the recording exactly.
+  const json same = c.read_until([](const json& m) { return m["type"] == "state" && m["k"].get<int>() >= 20; });
+  ASSERT_TRUE(same.contains("recorded")) << same.dump();
+  EXPECT_EQ(same["recorded"]["estimate_difference"], 0.0);
+  EXPECT_EQ(same["replay"]["mode"], "recorded_input");
+  c.send({{"type", "set_gains"}, {"id", 2}, {"gains", {{"forgetting", 0.4}, {"b", 1.3}}}});
+  const int at = c.reply_to(2)["applied_at_step"];
+  const json differs = c.read_until([at](const json& m) {
+    return m["type"] == "state" && m["k"].get<int>() > at + 10 && m["recorded"]["estimate_difference"].get<double>() > 0;
+  });
+  ASSERT_TRUE(differs.is_object());
+  EXPECT_GT(differs["radius"].get<double>(), differs["recorded"]["radius"].get<double>());
+  c.send({{"type", "control"}, {"id", 3}, {"action", "seek"}, {"value", 5}});
+  EXPECT_NE(c.reply_to(3)["reason"].get<std::string>().find("can only reset"), std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, RecordButtonStartsAndStopsARecordingInTheLogsFolder) {
+  const auto dir = make_logs("record");
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  c.send({{"type", "control"}, {"id", 1}, {"action", "record"}, {"value", true}});
+  ASSERT_EQ(c.reply_to(1)["type"], "ack");
+  const json started = c.read_until([](const json& m) { return m["type"] == "event" && m["event"] == "recording"; });
+  ASSERT_EQ(started["state"], "started");
+  const std::string file = started["file"];
+  c.read_until([](const json& m) { return m["type"] == "state" && !m["recording"].is_null() && m["recording"]["lines"].get<int>() > 20; });
+  c.send({{"type", "control"}, {"id", 2}, {"action", "record"}, {"value", false}});
+  ASSERT_EQ(c.reply_to(2)["type"], "ack");
+  const LogReader log(dir / file);
+  EXPECT_GT(log.frame_count(), 10u);
+  EXPECT_TRUE(log.warning().empty());
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, ABadLogIsRefusedWithItsFileAndLine) {
+  const auto dir = make_logs("bad");
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  c.send({{"type", "select_source"}, {"id", 1}, {"source", {{"kind", "log"}, {"name", "notalog.jsonl"}}}});
+  const json e = c.reply_to(1);
+  EXPECT_EQ(e["type"], "error");
+  EXPECT_NE(e["reason"].get<std::string>().find("notalog.jsonl:1: not an encircle log"), std::string::npos) << e.dump();
+  c.send({{"type", "select_source"}, {"id", 2}, {"source", {{"kind", "log"}, {"name", "good.jsonl"}, {"mode", "rewind"}}}});
+  EXPECT_EQ(c.reply_to(2)["type"], "error");
+  EXPECT_EQ(c.next_state()["replay"], nullptr);  // the live run goes on
   std::filesystem::remove_all(dir);
 }
 
