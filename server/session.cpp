@@ -366,7 +366,7 @@ void Session::publish_state() {
                     : json(nullptr);
   if (r.log) {
     v.replay = {{"mode", r.mode_name()}, {"log", r.source_name}, {"frames", r.log->frame_count()},
-                {"position", r.replaying() ? r.shown : r.recorded_source->index()},
+                {"position", r.replaying() ? r.shown : static_cast<std::size_t>(std::max<std::int64_t>(0, r.steps - 1))},
                 {"first_k", r.log->step_of(0)}, {"last_k", r.log->step_of(r.log->frame_count() - 1)}};
     if (r.clock) v.replay["loop"] = r.clock->looping();
   }

@@ -22,7 +22,7 @@
   }
 
   const series = {};
-  for (const name of ['k', 'e', 'e1', 'e2', 'r', 'req', 'clr', 'b', 'es']) series[name] = new Ring(PLOT_POINTS);
+  for (const name of ['k', 'e', 'e1', 'e2', 'r', 'req', 'clr', 'b', 'es', 'diff']) series[name] = new Ring(PLOT_POINTS);
   const trails = { a1x: new Ring(TRAIL_POINTS), a1y: new Ring(TRAIL_POINTS), a2x: new Ring(TRAIL_POINTS), a2y: new Ring(TRAIL_POINTS),
                    cx: new Ring(TRAIL_POINTS), cy: new Ring(TRAIL_POINTS) };
 
@@ -104,31 +104,54 @@
     for (const r of m.gain_catalogue.proven_ranges) ranges[r.field] = r;
     gains = m.gains;
     outside = m.gains_outside_proof || [];
-    const select = $('source');
-    select.innerHTML = '';
-    for (const s of m.sources) {
-      const o = document.createElement('option');
-      o.value = s.name;
-      o.textContent = s.error ? `${s.name} (unreadable)` : `${s.name} (M = ${s.targets})`;
-      o.title = s.error || s.description || '';
-      o.disabled = !!s.error;
-      select.appendChild(o);
-    }
-    select.value = m.source.name;
-    for (const el of document.querySelectorAll('.controls button, .controls select, #source')) el.disabled = !canControl;
+    buildSources(m.sources);
+    $('source').value = sourceValue(m.source);
+    for (const el of document.querySelectorAll('.controls button, .controls select, #source, #loop')) el.disabled = !canControl;
     buildGains(m.gain_catalogue.fields);
     if (m.run !== runId) clearRun(m.run);
+  }
+
+  // A source is one option of the picker: "scenario:NAME", "log:replay:NAME" or "log:recorded_input:NAME".
+  function sourceValue(src) { return src.kind === 'log' ? `log:${src.mode}:${src.name}` : `scenario:${src.name}`; }
+  function sourceCommand(value) {
+    const [kind, a, b] = value.split(':');
+    return kind === 'log' ? { kind, mode: a, name: value.slice(kind.length + a.length + 2) } : { kind, name: a };
+  }
+  function buildSources(sources) {
+    const select = $('source');
+    select.innerHTML = '';
+    const groups = [['Scenarios (simulated)', (s) => s.kind === 'scenario', (s) => [[`scenario:${s.name}`, s.error ? `${s.name} (unreadable)` : `${s.name} (M = ${s.targets})`]]],
+                    ['Logs: replay', (s) => s.kind === 'log', (s) => [[`log:replay:${s.name}`, s.name]]],
+                    ['Logs: recorded range input', (s) => s.kind === 'log', (s) => [[`log:recorded_input:${s.name}`, s.name]]]];
+    for (const [label, keep, options] of groups) {
+      const list = sources.filter(keep);
+      if (!list.length) continue;
+      const g = document.createElement('optgroup');
+      g.label = label;
+      for (const s of list)
+        for (const [value, text] of options(s)) {
+          const o = Object.assign(document.createElement('option'), { value, textContent: text });
+          o.title = s.error || s.description || (s.bytes ? `${(s.bytes / 1e6).toFixed(1)} MB` : '');
+          o.disabled = !!s.error;
+          g.appendChild(o);
+        }
+      select.appendChild(g);
+    }
   }
 
   function onEvent(m) {
     if (m.event === 'gains') { gains = m.gains; outside = (m.problems || []).map((p) => p.field); renderGains(); }
     else if (m.event === 'finished') showMessage(`The run finished at step ${m.k}; Reset or pick a source to run again.`, 'info');
     else if (m.event === 'recording' && m.error) showMessage('Recording: ' + m.error);
+    else if (m.event === 'recording' && m.state === 'stopped') showMessage(`Recording stopped: ${m.file} (${m.lines} lines)`, 'info', 4000);
     else if (m.event === 'source') {
       if (hello) hello.source = m.source;
-      $('source').value = m.source.name;
-      showMessage(`Source: ${m.source.name}`, 'info', 2500);
+      $('source').value = sourceValue(m.source);
+      showMessage(`Source: ${m.source.name}${m.source.mode ? ' (' + m.source.mode.replace('_', ' ') + ')' : ''}`, 'info', 2500);
+      if (m.source.warning) showMessage(m.source.warning);
     }
+    else if (m.event === 'recording' && m.state === 'started') showMessage(`Recording to ${m.file}`, 'info', 3000);
+    else if (m.event === 'warning') showMessage(m.message);
   }
 
   function clearRun(id) {
@@ -146,7 +169,8 @@
     latest = m;
     if (m.gains) { gains = m.gains; outside = m.gains_outside_proof || []; }
     if (m.k === null) { dirty = true; return; }
-    if (lastK !== null && m.k < lastK) clearRun(m.run);
+    // Back in time, or a jump in a replay (a seek): the plots start again at the new position.
+    if (lastK !== null && (m.k < lastK || (m.replay && m.replay.mode === 'replay' && m.k - lastK > 50))) clearRun(m.run);
     if (m.k !== lastK) {
       lastK = m.k;
       series.k.push(m.k); series.e.push(m.as_error_norm);
@@ -154,6 +178,7 @@
       series.r.push(m.radius); series.req.push(m.radius_requirement);
       series.clr.push(m.clearance === null ? NaN : m.clearance); series.b.push(m.gains.b);
       series.es.push(m.center_error_norm === null ? NaN : m.center_error_norm);
+      series.diff.push(m.recorded ? m.recorded.estimate_difference : NaN);
       const a = m.agents_true || m.agents;
       trails.a1x.push(a[0][0]); trails.a1y.push(a[0][1]); trails.a2x.push(a[1][0]); trails.a2y.push(a[1][1]);
       trails.cx.push(m.center_estimate[0]); trails.cy.push(m.center_estimate[1]);
@@ -222,7 +247,11 @@
 
   function setGain(name, value) { send({ type: 'set_gains', gains: { [name]: value } }); }
 
+  /// A replay shows the gains that were recorded; they are not tunable there.
+  function gainsTunable() { return canControl && !(latest && latest.replay && latest.replay.mode === 'replay'); }
+
   function renderGains() {
+    const tunable = gainsTunable();
     for (const [name, g] of Object.entries(gainInputs)) {
       const v = gains[name];
       if (v === undefined) continue;
@@ -230,8 +259,8 @@
         if (g.kind === 'boolean') g.input.checked = !!v; else g.input.value = fmt(v);
       }
       if (g.slider && document.activeElement !== g.slider) g.slider.value = v;
-      g.input.disabled = !canControl;
-      if (g.slider) g.slider.disabled = !canControl;
+      g.input.disabled = !tunable;
+      if (g.slider) g.slider.disabled = !tunable;
       const flagged = outside.includes(name);
       g.wrap.classList.toggle('outside', flagged);
       const rangeEl = g.wrap.querySelector('.range');
@@ -337,6 +366,14 @@
     dot(ctx, tx(c[0] - u[0]), ty(c[1] - u[1]), 6 * dpr, COLORS.a1, false);
     dot(ctx, tx(c[0] + u[0]), ty(c[1] + u[1]), 6 * dpr, COLORS.a2, false);
     if (m.center_true) cross(ctx, tx(m.center_true[0]), ty(m.center_true[1]), 7 * dpr, COLORS.ct);
+    if (m.recorded) {  // recorded input: the estimate as recorded, beside the one computed now
+      const rc = m.recorded.center_estimate;
+      ctx.strokeStyle = '#8250df'; ctx.lineWidth = 2;
+      ctx.strokeRect(tx(rc[0]) - 5 * dpr, ty(rc[1]) - 5 * dpr, 10 * dpr, 10 * dpr);
+      ctx.setLineDash([3 * dpr, 4 * dpr]);
+      ctx.beginPath(); ctx.arc(tx(rc[0]), ty(rc[1]), m.recorded.radius * scale, 0, 2 * Math.PI); ctx.stroke();
+      ctx.setLineDash([]);
+    }
     cross(ctx, tx(c[0]), ty(c[1]), 7 * dpr, COLORS.ce);
     const a = m.agents_true || m.agents;
     dot(ctx, tx(a[0][0]), ty(a[0][1]), 6 * dpr, COLORS.a1);
@@ -406,7 +443,7 @@
     const k = series.k.toArray();
     plots['plot-as'].setData([k, series.e.toArray(), series.e1.toArray(), series.e2.toArray()]);
     plots['plot-radius'].setData([k, series.r.toArray(), series.req.toArray(), series.clr.toArray(), series.b.toArray()]);
-    plots['plot-center'].setData([k, series.es.toArray()]);
+    plots['plot-center'].setData([k, series.es.toArray(), series.diff.toArray()]);
   }
 
   function drawReadout() {
@@ -421,12 +458,35 @@
       `<span>|e_s| <b>${f(m.center_error_norm)}</b> m</span>` +
       `<span class="${under ? 'bad' : ''}">clearance <b>${f(m.clearance)}</b> m${under ? ' &lt; b' : ''}</span>` +
       `<span>${m.flags.includes('agent1_saturated') || m.flags.includes('agent2_saturated') ? 'speed-limited' : ''}</span>`;
+    renderReplayBar(m);
+    const rec = $('record');
+    rec.hidden = !!(m.replay && m.replay.mode === 'replay');
+    rec.classList.toggle('on', !!m.recording);
+    rec.textContent = m.recording ? '■ Stop recording' : '● Record';
+    if (m.recorded) el.innerHTML += `<span>recorded |e| <b>${f(m.recorded.as_error_norm)}</b> m</span>` +
+      `<span>|C_hat now − recorded| <b>${f(m.recorded.estimate_difference)}</b> m</span>`;
     const speedValue = m.speed === 0 ? 'max' : String(m.speed);
     const speedSelect = $('speed');
     if (document.activeElement !== speedSelect && [...speedSelect.options].some((o) => o.value === speedValue))
       speedSelect.value = speedValue;
     const play = m.finished ? 'finished' : m.playing ? `playing ${m.speed === 0 ? 'max' : m.speed + '×'}` : 'paused';
     $('status').textContent = `${hello ? hello.source.name : ''} · ${play}` + (m.recording ? ` · recording ${m.recording.file}` : '');
+  }
+
+  let scrubbing = false;
+  function renderReplayBar(m) {
+    const bar = $('replay-bar');
+    bar.hidden = !m.replay;
+    if (!m.replay) return;
+    const isReplay = m.replay.mode === 'replay';
+    $('replay-mode').textContent = isReplay ? 'replay' : 'recorded input';
+    const scrub = $('scrub');
+    scrub.max = Math.max(0, m.replay.frames - 1);
+    if (!scrubbing) scrub.value = m.replay.position;
+    scrub.disabled = !isReplay || !canControl;
+    $('loop-label').hidden = !isReplay;
+    $('loop').checked = !!m.replay.loop;
+    $('scrub-label').textContent = `k ${m.k} · frame ${m.replay.position + 1} / ${m.replay.frames} · ${m.replay.log}`;
   }
 
   function frame() {
@@ -445,7 +505,19 @@
       const v = $('speed').value;
       send({ type: 'control', action: 'speed', value: v === 'max' ? 'max' : Number(v) });
     });
-    $('source').addEventListener('change', () => send({ type: 'select_source', source: { kind: 'scenario', name: $('source').value } }));
+    $('source').addEventListener('change', () => send({ type: 'select_source', source: sourceCommand($('source').value) }));
+    $('record').addEventListener('click', () => send({ type: 'control', action: 'record', value: !(latest && latest.recording) }));
+    $('loop').addEventListener('change', () => send({ type: 'control', action: 'loop', value: $('loop').checked }));
+    const scrub = $('scrub');
+    let seekTimer = null;
+    const seekTo = () => {
+      const frameIndex = Number(scrub.value);
+      const r = latest && latest.replay;
+      // The scrubber moves over frames; seek takes a step, which is first_k + index for a log of consecutive steps.
+      send({ type: 'control', action: 'seek', value: (r ? r.first_k : 0) + frameIndex });
+    };
+    scrub.addEventListener('input', () => { scrubbing = true; clearTimeout(seekTimer); seekTimer = setTimeout(seekTo, 120); });
+    scrub.addEventListener('change', () => { clearTimeout(seekTimer); seekTo(); scrubbing = false; });
     window.addEventListener('resize', () => {
       for (const [id, p] of Object.entries(plots)) p.setSize({ width: Math.max(300, $(id).clientWidth), height: PLOT_HEIGHT });
       dirty = true;
@@ -455,7 +527,7 @@
   makePlot('plot-as', 'AS error', ['|e|', '|e_1|', '|e_2|'], ['#24292f', COLORS.a1, COLORS.a2]);
   makePlot('plot-radius', 'Radius and clearance', ['r(k)', 'max d_j', 'clearance', 'b'],
            [COLORS.ce, '#b08800', COLORS.ct, COLORS.tg], [null, [4, 3], null, [2, 4]]);
-  makePlot('plot-center', 'Centre estimation error', ['|e_s|'], [COLORS.ct]);
+  makePlot('plot-center', 'Centre estimation error', ['|e_s|', '|C_hat now - recorded|'], [COLORS.ct, '#8250df']);
   installPanZoom();
   wireControls();
   connect();

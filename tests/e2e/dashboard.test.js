@@ -12,9 +12,17 @@ const screenshotDir = process.env.ENCIRCLE_SCREENSHOT_DIR || path.dirname(binary
 let server, port, browser, page;
 const pageErrors = [];
 
+const os = require('node:os');
+const { execFileSync } = require('node:child_process');
+const logsDir = fs.mkdtempSync(path.join(os.tmpdir(), 'encircle-e2e-logs-'));
+const scenario = path.join(__dirname, '..', '..', 'scenarios', 'paper.json');
+
 function startServer() {
+  // A recorded flight for the replay tests, written by the headless run.
+  execFileSync(binary, ['run', '--scenario', scenario, '--steps', '400', '--out', path.join(logsDir, 'flight.jsonl')]);
   return new Promise((resolve, reject) => {
-    server = spawn(binary, ['serve', '--port', '0', '--speed', '3', '--repeat'], { stdio: ['ignore', 'pipe', 'inherit'] });
+    server = spawn(binary, ['serve', '--port', '0', '--speed', '3', '--repeat', '--logs', logsDir],
+                   { stdio: ['ignore', 'pipe', 'inherit'] });
     let out = '';
     const timer = setTimeout(() => reject(new Error('server did not start: ' + out)), 15000);
     server.stdout.on('data', (d) => {
@@ -52,6 +60,7 @@ before(async () => {
 after(async () => {
   if (browser) await browser.close();
   if (server) server.kill('SIGTERM');
+  fs.rmSync(logsDir, { recursive: true, force: true });
 });
 
 test('the page loads, connects and draws without errors', async () => {
@@ -94,7 +103,7 @@ test('moving a gain slider changes the gain the server reports', async () => {
 
 test('switching the source to another scenario restarts the view', async () => {
   const runBefore = await page.evaluate(() => window.encircle.latest().run);
-  await page.selectOption('#source', 'paper-drift');
+  await page.selectOption('#source', 'scenario:paper-drift');
   await until('new run', () => page.evaluate((r) => window.encircle.latest().run !== r, runBefore));
   await until('new source in hello', () => page.evaluate(() => window.encircle.hello().source.name === 'paper-drift'));
   const k = await page.evaluate(() => window.encircle.latest().k);
@@ -103,5 +112,43 @@ test('switching the source to another scenario restarts the view', async () => {
   assert.ok(plottedFrom < 50, 'the plots were cleared for the new run');
   await until('the new run plays', () => page.evaluate(() => window.encircle.latest().k >= 10));
   assert.strictEqual(await page.inputValue('#speed'), '3', 'the speed picker shows the server\'s speed');
+  assert.deepStrictEqual(pageErrors, []);
+});
+
+test('a logged flight replays, and a seek makes the plots jump to that step', async () => {
+  await page.selectOption('#source', 'log:replay:flight.jsonl');
+  await until('replay mode', () => page.evaluate(() => {
+    const s = window.encircle.latest();
+    return s.replay && s.replay.mode === 'replay' && s.replay.frames === 400;
+  }));
+  assert.strictEqual(await page.isVisible('#replay-bar'), true);
+  await page.click('#pause');
+  await page.locator('#scrub').evaluate((el) => { el.value = '250'; el.dispatchEvent(new Event('change', { bubbles: true })); });
+  await until('k = 250', () => page.evaluate(() => window.encircle.latest().k === 250));
+  await until('plot at 250', () => page.evaluate(() => {
+    const xs = window.encircle.plotData('plot-as')[0];
+    return xs.length > 0 && xs[xs.length - 1] === 250 && xs[0] >= 200;
+  }));
+  assert.match(await page.textContent('#scrub-label'), /k 250 · frame 251 \/ 400/);
+  assert.strictEqual(await page.isDisabled('[aria-label="beta"]'), true, 'recorded gains are not tunable in a replay');
+});
+
+test('the same flight as recorded range input recomputes beside the recording', async () => {
+  await page.selectOption('#source', 'log:recorded_input:flight.jsonl');
+  await until('recorded input source', () => page.evaluate(() => window.encircle.hello().source.mode === 'recorded_input'));
+  await page.click('#play');  // the replay before it left the session paused
+  await until('recorded input', () => page.evaluate(() => {
+    const s = window.encircle.latest();
+    return s.replay && s.replay.mode === 'recorded_input' && s.recorded && s.k > 5;
+  }));
+  assert.strictEqual(await page.evaluate(() => window.encircle.latest().recorded.estimate_difference), 0);
+  const at = await page.evaluate(() => window.encircle.latest());
+  assert.strictEqual(at.replay.position, at.k, 'the position is the frame on screen');
+  await page.fill('[aria-label="forgetting"]', '0.4');
+  await page.press('[aria-label="forgetting"]', 'Enter');
+  await until('recomputation differs', () => page.evaluate(() => window.encircle.latest().recorded.estimate_difference > 1e-6));
+  assert.match(await page.textContent('#readout'), /C_hat now − recorded/);
+  await page.waitForTimeout(1500);
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-recorded-input.png') });
   assert.deepStrictEqual(pageErrors, []);
 });
