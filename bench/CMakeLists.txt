@@ -3,3 +3,6 @@ target_link_libraries(encircle_bench PRIVATE encircle_core encircle_sensors benc
 
 add_executable(ws_load ws_load.cpp)
 target_link_libraries(ws_load PRIVATE Boost::boost Threads::Threads)
+
+add_executable(encircle_log_bench log_bench.cpp)
+target_link_libraries(encircle_log_bench PRIVATE encircle_replay encircle_sensors benchmark::benchmark)

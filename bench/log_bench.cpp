@@ -1,0 +1,102 @@
+// Opening (indexing) and seeking a log of 10^6 frames, beside the time to read the same file's bytes once
+// (the floor any indexer pays) as the baseline. The log is written once into the system's temp folder.
+#include "core/encirclement_loop.h"
+#include "replay/log_reader.h"
+#include "replay/log_writer.h"
+#include "sensors/scenario.h"
+#include "sensors/simulator.h"
+
+#include <benchmark/benchmark.h>
+
+#include <cstdlib>
+#include <fcntl.h>
+#include <filesystem>
+#include <random>
+#include <unistd.h>
+
+namespace encircle {
+namespace {
+
+std::size_t frames_wanted() {
+  const char* v = std::getenv("ENCIRCLE_BENCH_FRAMES");
+  return v ? std::strtoull(v, nullptr, 10) : 1'000'000;
+}
+
+const std::filesystem::path& big_log() {
+  static const std::filesystem::path path = [] {
+    const std::size_t n = frames_wanted();
+    const auto p = std::filesystem::temp_directory_path() / ("encircle_bench_" + std::to_string(n) + ".jsonl");
+    if (std::filesystem::exists(p)) return p;
+    const auto partial = p.string() + ".partial";
+    std::filesystem::remove(partial);
+    Scenario s;
+    s.agents = {Vec3(0, 3, 0.5), Vec3(0, 6, 0.5)};
+    s.center_estimate = Vec3(0, 0, 0.5);
+    for (int j = 0; j < 3; ++j) {
+      TargetSpec t;
+      t.start = Vec3(1 + j, 0, 0.5);
+      t.motion.type = MotionSpec::Type::sinusoid;
+      t.motion.amplitude = Vec3(0.3, 0.2, 0);
+      t.motion.period = 20 + j;
+      s.targets.push_back(t);
+    }
+    LogWriter w;
+    w.open(partial);
+    log_format::Header h;
+    h.gains = s.gains;
+    h.targets = 3;
+    h.setup = {s.center_estimate, s.target_weights()};
+    w.write(log_format::header(h));
+    Simulator sim(s);
+    EncirclementLoop loop(s.gains, h.setup);
+    for (std::size_t k = 0; k < n; ++k) {
+      const StepResult r = loop.step(sim.frame());
+      w.write(log_format::frame(sim.frame(), r, {}));
+      sim.apply(r.commands);
+    }
+    w.close();
+    std::filesystem::rename(partial, p);
+    return p;
+  }();
+  return path;
+}
+
+void BM_ReadBytesOnce(benchmark::State& state) {  // baseline: every byte of the file read once
+  const auto& path = big_log();
+  std::vector<char> block(4u << 20);
+  for (auto _ : state) {
+    const int fd = ::open(path.c_str(), O_RDONLY);
+    std::size_t total = 0;
+    for (ssize_t n; (n = ::read(fd, block.data(), block.size())) > 0;) total += n;
+    ::close(fd);
+    benchmark::DoNotOptimize(total);
+  }
+  state.counters["bytes"] = static_cast<double>(std::filesystem::file_size(path));
+}
+BENCHMARK(BM_ReadBytesOnce)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+void BM_OpenAndIndex(benchmark::State& state) {
+  const auto& path = big_log();
+  for (auto _ : state) {
+    LogReader r(path);
+    benchmark::DoNotOptimize(r.frame_count());
+  }
+  state.counters["frames"] = static_cast<double>(LogReader(path).frame_count());
+}
+BENCHMARK(BM_OpenAndIndex)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+void BM_SeekRandomFrame(benchmark::State& state) {  // read and decode one frame anywhere in the log
+  const LogReader r(big_log());
+  std::mt19937_64 rng(1);
+  log_format::Record rec;
+  for (auto _ : state) {
+    r.read(rng() % r.frame_count(), rec);
+    benchmark::DoNotOptimize(rec.result.radius);
+  }
+}
+BENCHMARK(BM_SeekRandomFrame)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+}  // namespace encircle
+
+BENCHMARK_MAIN();
