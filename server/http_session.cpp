@@ -2,7 +2,14 @@
 
 #include "server/websocket_session.h"
 
+#include "replay/log_reader.h"
+
 #include <boost/beast/websocket.hpp>
+
+#include <fcntl.h>
+#include <regex>
+#include <thread>
+#include <unistd.h>
 
 namespace encircle {
 
@@ -60,8 +67,22 @@ void HttpSession::run() {
 void HttpSession::do_read() {
   parser_.emplace();
   parser_->header_limit(kHeaderLimit);
-  parser_->body_limit(kBodyLimit);
+  // Beast checks Content-Length against the body limit while it parses the header, before we know the route;
+  // on_header sets the route's limit and checks the declared length itself. (Not boost::none: Boost 1.74
+  // compares the length with the optional, and an empty optional is less than every length.)
+  parser_->body_limit(std::numeric_limits<std::uint64_t>::max());
   stream_.expires_after(kRequestTimeout);
+  http::async_read_header(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_header, shared_from_this()));
+}
+
+void HttpSession::on_header(beast::error_code ec, std::size_t bytes) {
+  if (ec) return on_read(ec, bytes);
+  const auto& req = parser_->get();
+  const bool upload = req.method() == http::verb::post && req.target().starts_with("/api/logs");
+  const std::uint64_t limit = upload ? context_.options.upload_limit_bytes : kBodyLimit;
+  if (parser_->content_length() && *parser_->content_length() > limit) return on_read(http::error::body_limit, bytes);
+  parser_->body_limit(limit);
+  if (upload) stream_.expires_after(std::chrono::seconds(120));  // a large upload on a slow link
   http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
 }
 
@@ -88,11 +109,14 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
   }
   if (ec) {
     if (ec == http::error::header_limit || ec == http::error::body_limit)
-      return send(text_response(http::status::payload_too_large, 11, false, "request too large"));
+      return send(text_response(http::status::payload_too_large, 11, false,
+                                "request too large (logs up to " + std::to_string(context_.options.upload_limit_bytes) +
+                                    " bytes, other requests up to 16 KiB of body and 8 KiB of headers)"));
     return report_failure(ec, "http read");
   }
   auto& req = parser_->get();
   const std::string target(req.target());
+  if (req.method() == http::verb::post && target.starts_with("/api/logs")) return upload();
   if (boost::beast::websocket::is_upgrade(req)) {
     if (target != "/ws" && target.rfind("/ws?", 0) != 0)
       return send(text_response(http::status::not_found, req.version(), false, "the WebSocket endpoint is /ws"));
@@ -125,29 +149,114 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
   send(std::move(res));
 }
 
+bool HttpSession::origin_allowed(const std::string& origin, const std::string& host) const {
+  if (origin.empty()) return true;  // not a browser
+  bool allowed = origin == origin_of_host(host);
+  for (const auto& o : context_.options.allowed_origins) allowed = allowed || origin == o;
+  return allowed;
+}
+
+namespace {
+
+/// The value of `key` in the target's query string, if present.
+std::optional<std::string> query_value(const std::string& target, const std::string& key) {
+  const auto q = target.find('?');
+  if (q == std::string::npos) return std::nullopt;
+  for (std::size_t at = q + 1; at < target.size();) {
+    const std::size_t end = std::min(target.find('&', at), target.size());
+    const std::string pair = target.substr(at, end - at);
+    if (pair.rfind(key + "=", 0) == 0) return pair.substr(key.size() + 1);
+    at = end + 1;
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+bool HttpSession::token_in_query(const std::string& target) const {
+  if (context_.options.control_token.empty()) return true;
+  const auto token = query_value(target, "token");
+  return token && *token == context_.options.control_token;
+}
+
+std::pair<int, std::string> store_uploaded_log(const std::filesystem::path& dir, const std::string& name,
+                                               const std::string& body) {
+  static const std::regex plain("[A-Za-z0-9][A-Za-z0-9._-]{0,199}\\.jsonl");
+  auto fail = [](int status, const std::string& reason) { return std::pair{status, nlohmann::json{{"error", reason}}.dump()}; };
+  if (!std::regex_match(name, plain) || name.find("..") != std::string::npos)
+    return fail(400, "name must be a plain file name ending in .jsonl (letters, digits, . _ -)");
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  const auto final_path = dir / name;
+  if (std::filesystem::exists(final_path)) return fail(409, name + " exists already; a log is never overwritten");
+  const auto temp = dir / ("." + name + ".upload-" + std::to_string(::getpid()) + "-" +
+                           std::to_string(std::hash<std::thread::id>{}(std::this_thread::get_id())));
+  const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0) return fail(500, "cannot store the upload (" + std::string(std::strerror(errno)) + ")");
+  const bool written = ::write(fd, body.data(), body.size()) == static_cast<ssize_t>(body.size());
+  const bool closed = ::close(fd) == 0;
+  if (!written || !closed) {
+    std::filesystem::remove(temp, ec);
+    return fail(507, "cannot store the upload (disk full?)");
+  }
+  try {
+    const LogReader reader(temp);
+    reader.validate_all();
+    // link() refuses an existing name, so two uploads of one name cannot overwrite each other.
+    if (::link(temp.c_str(), final_path.c_str()) != 0) {
+      std::filesystem::remove(temp, ec);
+      return fail(409, name + " exists already; a log is never overwritten");
+    }
+    std::filesystem::remove(temp, ec);
+    nlohmann::json ok = {{"name", name}, {"frames", reader.frame_count()}};
+    if (!reader.warning().empty()) ok["warning"] = reader.warning();
+    return {201, ok.dump()};
+  } catch (const LogError& e) {
+    std::filesystem::remove(temp, ec);
+    std::string reason = e.what();
+    const std::string prefix = temp.string();
+    if (reason.rfind(prefix, 0) == 0) reason = name + reason.substr(prefix.size());  // name the file as uploaded
+    return fail(400, reason);
+  }
+}
+
+void HttpSession::upload() {
+  auto req = parser_->release();
+  const std::string target(req.target());
+  if (!origin_allowed(std::string(req[http::field::origin]), std::string(req[http::field::host])))
+    return send(text_response(http::status::forbidden, req.version(), false, "uploads are accepted from the dashboard's own origin only"));
+  if (!token_in_query(target))
+    return send(text_response(http::status::forbidden, req.version(), false, "this server needs the control token (?token=...) to upload"));
+  if (context_.uploads_in_progress.fetch_add(1) >= 2) {
+    context_.uploads_in_progress.fetch_sub(1);
+    return send(text_response(http::status::service_unavailable, req.version(), false, "two uploads are in progress; try again"));
+  }
+  const std::string name = query_value(target, "name").value_or("");
+  // Writing and validating a large log takes a while: do it off the network thread, answer on it.
+  std::thread([self = shared_from_this(), name, body = std::move(req.body()), version = req.version()]() mutable {
+    auto [status, text] = store_uploaded_log(self->context_.options.session.logs_dir, name, body);
+    self->context_.uploads_in_progress.fetch_sub(1);
+    net::post(self->stream_.get_executor(), [self, status = status, text = std::move(text), version] {
+      http::response<http::string_body> res{static_cast<http::status>(status), version};
+      res.set(http::field::server, "encircle");
+      res.set(http::field::content_type, "application/json");
+      res.keep_alive(false);
+      res.body() = text;
+      res.prepare_payload();
+      self->send(std::move(res));
+    });
+  }).detach();
+}
+
 void HttpSession::upgrade() {
   auto req = parser_->release();
   const std::string origin(req[http::field::origin]);
-  if (!origin.empty()) {
-    bool allowed = origin == origin_of_host(std::string(req[http::field::host]));
-    for (const auto& o : context_.options.allowed_origins) allowed = allowed || origin == o;
-    if (!allowed)
-      return send(text_response(http::status::forbidden, req.version(), false,
-                                "origin " + origin + " may not open the WebSocket (start the server with --allow-origin " +
-                                    origin + " to allow it)"));
-  }
-  bool can_control = context_.options.control_token.empty();
+  if (!origin_allowed(origin, std::string(req[http::field::host])))
+    return send(text_response(http::status::forbidden, req.version(), false,
+                              "origin " + origin + " may not open the WebSocket (start the server with --allow-origin " +
+                                  origin + " to allow it)"));
   const std::string target(req.target());
-  const std::string token_key = "token=";
-  if (const auto q = target.find('?'); q != std::string::npos && !context_.options.control_token.empty()) {
-    for (std::size_t at = q + 1; at < target.size();) {
-      const std::size_t end = std::min(target.find('&', at), target.size());
-      const std::string pair = target.substr(at, end - at);
-      if (pair.rfind(token_key, 0) == 0 && pair.substr(token_key.size()) == context_.options.control_token)
-        can_control = true;
-      at = end + 1;
-    }
-  }
+  const bool can_control = token_in_query(target);
   std::size_t count;
   {
     std::lock_guard lock(context_.clients_mutex);
@@ -178,3 +287,4 @@ void HttpSession::on_write(bool keep_alive, beast::error_code ec, std::size_t) {
 }
 
 }  // namespace encircle
+

@@ -22,6 +22,7 @@ struct Server::Context {
   mutable std::mutex clients_mutex;
   std::unordered_map<ClientId, std::weak_ptr<WebSocketSession>> clients;
   std::atomic<ClientId> next_client{1};
+  std::atomic<int> uploads_in_progress{0};
   boost::asio::io_context ioc;
   std::unique_ptr<Session> session;
 

@@ -96,6 +96,24 @@ HttpResult http_get(unsigned short port, const std::string& target, http::verb v
   return {static_cast<int>(res.result_int()), std::string(res[http::field::content_type]), res.body()};
 }
 
+HttpResult http_post(unsigned short port, const std::string& target, const std::string& body) {
+  net::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect({net::ip::make_address("127.0.0.1"), port});
+  set_timeouts(s, 10s);
+  http::request<http::string_body> req{http::verb::post, target, 11};
+  req.set(http::field::host, "127.0.0.1");
+  req.body() = body;
+  req.prepare_payload();
+  beast::error_code ec;
+  http::write(s, req, ec);
+  beast::flat_buffer b;
+  http::response<http::string_body> res;
+  http::read(s, b, res, ec);
+  if (ec) return {0, "", ec.message()};
+  return {static_cast<int>(res.result_int()), std::string(res[http::field::content_type]), res.body()};
+}
+
 class ServerTest : public ::testing::Test {
  protected:
   ServerOptions options() {
@@ -545,6 +563,41 @@ TEST_F(ServerTest, ABadLogIsRefusedWithItsFileAndLine) {
   c.send({{"type", "select_source"}, {"id", 2}, {"source", {{"kind", "log"}, {"name", "good.jsonl"}, {"mode", "rewind"}}}});
   EXPECT_EQ(c.reply_to(2)["type"], "error");
   EXPECT_EQ(c.next_state()["replay"], nullptr);  // the live run goes on
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, UploadsALogWithLimitsAndNeverOverwrites) {
+  const auto dir = make_logs("upload");
+  std::string good;
+  {
+    std::ifstream in(dir / "good.jsonl");
+    good.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  o.upload_limit_bytes = good.size() + 1000;
+  const auto port = start(o);
+  const HttpResult ok = http_post(port, "/api/logs?name=flight2.jsonl", good);
+  EXPECT_EQ(ok.status, 201) << ok.body;
+  EXPECT_EQ(json::parse(ok.body)["frames"], 400);
+  EXPECT_TRUE(std::filesystem::exists(dir / "flight2.jsonl"));
+  EXPECT_EQ(http_post(port, "/api/logs?name=flight2.jsonl", good).status, 409);
+  const HttpResult bad = http_post(port, "/api/logs?name=junk.jsonl", "not a log at all\n");
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_EQ(json::parse(bad.body)["error"], "junk.jsonl:1: not an encircle log (the first line is not a JSON header)");
+  EXPECT_FALSE(std::filesystem::exists(dir / "junk.jsonl"));
+  EXPECT_EQ(http_post(port, "/api/logs?name=../escape.jsonl", good).status, 400);
+  EXPECT_EQ(http_post(port, "/api/logs?name=big.jsonl", good + std::string(2000, ' ')).status, 413);
+  Client c(port);
+  c.read();
+  c.send({{"type", "list"}, {"id", 1}});
+  bool listed = false;
+  const json listing = c.reply_to(1);
+  for (const auto& src : listing["sources"]) listed |= src["name"] == "flight2.jsonl";
+  EXPECT_TRUE(listed) << listing.dump();
+  int leftovers = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) leftovers += e.path().filename().string()[0] == '.';
+  EXPECT_EQ(leftovers, 0) << "temporary upload files were left behind";
   std::filesystem::remove_all(dir);
 }
 

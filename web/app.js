@@ -82,6 +82,7 @@
       case 'state': onState(m); break;
       case 'ack': {
         const c = pending.get(m.id); pending.delete(m.id);
+        if (c && c.type === 'list') { buildSources(m.sources); if (hello) $('source').value = sourceValue(hello.source); }
         if (c && c.type === 'set_gains' && m.problems)
           for (const p of m.problems) if (p.severity === 'outside_proof') showMessage(p.message, 'info');
         break;
@@ -506,6 +507,27 @@
       send({ type: 'control', action: 'speed', value: v === 'max' ? 'max' : Number(v) });
     });
     $('source').addEventListener('change', () => send({ type: 'select_source', source: sourceCommand($('source').value) }));
+    $('upload').addEventListener('change', async () => {
+      const file = $('upload').files[0];
+      if (!file) return;
+      const token = new URLSearchParams(location.search).get('token');
+      const url = `/api/logs?name=${encodeURIComponent(file.name)}` + (token ? `&token=${encodeURIComponent(token)}` : '');
+      try {
+        const res = await fetch(url, { method: 'POST', body: file });
+        const text = await res.text();
+        let body = {};
+        try { body = JSON.parse(text); } catch (e) { body = { error: text.trim() }; }
+        if (res.status === 201) {
+          showMessage(`Uploaded ${body.name}: ${body.frames} frames` + (body.warning ? ` (${body.warning})` : ''), 'info');
+          send({ type: 'list' });
+        } else {
+          showMessage(`Upload of ${file.name} refused: ${body.error || res.statusText}`);
+        }
+      } catch (e) {
+        showMessage(`Upload of ${file.name} failed: ${e.message}`);
+      }
+      $('upload').value = '';
+    });
     $('record').addEventListener('click', () => send({ type: 'control', action: 'record', value: !(latest && latest.recording) }));
     $('loop').addEventListener('change', () => send({ type: 'control', action: 'loop', value: $('loop').checked }));
     const scrub = $('scrub');

@@ -115,6 +115,16 @@ test('switching the source to another scenario restarts the view', async () => {
   assert.deepStrictEqual(pageErrors, []);
 });
 
+test('a log uploaded from the browser appears among the sources', async () => {
+  const file = path.join(os.tmpdir(), `uploaded-${process.pid}.jsonl`);
+  fs.copyFileSync(path.join(logsDir, 'flight.jsonl'), file);
+  await page.setInputFiles('#upload', file);
+  const value = `log:replay:${path.basename(file)}`;
+  await until('listed', () => page.evaluate((v) => [...document.querySelectorAll('#source option')].some((o) => o.value === v), value));
+  assert.ok(fs.existsSync(path.join(logsDir, path.basename(file))));
+  fs.rmSync(file);
+});
+
 test('a logged flight replays, and a seek makes the plots jump to that step', async () => {
   await page.selectOption('#source', 'log:replay:flight.jsonl');
   await until('replay mode', () => page.evaluate(() => {
