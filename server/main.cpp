@@ -1,5 +1,6 @@
 // encircle: the program. Subcommands live in their own files; this only dispatches.
 #include "server/export_command.h"
+#include "server/import_command.h"
 #include "server/run_command.h"
 #include "server/serve_command.h"
 
@@ -17,7 +18,8 @@ void usage(std::FILE* to) {
                "usage: encircle <command> [options]\n"
                "  run     run a scenario headless (encircle run --help)\n"
                "  serve   start the dashboard server (encircle serve --help)\n"
-               "  export  write a log as CSV (encircle export --help)\n",
+               "  export  write a log as CSV (encircle export --help)\n"
+               "  import  turn recorded trajectories (TUM) into a log of ranges (encircle import --help)\n",
                ENCIRCLE_VERSION);
 }
 
@@ -36,6 +38,7 @@ int main(int argc, char** argv) {
   if (cmd == "run") return encircle::run_command(args);
   if (cmd == "serve") return encircle::serve_command(args);
   if (cmd == "export") return encircle::export_command(args);
+  if (cmd == "import") return encircle::import_command(args);
   if (cmd == "--help" || cmd == "-h" || cmd == "help") {
     usage(stdout);
     return 0;
