@@ -84,9 +84,9 @@ TargetSpec parse_target(const json& j, const std::string& path) {
   return t;
 }
 
-NoiseSpec parse_noise(const json& j, const std::string& path) {
+NoiseSpec parse_noise(const json& j, const std::string& path, const std::filesystem::path& base) {
   Object o(j, path, {"range_sigma", "range_bias", "dropout", "outlier_probability", "outlier_sigma",
-                     "displacement_sigma", "displacement_bias", "seed"});
+                     "displacement_sigma", "displacement_bias", "seed", "range_residuals"});
   NoiseSpec n;
   n.range_sigma = o.number_in("range_sigma", 0.0, 0.0, 100.0);
   n.range_bias = o.number_in("range_bias", 0.0, -100.0, 100.0);
@@ -96,6 +96,15 @@ NoiseSpec parse_noise(const json& j, const std::string& path) {
   n.displacement_sigma = o.number_in("displacement_sigma", 0.0, 0.0, 10.0);
   if (o.has("displacement_bias")) n.displacement_bias = o.vec3("displacement_bias");
   n.seed = static_cast<std::uint64_t>(o.integer("seed", 1, 0, std::numeric_limits<std::int64_t>::max()));
+  if (o.has("range_residuals")) {
+    const std::filesystem::path file = o.string("range_residuals", "");
+    if (file.empty()) throw Error(o.path("range_residuals"), "expected the path of a range noise profile");
+    try {
+      n.range_residuals = std::make_shared<const RangeNoiseProfile>(load_profile(file.is_absolute() ? file : base / file));
+    } catch (const Error& e) {
+      throw Error(o.path("range_residuals"), e.what());
+    }
+  }
   return n;
 }
 
@@ -161,7 +170,7 @@ json gains_to_json(const Gains& g) {
   return j;
 }
 
-Scenario parse_scenario(const json& doc, const std::string& origin) {
+Scenario parse_scenario(const json& doc, const std::string& origin, const std::filesystem::path& base) {
   auto at = [&](const std::string& p) { return origin.empty() ? p : p.empty() ? origin : origin + ": " + p; };
   try {
     Object o(doc, "", {"name", "description", "steps", "dt", "agents", "center_estimate", "targets", "gains",
@@ -184,7 +193,7 @@ Scenario parse_scenario(const json& doc, const std::string& origin) {
     for (const auto& p : validate(s.gains))
       if (p.severity == GainProblem::Severity::error) throw Error(json_read::child("gains", p.field), p.message);
     s.agent_max_step = o.number_in("agent_max_step", 0.0, 0.0, 1e6);
-    if (o.has("noise")) s.noise = parse_noise(o.at("noise"), "noise");
+    if (o.has("noise")) s.noise = parse_noise(o.at("noise"), "noise", base);
     s.estimator = o.string("estimator", "paper");
     if (s.estimator != "paper") throw Error("estimator", "unknown estimator \"" + s.estimator + "\" (known: paper)");
     return s;
@@ -205,7 +214,7 @@ Scenario load_scenario(const std::filesystem::path& file) {
   if (!in) throw Error(name, "cannot open the scenario file");
   std::stringstream buf;
   buf << in.rdbuf();
-  Scenario s = parse_scenario(json_read::parse(buf.str(), name), name);
+  Scenario s = parse_scenario(json_read::parse(buf.str(), name), name, file.parent_path());
   s.file = file;
   return s;
 }

@@ -3,11 +3,13 @@
 // Documented in docs/scenario-format.md.
 #include "core/gains.h"
 #include "core/types.h"
+#include "sensors/range_noise.h"
 
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -43,6 +45,8 @@ struct NoiseSpec {
   double displacement_sigma = 0.0;   ///< Gaussian noise on each measured displacement component [m per step]
   Vec3 displacement_bias = Vec3::Zero();  ///< constant odometry bias [m per step]: dead reckoning drifts
   std::uint64_t seed = 1;
+  /// Range errors drawn from a measured distribution (sensors/range_noise.h), added to the above; null: none.
+  std::shared_ptr<const RangeNoiseProfile> range_residuals;
 };
 
 struct Scenario {
@@ -69,8 +73,8 @@ constexpr std::uintmax_t kMaxScenarioBytes = 16u << 20;
 
 /// Reads and validates a scenario file; throws json_read::Error naming the file and the JSON path.
 Scenario load_scenario(const std::filesystem::path& file);
-/// Validates a parsed document; `origin` prefixes error messages.
-Scenario parse_scenario(const nlohmann::json& doc, const std::string& origin = "");
+/// Validates a parsed document; `origin` prefixes error messages; relative paths inside are taken from `base`.
+Scenario parse_scenario(const nlohmann::json& doc, const std::string& origin = "", const std::filesystem::path& base = ".");
 
 /// Gains from a JSON object of {name: value} on top of `base`; unknown names are errors.
 Gains parse_gains(const nlohmann::json& j, const std::string& path, Gains base);

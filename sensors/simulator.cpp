@@ -91,7 +91,7 @@ void Simulator::measure() {
   }
   f.center_true = c;
   f.center_displacement_true = c_next - c;  // h(k) (3)
-  const bool noisy = noise_.range_sigma > 0 || noise_.dropout > 0 || noise_.outlier_probability > 0;
+  const bool noisy = noise_.range_sigma > 0 || noise_.dropout > 0 || noise_.outlier_probability > 0 || noise_.range_residuals;
   for (int i = 0; i < 2; ++i) {
     for (std::size_t j = 0; j < m; ++j) {
       const std::size_t idx = i * m + j;
@@ -99,6 +99,7 @@ void Simulator::measure() {
       bool valid = true;
       if (noisy) {
         l += noise_.range_sigma * normal_(rng_);
+        if (noise_.range_residuals) l += noise_.range_residuals->draw(rng_);
         if (noise_.outlier_probability > 0 && uniform_(rng_) < noise_.outlier_probability)
           l += noise_.outlier_sigma * normal_(rng_);
         if (noise_.dropout > 0 && uniform_(rng_) < noise_.dropout) valid = false;

@@ -3,6 +3,7 @@
 #include "core/encirclement_loop.h"
 #include "replay/log_format.h"
 #include "replay/log_writer.h"
+#include "sensors/range_noise.h"
 #include "sensors/tum.h"
 
 #include <cmath>
@@ -215,6 +216,35 @@ int import_tum(const std::vector<std::string>& args) {
   return 0;
 }
 
+int import_uwb(const std::vector<std::string>& args) {
+  std::string dir, out;
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    if (args[i] == "--out" && i + 1 < args.size()) out = args[++i];
+    else if (dir.empty() && args[i].rfind("--", 0) != 0) dir = args[i];
+    else {
+      std::fprintf(stderr, "encircle import uwb: unexpected '%s'\n", args[i].c_str());
+      return 2;
+    }
+  }
+  if (dir.empty() || out.empty()) {
+    std::fprintf(stderr, "usage: encircle import uwb DIR --out PROFILE.json\n"
+                         "  DIR holds A*.csv (one per anchor) and trajectory.csv (the tag's reference path), as in\n"
+                         "  the UWB-dataset; the profile is the distribution of measured range - reference distance.\n");
+    return 2;
+  }
+  try {
+    const RangeNoiseProfile p = uwb_residuals(dir);
+    save_profile(p, out);
+    std::fprintf(stderr, "encircle import uwb: %zu ranges; residual median %+.3f m, 5-95 %% %+.3f to %+.3f m; "
+                         "dropout %.1f %%; profile in %s\n",
+                 p.samples, p.quantile(0.5), p.quantile(0.05), p.quantile(0.95), 100 * p.dropout, out.c_str());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "encircle import uwb: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
+
 }  // namespace
 
 int import_command(const std::vector<std::string>& args) {
@@ -223,7 +253,8 @@ int import_command(const std::vector<std::string>& args) {
     return args.empty() ? 2 : 0;
   }
   if (args[0] == "tum") return import_tum({args.begin() + 1, args.end()});
-  std::fprintf(stderr, "encircle import: unknown format '%s' (known: tum)\n", args[0].c_str());
+  if (args[0] == "uwb") return import_uwb({args.begin() + 1, args.end()});
+  std::fprintf(stderr, "encircle import: unknown format '%s' (known: tum, uwb)\n", args[0].c_str());
   return 2;
 }
 
