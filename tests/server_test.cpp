@@ -566,6 +566,25 @@ TEST_F(ServerTest, ABadLogIsRefusedWithItsFileAndLine) {
   std::filesystem::remove_all(dir);
 }
 
+TEST_F(ServerTest, ARecordingThatCannotBeWrittenIsReportedAndTheLoopGoesOn) {
+  ServerOptions o = options();
+  o.session.record_dir = "/proc/encircle-cannot-create-this";  // fails even for root
+  const auto port = start(o);
+  Client c(port);
+  const json hello = c.read();
+  bool reported = false;
+  for (const auto& e : hello["events"]) reported |= e["event"] == "recording" && e["state"] == "failed";
+  EXPECT_TRUE(reported) << hello["events"].dump();
+  c.send({{"type", "control"}, {"id", 1}, {"action", "record"}, {"value", true}});
+  const json refused = c.reply_to(1);
+  EXPECT_EQ(refused["type"], "error");
+  EXPECT_NE(refused["reason"].get<std::string>().find("cannot record: /proc/encircle-cannot-create-this"), std::string::npos)
+      << refused.dump();
+  const int k1 = c.next_state()["k"];
+  const json later = c.read_until([k1](const json& m) { return m["type"] == "state" && m["k"].get<int>() > k1 + 5; });
+  EXPECT_TRUE(later.is_object()) << "the loop stopped";
+}
+
 TEST_F(ServerTest, UploadsALogWithLimitsAndNeverOverwrites) {
   const auto dir = make_logs("upload");
   std::string good;
