@@ -85,6 +85,20 @@ Line header(const Header& h) {
   return j;
 }
 
+Header simulation_header(const Scenario& s, std::uint64_t seed, const std::string& scenario_path) {
+  Header h;
+  h.program = std::string("encircle ") + ENCIRCLE_VERSION;
+  h.created = utc_now_iso8601();
+  h.source = {{"kind", "simulator"}, {"scenario", scenario_path}, {"seed", seed}};
+  h.scenario = s.document;
+  h.gains = s.gains;
+  h.estimator = s.estimator;
+  h.targets = s.targets.size();
+  h.dt = s.dt;
+  h.setup = {s.center_estimate, s.target_weights()};
+  return h;
+}
+
 Line frame(const Frame& f, const StepResult& r, const std::vector<std::string>& gains_outside_proof) {
   const std::size_t m = f.target_count();
   json ranges = json::array();

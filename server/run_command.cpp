@@ -149,17 +149,7 @@ int run_command(const std::vector<std::string>& args) {
       std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
       return 1;
     }
-    log_format::Header h;
-    h.program = std::string("encircle ") + ENCIRCLE_VERSION;
-    h.created = log_format::utc_now_iso8601();
-    h.source = {{"kind", "simulator"}, {"scenario", opt->scenario}, {"seed", seed}};
-    h.scenario = scenario.document;
-    h.gains = scenario.gains;
-    h.estimator = scenario.estimator;
-    h.targets = scenario.targets.size();
-    h.dt = scenario.dt;
-    h.setup = {scenario.center_estimate, scenario.target_weights()};
-    log.write(log_format::header(h));
+    log.write(log_format::header(log_format::simulation_header(scenario, seed, opt->scenario)));
   }
 
   Simulator sim(scenario, seed);

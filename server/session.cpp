@@ -279,20 +279,17 @@ bool Session::start_recording() {
     return false;
   }
   log_format::Header h;
-  h.program = std::string("encircle ") + ENCIRCLE_VERSION;
-  h.created = log_format::utc_now_iso8601();
   if (r.scenario) {
-    h.source = {{"kind", "simulator"}, {"scenario", r.scenario->file.string()}, {"seed", r.scenario->noise.seed}};
-    h.scenario = r.scenario->document;
-    h.estimator = r.scenario->estimator;
-    h.targets = r.scenario->targets.size();
+    h = log_format::simulation_header(*r.scenario, r.scenario->noise.seed, r.scenario->file.string());
   } else {
+    h.program = std::string("encircle ") + ENCIRCLE_VERSION;
+    h.created = log_format::utc_now_iso8601();
     h.source = {{"kind", "recorded_input"}, {"log", r.log->path().string()}};
     h.targets = r.log->header().targets;
+    h.dt = r.dt;
+    h.setup = r.setup;
   }
-  h.gains = r.gains;
-  h.dt = r.dt;
-  h.setup = r.setup;
+  h.gains = r.gains;  // the gains in force when the recording starts
   r.recorder.write(log_format::header(h));
   emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "started"}, {"file", r.recorder.path().filename().string()}});
   return true;

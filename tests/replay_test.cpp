@@ -41,15 +41,7 @@ struct Written { std::vector<Frame> frames; std::vector<StepResult> results; };
 Written write_log(const Scenario& s, std::int64_t steps, const fs::path& path) {
   LogWriter w;
   EXPECT_TRUE(w.open(path)) << w.error();
-  log_format::Header h;
-  h.program = "test";
-  h.source = {{"kind", "simulator"}};
-  h.scenario = s.document;
-  h.gains = s.gains;
-  h.targets = s.targets.size();
-  h.dt = s.dt;
-  h.setup = {s.center_estimate, s.target_weights()};
-  w.write(log_format::header(h));
+  w.write(log_format::header(log_format::simulation_header(s, s.noise.seed, "test")));
   Written out;
   test::run_closed_loop(s, steps, [&](const Frame& f, const StepResult& r) {
     w.write(log_format::frame(f, r, {}));
