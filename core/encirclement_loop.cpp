@@ -2,6 +2,7 @@
 
 #include "core/controller.h"
 #include "core/displacement_output.h"
+#include "core/radius.h"
 
 #include <algorithm>
 #include <cmath>
@@ -15,13 +16,17 @@ bool Frame::range_ok(int agent, std::size_t target) const {
 }
 
 EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
-    : gains_(gains), gamma_(setup.target_weights), fwnn_(gains), rls_(gains), radius_(gains),
-      center_prev_(setup.center_estimate) {}
+    : gains_(gains), gamma_(setup.target_weights),
+      estimator_(make_estimator(gains, setup.center_estimate, Vec3::Zero())), radius_(gains) {
+  last_.center_estimate = setup.center_estimate;
+}
 
 void EncirclementLoop::set_gains(const Gains& gains) {
+  if (gains.estimator != gains_.estimator)
+    estimator_ = make_estimator(gains, last_.center_estimate, last_.displacement_prediction);
+  else
+    estimator_->set_gains(gains);
   gains_ = gains;
-  fwnn_.set_gains(gains);
-  rls_.set_gains(gains);
   radius_.set_gains(gains);
 }
 
@@ -50,26 +55,13 @@ StepResult EncirclementLoop::step(const Frame& f) {
     if (measured) psi += gamma_[j] * target_output(x1, x2, f.range(0, j), f.range(1, j));  // (8)-(9)
   }
   out.psi = measured ? psi : std::numeric_limits<double>::quiet_NaN();
-  out.displacement_output = std::numeric_limits<double>::quiet_NaN();
 
-  const Vec3 center_prediction = started_ ? Vec3(center_prev_ + h_prev_) : center_prev_;  // C_pred, §2.5
-
-  if (measured && have_psi_prev_) {  // §2.3-2.4
-    const double dpsi = gains_.displacement_output == DisplacementOutputMode::raw
-                            ? displacement_output_raw(psi, psi_prev_)
-                            : displacement_output_compensated(psi, psi_prev_, p12, p12_prev_, center_prediction);
-    if (std::isfinite(dpsi)) {
-      fwnn_.train(dpsi - p12_prev_.dot(h_prev_), p12_prev_);  // (12) on the observable residual p12^T e_h
-      dpsi_last_ = dpsi;
-      out.displacement_output = dpsi;
-      out.flags |= kFwnnTrained;
-    }
-  }
-
-  Vec3 center = measured ? rls_.correct(center_prediction, p12, psi) : center_prediction;  // (14)-(15)
-  if (!center.allFinite()) center = center_prediction.allFinite() ? center_prediction : center_prev_;
-  Vec3 h = fwnn_.predict(dpsi_last_);  // (13)
-  if (!h.allFinite()) h.setZero();
+  const EstimatorStep est = estimator_->step(p12, psi, measured);  // (12)-(15), or the Kalman filter
+  const Vec3& center = est.center;
+  const Vec3& h = est.displacement;
+  out.displacement_output = est.displacement_output;
+  if (est.trained) out.flags |= kFwnnTrained;
+  if (est.step_condition_violated) out.flags |= kFwnnStepConditionViolated;
 
   double radius;
   if (measured) {
@@ -81,10 +73,6 @@ StepResult EncirclementLoop::step(const Frame& f) {
     out.flags |= kRadiusHeld;
   }
 
-  const double psi_k = fwnn_.step_condition_psi(p12);
-  const double a_psi = gains_.alpha * psi_k;
-  if (!(a_psi * (2.0 - a_psi) > 0.0)) out.flags |= kFwnnStepConditionViolated;
-
   out.upsilon = preset_trajectory(radius, gains_.rho, f.k, x1, center);
   const Commands cmd = dasc(f.agents, center, out.upsilon, h, gains_.beta, gains_.max_step);  // (18)
   out.commands = cmd.u;
@@ -95,7 +83,7 @@ StepResult EncirclementLoop::step(const Frame& f) {
   out.center_estimate = center;
   out.displacement_prediction = h;
   out.radius = radius;
-  out.covariance = rls_.covariance();
+  out.covariance = est.covariance;
 
   // Errors, ALGORITHM.md §3.
   out.errors_from_truth = f.has_truth;
@@ -118,13 +106,6 @@ StepResult EncirclementLoop::step(const Frame& f) {
   out.clearance = clearance;
   if (clearance < gains_.b) out.flags |= kClearanceUnderB;
 
-  // Carry the state into step k+1.
-  started_ = true;
-  have_psi_prev_ = measured;
-  if (measured) psi_prev_ = psi;
-  p12_prev_ = p12;
-  center_prev_ = center;
-  h_prev_ = h;
   last_ = out;
   return out;
 }

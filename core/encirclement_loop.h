@@ -1,7 +1,6 @@
 #pragma once
 // The paper's estimate-control loop, one step at a time (ALGORITHM.md §2), composed of the units beside it.
-#include "core/center_estimator.h"
-#include "core/fwnn.h"
+#include "core/center_estimator_interface.h"
 #include "core/gains.h"
 #include "core/radius.h"
 #include "core/types.h"
@@ -29,29 +28,20 @@ class EncirclementLoop {
 
   StepResult step(const Frame& frame);
 
-  /// New gains from the next step on. Precondition: !has_errors(validate(gains)).
+  /// New gains from the next step on. Precondition: !has_errors(validate(gains)). A change of estimator starts
+  /// the new one from the current C_hat and h_hat, so the agents do not jump.
   void set_gains(const Gains& gains);
   const Gains& gains() const { return gains_; }
 
-  const Mat3& covariance() const { return rls_.covariance(); }
-  const Fwnn& fwnn() const { return fwnn_; }
+  const Mat3& covariance() const { return last_.covariance; }
   int radius_changes() const { return radius_.changes(); }
   std::size_t target_count() const { return gamma_.size(); }
 
  private:
   Gains gains_;
   std::vector<double> gamma_;
-  Fwnn fwnn_;
-  CenterRls rls_;
+  std::unique_ptr<CenterEstimator> estimator_;
   RadiusRule radius_;
-
-  bool started_ = false;
-  bool have_psi_prev_ = false;
-  double psi_prev_ = 0.0;
-  double dpsi_last_ = 0.0;       ///< last observed displacement output, the FWNN's input (§2.6)
-  Vec3 p12_prev_ = Vec3::Zero();
-  Vec3 center_prev_;             ///< C_hat(k-1)
-  Vec3 h_prev_ = Vec3::Zero();   ///< h_hat(k-1)
   StepResult last_;
 };
 

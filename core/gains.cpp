@@ -22,8 +22,18 @@ bool ProvenRange::contains(double v) const {
   return above && below;
 }
 
+const std::vector<std::string>& choice_names(DisplacementOutputMode) {
+  static const std::vector<std::string> names = {"raw", "compensated"};
+  return names;
+}
+const std::vector<std::string>& choice_names(EstimatorKind) {
+  static const std::vector<std::string> names = {"paper", "kalman"};
+  return names;
+}
+
 const std::vector<GainField>& gain_fields() {
   static const std::vector<GainField> fields = {
+      {"estimator", &Gains::estimator, "centre estimator: \"paper\" (FWNN + RLS) or \"kalman\" (constant velocity)"},
       {"beta", &Gains::beta, "DASC gain (18)"},
       {"rho", &Gains::rho, "circumnavigation frequency, 0 < rho < 1"},
       {"b", &Gains::b, "clearance added to the radius (19) [m]"},
@@ -46,6 +56,9 @@ const std::vector<GainField>& gain_fields() {
       {"radius_fall_margin", &Gains::radius_fall_margin, "margin before the radius falls a level [m]"},
       {"radius_hold_steps", &Gains::radius_hold_steps, "steps the margin must hold before r falls"},
       {"conservative_mirror", &Gains::conservative_mirror, "take the larger mirror reading of d_j"},
+      {"kalman_position_noise", &Gains::kalman_position_noise, "Kalman: centre motion noise per step [m]"},
+      {"kalman_velocity_noise", &Gains::kalman_velocity_noise, "Kalman: change of h per step [m/step]"},
+      {"kalman_measurement_noise", &Gains::kalman_measurement_noise, "Kalman: std of psi [m^2]"},
   };
   return fields;
 }
@@ -104,6 +117,9 @@ std::vector<GainProblem> validate(const Gains& g) {
   if (!(g.wavelet_scale > 0.0)) error("wavelet_scale", "wavelet_scale must be > 0");
   if (!(g.radius_step > 0.0)) error("radius_step", "radius_step must be > 0 m");
   if (!(g.radius_fall_margin >= 0.0)) error("radius_fall_margin", "radius_fall_margin must be >= 0 m");
+  if (!(g.kalman_position_noise >= 0.0)) error("kalman_position_noise", "kalman_position_noise must be >= 0 m");
+  if (!(g.kalman_velocity_noise > 0.0)) error("kalman_velocity_noise", "kalman_velocity_noise must be > 0 m per step");
+  if (!(g.kalman_measurement_noise > 0.0)) error("kalman_measurement_noise", "kalman_measurement_noise must be > 0 m^2");
   if (g.radius_hold_steps < 0 || g.radius_hold_steps > 1000000)
     error("radius_hold_steps", "radius_hold_steps = " + std::to_string(g.radius_hold_steps) + " is outside 0..1000000");
 

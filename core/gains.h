@@ -8,8 +8,26 @@
 namespace encircle {
 
 enum class DisplacementOutputMode { raw, compensated };
+enum class EstimatorKind { paper, kalman };
+
+// Names of the choices, as written in files and on the wire.
+const std::vector<std::string>& choice_names(DisplacementOutputMode);
+const std::vector<std::string>& choice_names(EstimatorKind);
+template <class E>
+const std::string& choice_name(E value) { return choice_names(value)[static_cast<std::size_t>(value)]; }
+template <class E>
+bool parse_choice(std::string_view name, E& out) {
+  const auto& names = choice_names(E{});
+  for (std::size_t i = 0; i < names.size(); ++i)
+    if (names[i] == name) {
+      out = static_cast<E>(i);
+      return true;
+    }
+  return false;
+}
 
 struct Gains {
+  EstimatorKind estimator = EstimatorKind::paper;  ///< which centre estimator (center_estimator_interface.h)
   // Controller and trajectory
   double beta = -0.85;              ///< DASC gain (18); proven for (-1/sqrt3 - 1, 1/sqrt3 - 1] (35)
   double rho = 1.0 / 24.0;          ///< circumnavigation frequency of Upsilon, 0 < rho < 1
@@ -36,6 +54,10 @@ struct Gains {
   double radius_fall_margin = 0.05; ///< r falls a level only when max d_j is this far below it [m]
   int radius_hold_steps = 20;       ///< ... for this many consecutive steps
   bool conservative_mirror = true;  ///< take the larger of the two acos readings of d_j
+  // Kalman estimator (kalman_estimator.h), beyond the paper
+  double kalman_position_noise = 0.002;    ///< std of the centre's unmodelled motion per step [m]
+  double kalman_velocity_noise = 0.002;    ///< std of the change of h per step [m per step]
+  double kalman_measurement_noise = 0.05;  ///< std of psi [m^2]
 
   bool operator==(const Gains&) const = default;
 };
@@ -54,7 +76,7 @@ bool has_errors(const std::vector<GainProblem>& problems);
 /// One tunable, by the name used in scenario files, logs and the wire protocol.
 struct GainField {
   const char* name;
-  std::variant<double Gains::*, int Gains::*, bool Gains::*, DisplacementOutputMode Gains::*> member;
+  std::variant<double Gains::*, int Gains::*, bool Gains::*, DisplacementOutputMode Gains::*, EstimatorKind Gains::*> member;
   const char* help;  ///< meaning and unit, one line
 };
 const std::vector<GainField>& gain_fields();

@@ -78,7 +78,7 @@ Line header(const Header& h) {
   j["source"] = h.source;
   j["scenario"] = h.scenario;
   j["gains"] = gains_to_json(h.gains);
-  j["estimator"] = h.estimator;
+  j["estimator"] = choice_name(h.gains.estimator);  // also in gains; here for a reader skimming the header
   j["targets"] = h.targets;
   j["dt"] = h.dt;
   j["setup"] = {{"center_estimate", vec(h.setup.center_estimate)}, {"target_weights", h.setup.target_weights}};
@@ -92,7 +92,6 @@ Header simulation_header(const Scenario& s, std::uint64_t seed, const std::strin
   h.source = {{"kind", "simulator"}, {"scenario", scenario_path}, {"seed", seed}};
   h.scenario = s.document;
   h.gains = s.gains;
-  h.estimator = s.estimator;
   h.targets = s.targets.size();
   h.dt = s.dt;
   h.setup = {s.center_estimate, s.target_weights()};
@@ -168,7 +167,6 @@ Header parse_header(const json& j) {
   h.source = j.value("source", json::object());
   h.scenario = j.value("scenario", json(nullptr));
   h.gains = parse_gains(field(j, "gains", p), sub(p, "gains"), Gains{});
-  h.estimator = j.value("estimator", "paper");
   const json& targets = field(j, "targets", p);
   if (!targets.is_number_unsigned() || targets.get<std::size_t>() < 1 || targets.get<std::size_t>() > kMaxTargets)
     throw Error(sub(p, "targets"), "expected a target count 1.." + std::to_string(kMaxTargets));

@@ -26,7 +26,6 @@ struct Header {
   nlohmann::json source;      ///< {"kind": "simulator", "scenario": "scenarios/paper.json", "seed": 1}
   nlohmann::json scenario;    ///< the scenario document as read (null when the source was not a scenario)
   Gains gains;
-  std::string estimator = "paper";
   std::size_t targets = 0;
   double dt = 0.1;
   LoopSetup setup;            ///< C_hat(0) and gamma: what a loop needs to recompute the run

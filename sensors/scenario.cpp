@@ -144,9 +144,10 @@ Gains parse_gains(const json& j, const std::string& path, Gains g) {
             if (!value.is_boolean()) throw Error(p, "expected true or false, got " + json_read::type_name(value));
             g.*member = value.get<bool>();
           } else {
-            if (value == "raw") g.*member = DisplacementOutputMode::raw;
-            else if (value == "compensated") g.*member = DisplacementOutputMode::compensated;
-            else throw Error(p, "expected \"raw\" or \"compensated\", got " + value.dump());
+            std::string list;
+            for (const auto& n : choice_names(T{})) list += (list.empty() ? "\"" : ", \"") + n + "\"";
+            if (!value.is_string() || !parse_choice(value.get<std::string>(), g.*member))
+              throw Error(p, "expected one of " + list + ", got " + value.dump());
           }
         },
         f->member);
@@ -160,8 +161,8 @@ json gains_to_json(const Gains& g) {
     std::visit(
         [&](auto member) {
           using T = std::remove_cvref_t<decltype(g.*member)>;
-          if constexpr (std::is_same_v<T, DisplacementOutputMode>)
-            j[f.name] = g.*member == DisplacementOutputMode::raw ? "raw" : "compensated";
+          if constexpr (std::is_enum_v<T>)
+            j[f.name] = choice_name(g.*member);
           else
             j[f.name] = g.*member;
         },
@@ -174,7 +175,7 @@ Scenario parse_scenario(const json& doc, const std::string& origin, const std::f
   auto at = [&](const std::string& p) { return origin.empty() ? p : p.empty() ? origin : origin + ": " + p; };
   try {
     Object o(doc, "", {"name", "description", "steps", "dt", "agents", "center_estimate", "targets", "gains",
-                       "agent_max_step", "noise", "estimator"});
+                       "agent_max_step", "noise"});
     Scenario s;
     s.document = doc;
     s.name = o.string("name", "");
@@ -194,8 +195,6 @@ Scenario parse_scenario(const json& doc, const std::string& origin, const std::f
       if (p.severity == GainProblem::Severity::error) throw Error(json_read::child("gains", p.field), p.message);
     s.agent_max_step = o.number_in("agent_max_step", 0.0, 0.0, 1e6);
     if (o.has("noise")) s.noise = parse_noise(o.at("noise"), "noise", base);
-    s.estimator = o.string("estimator", "paper");
-    if (s.estimator != "paper") throw Error("estimator", "unknown estimator \"" + s.estimator + "\" (known: paper)");
     return s;
   } catch (const Error& e) {
     throw Error(at(e.path()), std::string(e.what()).substr(e.path().empty() ? 0 : e.path().size() + 2));

@@ -60,7 +60,6 @@ struct Scenario {
   Gains gains;
   double agent_max_step = 0.0;       ///< the vehicles' physical limit per step [m]; 0 = same as gains.max_step
   NoiseSpec noise;
-  std::string estimator = "paper";
   nlohmann::json document;           ///< the file as read, recorded in log headers
   std::filesystem::path file;        ///< where it was read from; empty when parsed from memory
 

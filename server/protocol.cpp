@@ -137,7 +137,7 @@ json gain_catalogue(const Gains& g) {
           if constexpr (std::is_same_v<T, double>) e["kind"] = "number";
           else if constexpr (std::is_same_v<T, int>) e["kind"] = "integer";
           else if constexpr (std::is_same_v<T, bool>) e["kind"] = "boolean";
-          else { e["kind"] = "choice"; e["choices"] = {"raw", "compensated"}; }
+          else { e["kind"] = "choice"; e["choices"] = choice_names(T{}); }
         },
         f.member);
     fields.push_back(std::move(e));

@@ -112,6 +112,8 @@ void print_run_help(std::FILE* to) {
                "  --seed S          seed for every random draw instead of the scenario's noise.seed\n"
                "  --estimator NAME  centre estimator:\n"
                "                      paper   the paper's FWNN displacement predictor + RLS (12)-(15)\n"
+               "                      kalman  constant-velocity Kalman filter on [C, h], same measurement (9)\n"
+               "                    (default: the scenario's gains.estimator, else paper)\n"
                "  --settle K        summary errors count from step K on (default 50)\n"
                "  --summary         print one JSON object of headline figures to stdout\n");
 }
@@ -131,8 +133,8 @@ int run_command(const std::vector<std::string>& args) {
     std::fprintf(stderr, "encircle run: %s\n", e.what());
     return 1;
   }
-  if (!opt->estimator.empty() && opt->estimator != "paper") {
-    std::fprintf(stderr, "encircle run: unknown estimator '%s' (known: paper)\n", opt->estimator.c_str());
+  if (!opt->estimator.empty() && !parse_choice(opt->estimator, scenario.gains.estimator)) {
+    std::fprintf(stderr, "encircle run: unknown estimator '%s' (known: paper, kalman)\n", opt->estimator.c_str());
     return 2;
   }
   const std::int64_t steps = opt->steps.value_or(scenario.steps);
@@ -195,7 +197,7 @@ int run_command(const std::vector<std::string>& args) {
   if (opt->summary) {
     auto finite_or_null = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
     nlohmann::json s{{"scenario", opt->scenario},
-                     {"estimator", scenario.estimator},
+                     {"estimator", choice_name(scenario.gains.estimator)},
                      {"seed", seed},
                      {"steps", stats.steps},
                      {"settle_step", stats.settle_step},

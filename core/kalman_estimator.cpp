@@ -1,0 +1,72 @@
+#include "core/kalman_estimator.h"
+
+#include <cmath>
+
+namespace encircle {
+
+KalmanEstimator::KalmanEstimator(const Gains& g, const Vec3& center, const Vec3& displacement) : g_(g) {
+  x_ << center, displacement;
+  p_.setZero();
+  p_.topLeftCorner<3, 3>() = Mat3::Identity() * g.initial_covariance;
+  const double v = g.kalman_velocity_noise * 10.0;  // unknown motion at the start: ten steps' worth of noise
+  p_.bottomRightCorner<3, 3>() = Mat3::Identity() * v * v;
+}
+
+EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured) {
+  if (started_) {
+    // Predict: C(k) = C(k-1) + h(k-1), h(k) = h(k-1) + noise.
+    x_.head<3>() += x_.tail<3>();
+    const Mat3 pcc = p_.topLeftCorner<3, 3>(), pch = p_.topRightCorner<3, 3>(), phh = p_.bottomRightCorner<3, 3>();
+    const double qc = g_.kalman_position_noise * g_.kalman_position_noise;
+    const double qh = g_.kalman_velocity_noise * g_.kalman_velocity_noise;
+    p_.topLeftCorner<3, 3>() = pcc + pch + pch.transpose() + phh + qc * Mat3::Identity();
+    p_.topRightCorner<3, 3>() = pch + phh;
+    p_.bottomLeftCorner<3, 3>() = (pch + phh).transpose();
+    p_.bottomRightCorner<3, 3>() = phh + qh * Mat3::Identity();
+  }
+  started_ = true;
+  if (measured && p12.allFinite() && std::isfinite(psi)) {
+    // Correct on psi = H x with H = [p12^T, 0] (9); Joseph form keeps P symmetric positive semidefinite.
+    Vec6 h;
+    h << p12, Vec3::Zero();
+    const Vec6 ph = p_ * h;
+    const double r = g_.kalman_measurement_noise * g_.kalman_measurement_noise;
+    const double s = h.dot(ph) + r;
+    if (s > 0 && std::isfinite(s)) {
+      const Vec6 k = ph / s;
+      const Vec6 updated = x_ + k * (psi - h.dot(x_));
+      if (updated.allFinite()) {
+        x_ = updated;
+        const Mat6 a = Mat6::Identity() - k * h.transpose();
+        p_ = (a * p_ * a.transpose() + r * k * k.transpose()).eval();
+      }
+    }
+  }
+  bound();
+  EstimatorStep out;
+  out.center = x_.head<3>();
+  out.displacement = x_.tail<3>();
+  out.covariance = p_.topLeftCorner<3, 3>();
+  out.trained = measured;
+  return out;
+}
+
+void KalmanEstimator::bound() {
+  // A direction the measurements never see (z with the agents at one height) grows by q per step; cap each
+  // variance at covariance_max by a diagonal congruence, which keeps P positive semidefinite.
+  p_ = (0.5 * (p_ + p_.transpose())).eval();
+  for (int i = 0; i < 6; ++i) {
+    if (!std::isfinite(p_(i, i)) || !p_.row(i).allFinite()) {
+      p_.row(i).setZero();
+      p_.col(i).setZero();
+      p_(i, i) = g_.covariance_max;
+    } else if (p_(i, i) > g_.covariance_max) {
+      const double s = std::sqrt(g_.covariance_max / p_(i, i));
+      p_.row(i) *= s;
+      p_.col(i) *= s;
+    }
+  }
+  if (!x_.allFinite()) x_.setZero();
+}
+
+}  // namespace encircle
