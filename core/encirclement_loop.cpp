@@ -74,6 +74,13 @@ StepResult EncirclementLoop::step(const Frame& f) {
   }
 
   out.upsilon = preset_trajectory(radius, gains_.rho, f.k, x1, center);
+  if (gains_.vertical_excitation > 0.0) {
+    // Beyond the paper: with both agents at one height p12 has no z component and C's z is never observed
+    // (ALGORITHM.md §5). Opposite height offsets (agent 1 at C - Upsilon + e, agent 2 at C + Upsilon - e) give
+    // p12 a z component of 2 a sin(2 pi k / T) and leave the AS error x_1 + x_2 - 2C untouched.
+    out.upsilon.z() -= gains_.vertical_excitation *
+                       std::sin(2.0 * M_PI * static_cast<double>(f.k) / gains_.vertical_excitation_period);
+  }
   const Commands cmd = dasc(f.agents, center, out.upsilon, h, gains_.beta, gains_.max_step);  // (18)
   out.commands = cmd.u;
   if (cmd.saturated[0]) out.flags |= kAgent1Saturated;

@@ -56,6 +56,8 @@ const std::vector<GainField>& gain_fields() {
       {"radius_fall_margin", &Gains::radius_fall_margin, "margin before the radius falls a level [m]"},
       {"radius_hold_steps", &Gains::radius_hold_steps, "steps the margin must hold before r falls"},
       {"conservative_mirror", &Gains::conservative_mirror, "take the larger mirror reading of d_j"},
+      {"vertical_excitation", &Gains::vertical_excitation, "opposite height offsets of the agents, makes z observable [m]"},
+      {"vertical_excitation_period", &Gains::vertical_excitation_period, "period of the vertical excitation [steps]"},
       {"kalman_position_noise", &Gains::kalman_position_noise, "Kalman: centre motion noise per step [m]"},
       {"kalman_velocity_noise", &Gains::kalman_velocity_noise, "Kalman: change of h per step [m/step]"},
       {"kalman_measurement_noise", &Gains::kalman_measurement_noise, "Kalman: std of psi [m^2]"},
@@ -117,6 +119,10 @@ std::vector<GainProblem> validate(const Gains& g) {
   if (!(g.wavelet_scale > 0.0)) error("wavelet_scale", "wavelet_scale must be > 0");
   if (!(g.radius_step > 0.0)) error("radius_step", "radius_step must be > 0 m");
   if (!(g.radius_fall_margin >= 0.0)) error("radius_fall_margin", "radius_fall_margin must be >= 0 m");
+  if (!(g.vertical_excitation >= 0.0 && g.vertical_excitation <= 100.0))
+    error("vertical_excitation", "vertical_excitation = " + number(g.vertical_excitation) + " is outside [0, 100] m");
+  if (!(g.vertical_excitation_period >= 2.0))
+    error("vertical_excitation_period", "vertical_excitation_period must be >= 2 steps");
   if (!(g.kalman_position_noise >= 0.0)) error("kalman_position_noise", "kalman_position_noise must be >= 0 m");
   if (!(g.kalman_velocity_noise > 0.0)) error("kalman_velocity_noise", "kalman_velocity_noise must be > 0 m per step");
   if (!(g.kalman_measurement_noise > 0.0)) error("kalman_measurement_noise", "kalman_measurement_noise must be > 0 m^2");

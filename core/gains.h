@@ -54,6 +54,9 @@ struct Gains {
   double radius_fall_margin = 0.05; ///< r falls a level only when max d_j is this far below it [m]
   int radius_hold_steps = 20;       ///< ... for this many consecutive steps
   bool conservative_mirror = true;  ///< take the larger of the two acos readings of d_j
+  // Beyond the paper: 3-D observability
+  double vertical_excitation = 0.0;         ///< agents' opposite height offsets +-a sin(2 pi k / T) [m]; 0 = off
+  double vertical_excitation_period = 40.0; ///< T [steps]
   // Kalman estimator (kalman_estimator.h), beyond the paper
   double kalman_position_noise = 0.002;    ///< std of the centre's unmodelled motion per step [m]
   double kalman_velocity_noise = 0.002;    ///< std of the change of h per step [m per step]

@@ -61,5 +61,24 @@ TEST(KalmanEstimator, SwitchingEstimatorsMidRunDoesNotJump) {
   EXPECT_LT(worst, 0.05);
 }
 
+TEST(VerticalExcitation, MakesTheCentresHeightObservable) {
+  // ALGORITHM.md §5: with both agents at one height the z error of the 3-D case stays at its start value.
+  Scenario s = load_scenario(test::source_dir() + "/scenarios/paper-3d.json");
+  s.steps = 400;
+  const RunStatistics flat = test::run_closed_loop(s, s.steps);
+  EXPECT_NEAR(flat.center_error_mean(), 0.2 / 3.0, 1e-3);  // s_3 is 0.2 m higher: C_z is off by 0.2 / 3 for ever
+  const Scenario excited = load_scenario(test::source_dir() + "/scenarios/paper-3d-excited.json");
+  for (EstimatorKind kind : {EstimatorKind::paper, EstimatorKind::kalman}) {
+    Scenario e = excited;
+    e.steps = 400;
+    e.gains.estimator = kind;
+    double late_z = 0.0;
+    test::run_closed_loop(e, e.steps, [&](const Frame&, const StepResult& r) {
+      if (r.k >= 200) late_z = std::max(late_z, std::abs(r.center_error.z()));
+    });
+    EXPECT_LT(late_z, 1e-3) << choice_name(kind);
+  }
+}
+
 }  // namespace
 }  // namespace encircle
