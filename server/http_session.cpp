@@ -235,7 +235,9 @@ void HttpSession::upload() {
   // Writing and validating a large log takes a while: do it off the network thread, answer on it.
   std::thread([self = shared_from_this(), name, body = std::move(req.body()), version = req.version()]() mutable {
     auto [status, text] = store_uploaded_log(self->context_.options.session.logs_dir, name, body);
-    self->context_.uploads_in_progress.fetch_sub(1);
+    auto& context = self->context_;
+    // Post the answer before saying the upload is done: Server::stop waits for that count, so the context
+    // (and the io_context the post goes to) outlives this thread's last use of it.
     net::post(self->stream_.get_executor(), [self, status = status, text = std::move(text), version] {
       http::response<http::string_body> res{static_cast<http::status>(status), version};
       res.set(http::field::server, "encircle");
@@ -245,6 +247,8 @@ void HttpSession::upload() {
       res.prepare_payload();
       self->send(std::move(res));
     });
+    self.reset();
+    context.uploads_in_progress.fetch_sub(1);
   }).detach();
 }
 

@@ -141,6 +141,9 @@ unsigned short Server::start() {
 void Server::stop() {
   if (!runtime_) return;
   auto rt = std::move(runtime_);
+  // Uploads are validated on threads of their own; let them finish (bounded) before the context goes.
+  for (int i = 0; i < 300 && context_->uploads_in_progress.load() > 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   context_->session->stop();
   rt->listener->close();
   rt->work.reset();
