@@ -31,7 +31,9 @@ TEST(KalmanEstimator, StaticTargetsConvergeAndTheCovarianceStaysBounded) {
   for (int k = 0; k < 100000; ++k) {
     const StepResult r = loop.step(sim.frame());
     ASSERT_TRUE(r.center_estimate.allFinite() && r.covariance.allFinite()) << "k = " << k;
-    if (k > 200) ASSERT_LT(r.center_error.norm(), 1e-3) << "k = " << k;
+    if (k > 200) {
+      ASSERT_LT(r.center_error.norm(), 1e-3) << "k = " << k;
+    }
     sim.apply(r.commands);
   }
   Eigen::SelfAdjointEigenSolver<Mat3> eig(loop.covariance());

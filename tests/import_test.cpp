@@ -80,7 +80,9 @@ TEST(ImportTum, RangesAreTheDistancesBetweenInterpolatedPosesAcrossRates) {
       worst = std::max(worst, std::abs(rec.frame.ranges[i] - expected[i]));
     }
     EXPECT_EIGEN_NEAR(rec.frame.agents[0], x1, 1e-9);
-    if (n > 0) EXPECT_EIGEN_NEAR(rec.frame.displacements[1], Vec3(x2 - (interpolate(b, (rec.frame.k - 1) / 7.0) + off[1])), 1e-9);
+    if (n > 0) {
+      EXPECT_EIGEN_NEAR(rec.frame.displacements[1], Vec3(x2 - (interpolate(b, (rec.frame.k - 1) / 7.0) + off[1])), 1e-9);
+    }
   }
   EXPECT_LT(worst, 1e-9);
   std::printf("imported %zu steps; worst range difference from an independent interpolation: %.2e m\n",

@@ -66,7 +66,9 @@ void expect_same(const Frame& a, const Frame& b, const StepResult& ra, const Ste
   ASSERT_EQ(a.ranges.size(), b.ranges.size());
   for (std::size_t i = 0; i < a.ranges.size(); ++i) {
     EXPECT_EQ(a.range_valid[i] != 0, b.range_valid[i] != 0);
-    if (a.range_valid[i]) EXPECT_BITS(a.ranges[i], b.ranges[i]);
+    if (a.range_valid[i]) {
+      EXPECT_BITS(a.ranges[i], b.ranges[i]);
+    }
   }
   EXPECT_EQ(a.has_truth, b.has_truth);
   ASSERT_EQ(a.targets_true.size(), b.targets_true.size());
