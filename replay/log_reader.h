@@ -34,7 +34,6 @@ class LogReader {
 
   std::size_t frame_count() const { return frames_.size(); }
   std::int64_t step_of(std::size_t index) const { return frames_[index].k; }
-  std::size_t line_of(std::size_t index) const { return frames_[index].line; }
   /// Index of the first frame with step >= k (frame_count() when none).
   std::size_t index_of_step(std::int64_t k) const;
 

@@ -22,7 +22,6 @@ class RecordedSource final : public RangeSource {
 
   /// What the recording computed at the current frame, to set beside the recomputation.
   const log_format::Record& recorded() const { return record_; }
-  std::size_t index() const { return index_; }
   const LogReader& log() const { return *log_; }
 
  private:

@@ -7,7 +7,6 @@
 #include <boost/beast/websocket.hpp>
 
 #include <fcntl.h>
-#include <regex>
 #include <thread>
 #include <unistd.h>
 
@@ -181,10 +180,10 @@ bool HttpSession::token_in_query(const std::string& target) const {
 
 std::pair<int, std::string> store_uploaded_log(const std::filesystem::path& dir, const std::string& name,
                                                const std::string& body) {
-  static const std::regex plain("[A-Za-z0-9][A-Za-z0-9._-]{0,199}\\.jsonl");
   auto fail = [](int status, const std::string& reason) { return std::pair{status, nlohmann::json{{"error", reason}}.dump()}; };
-  if (!std::regex_match(name, plain) || name.find("..") != std::string::npos)
-    return fail(400, "name must be a plain file name ending in .jsonl (letters, digits, . _ -)");
+  // The rule select_source applies, so that every log that can be uploaded can also be picked.
+  if (!is_plain_file_name(name) || !name.ends_with(".jsonl"))
+    return fail(400, "name must be a plain file name ending in .jsonl (letters, digits, . _ -; at most 200 characters)");
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   const auto final_path = dir / name;

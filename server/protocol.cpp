@@ -154,10 +154,6 @@ std::string state(const StateView& v) {
   json j = {{"type", "state"},     {"playing", v.playing}, {"finished", v.finished},
             {"speed", v.speed},    {"length", v.length},   {"server_time_us", v.server_time_us},
             {"recording", v.recording}, {"replay", v.replay}};
-  if (!v.started) {
-    j["k"] = nullptr;
-    return dump(j);
-  }
   const Frame& f = *v.frame;
   const StepResult& r = *v.result;
   auto norm_or_null = [](double x) { return std::isfinite(x) ? json(x) : json(nullptr); };

@@ -55,7 +55,6 @@ struct StateView {
   const StepResult* result = nullptr;
   const Gains* gains = nullptr;
   const std::vector<std::string>* gains_outside_proof = nullptr;
-  bool started = false;  ///< false before the first step: no result yet
   bool playing = false;
   bool finished = false;
   double speed = 1.0;

@@ -71,11 +71,6 @@ json problems_json(const std::vector<GainProblem>& problems) {
   return out;
 }
 
-bool is_plain_name(const std::string& name) {
-  static const std::regex ok("[A-Za-z0-9][A-Za-z0-9._-]{0,199}");
-  return std::regex_match(name, ok) && name.find("..") == std::string::npos;
-}
-
 std::vector<std::filesystem::path> files_in(const std::filesystem::path& dir, const std::string& extension) {
   std::vector<std::filesystem::path> out;
   std::error_code ec;
@@ -86,6 +81,11 @@ std::vector<std::filesystem::path> files_in(const std::filesystem::path& dir, co
 }
 
 }  // namespace
+
+bool is_plain_file_name(const std::string& name) {
+  static const std::regex ok("[A-Za-z0-9][A-Za-z0-9._-]{0,199}");
+  return std::regex_match(name, ok) && name.find("..") == std::string::npos;
+}
 
 Session::Session(SessionOptions options, SessionHandlers handlers)
     : options_(std::move(options)), handlers_(std::move(handlers)), speed_(options_.speed) {
@@ -352,7 +352,6 @@ void Session::publish_state() {
   v.result = &r.result;
   v.gains = &r.gains;
   v.gains_outside_proof = &r.outside_proof;
-  v.started = true;
   v.playing = r.clock ? r.clock->playing() : playing_;
   v.finished = r.finished;
   v.speed = r.clock ? r.clock->speed() : speed_;
@@ -570,7 +569,7 @@ void Session::handle_select_source(ClientId from, const protocol::Command& c) {
       return;
     }
   const auto& dir = kind == "scenario" ? options_.scenarios_dir : options_.logs_dir;
-  if (!s.contains("name") || !s["name"].is_string() || !is_plain_name(s["name"])) {
+  if (!s.contains("name") || !s["name"].is_string() || !is_plain_file_name(s["name"])) {
     reply(from, protocol::error(c.id, "a " + kind + " source needs \"name\": a file name in " + dir.string() +
                                           (kind == "scenario" ? " without .json" : "")));
     return;

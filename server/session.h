@@ -24,6 +24,9 @@
 namespace encircle {
 
 using ClientId = std::uint64_t;
+
+/// A file name a client may name: letters, digits, '.', '_', '-', at most 200 characters, no "..", no folder.
+bool is_plain_file_name(const std::string& name);
 using SharedText = std::shared_ptr<const std::string>;
 
 struct SessionOptions {
