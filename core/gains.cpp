@@ -55,12 +55,14 @@ const std::vector<GainField>& gain_fields() {
       {"radius_step", &Gains::radius_step, "radius quantum q [m]"},
       {"radius_fall_margin", &Gains::radius_fall_margin, "margin before the radius falls a level [m]"},
       {"radius_hold_steps", &Gains::radius_hold_steps, "steps the margin must hold before r falls"},
+      {"radius_lead", &Gains::radius_lead, "r covers the farthest target this many steps ahead [steps]"},
       {"conservative_mirror", &Gains::conservative_mirror, "take the larger mirror reading of d_j"},
       {"vertical_excitation", &Gains::vertical_excitation, "opposite height offsets of the agents, makes z observable [m]"},
       {"vertical_excitation_period", &Gains::vertical_excitation_period, "period of the vertical excitation [steps]"},
       {"kalman_position_noise", &Gains::kalman_position_noise, "Kalman: centre motion noise per step [m]"},
       {"kalman_velocity_noise", &Gains::kalman_velocity_noise, "Kalman: change of h per step [m/step]"},
       {"kalman_measurement_noise", &Gains::kalman_measurement_noise, "Kalman: std of psi [m^2]"},
+      {"kalman_initial_center_std", &Gains::kalman_initial_center_std, "Kalman: prior std of C_hat(0)'s error [m]"},
   };
   return fields;
 }
@@ -126,6 +128,11 @@ std::vector<GainProblem> validate(const Gains& g) {
   if (!(g.kalman_position_noise >= 0.0)) error("kalman_position_noise", "kalman_position_noise must be >= 0 m");
   if (!(g.kalman_velocity_noise > 0.0)) error("kalman_velocity_noise", "kalman_velocity_noise must be > 0 m per step");
   if (!(g.kalman_measurement_noise > 0.0)) error("kalman_measurement_noise", "kalman_measurement_noise must be > 0 m^2");
+  if (!(g.kalman_initial_center_std > 0.0 && g.kalman_initial_center_std <= 1e4))
+    error("kalman_initial_center_std", "kalman_initial_center_std = " + number(g.kalman_initial_center_std) +
+                                           " is outside (0, 10000] m");
+  if (!(g.radius_lead >= 0.0 && g.radius_lead <= 100.0))
+    error("radius_lead", "radius_lead = " + number(g.radius_lead) + " is outside [0, 100] steps");
   if (g.radius_hold_steps < 0 || g.radius_hold_steps > 1000000)
     error("radius_hold_steps", "radius_hold_steps = " + std::to_string(g.radius_hold_steps) + " is outside 0..1000000");
 

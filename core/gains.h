@@ -53,6 +53,7 @@ struct Gains {
   double radius_step = 0.1;         ///< q: r rises to ceil(max d_j / q) q + b [m]
   double radius_fall_margin = 0.05; ///< r falls a level only when max d_j is this far below it [m]
   int radius_hold_steps = 20;       ///< ... for this many consecutive steps
+  double radius_lead = 2.0;         ///< r covers max d_j this many steps ahead at its present growth [steps]
   bool conservative_mirror = true;  ///< take the larger of the two acos readings of d_j
   // Beyond the paper: 3-D observability
   double vertical_excitation = 0.0;         ///< agents' opposite height offsets +-a sin(2 pi k / T) [m]; 0 = off
@@ -61,6 +62,7 @@ struct Gains {
   double kalman_position_noise = 0.002;    ///< std of the centre's unmodelled motion per step [m]
   double kalman_velocity_noise = 0.002;    ///< std of the change of h per step [m per step]
   double kalman_measurement_noise = 0.05;  ///< std of psi [m^2]
+  double kalman_initial_center_std = 3.0;  ///< prior std of C_hat(0)'s error [m]
 
   bool operator==(const Gains&) const = default;
 };

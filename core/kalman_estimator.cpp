@@ -7,7 +7,7 @@ namespace encircle {
 KalmanEstimator::KalmanEstimator(const Gains& g, const Vec3& center, const Vec3& displacement) : g_(g) {
   x_ << center, displacement;
   p_.setZero();
-  p_.topLeftCorner<3, 3>() = Mat3::Identity() * g.initial_covariance;
+  p_.topLeftCorner<3, 3>() = Mat3::Identity() * (g.kalman_initial_center_std * g.kalman_initial_center_std);
   const double v = g.kalman_velocity_noise * 10.0;  // unknown motion at the start: ten steps' worth of noise
   p_.bottomRightCorner<3, 3>() = Mat3::Identity() * v * v;
 }

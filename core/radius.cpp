@@ -76,7 +76,11 @@ double RadiusRule::level_for(double requirement) const {
 
 double RadiusRule::update(double requirement) {
   if (!std::isfinite(requirement)) return hold();
-  const double wanted = level_for(requirement);
+  growth_[growth_at_] = started_ ? std::max(0.0, requirement - last_requirement_) : 0.0;
+  growth_at_ = (growth_at_ + 1) % kGrowthWindow;
+  last_requirement_ = requirement;
+  const double recent_growth = *std::max_element(growth_.begin(), growth_.end());
+  const double wanted = level_for(requirement + g_.radius_lead * recent_growth);
   if (!started_) {
     started_ = true;
     level_ = wanted;

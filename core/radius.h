@@ -4,6 +4,8 @@
 #include "core/gains.h"
 #include "core/types.h"
 
+#include <array>
+
 namespace encircle {
 
 /// Ground-plane distance of target j from C_hat, from the ranges l_1j, l_2j (19).
@@ -17,6 +19,11 @@ double radius_requirement(const Frame& f, const Vec3& center_estimate, bool cons
 /// Decision (rounding): rounding to the nearest level lets a target sit closer than b to the circle, so r rises
 /// at once to ceil(D / q) q + b and falls only after D has stayed radius_fall_margin below the next lower level
 /// for radius_hold_steps consecutive steps, then to the lowest level that kept that margin over those steps.
+/// Decision (lead): the agents reach a new radius only on the next step, and then only by the factor 1 + beta of
+/// the DASC, so a target moving out (D growing) would sit closer than b for a step or two. The rise is decided on
+/// D + radius_lead * G, G the largest one-step growth max(0, D(i) - D(i-1)) over the last kGrowthWindow steps:
+/// where the farthest target can be at the rate it has recently moved out (a random walk's next step is as large
+/// as its recent ones, not as its last one).
 class RadiusRule {
  public:
   explicit RadiusRule(const Gains& g) : g_(g) {}
@@ -38,6 +45,10 @@ class RadiusRule {
   double radius_ = 0.0;
   int below_count_ = 0;
   double window_max_ = 0.0;  ///< largest requirement since below_count_ started
+  static constexpr int kGrowthWindow = 16;
+  double last_requirement_ = 0.0;
+  std::array<double, kGrowthWindow> growth_{};  ///< ring of recent one-step growths of D
+  int growth_at_ = 0;
   int changes_ = 0;
 };
 

@@ -51,8 +51,8 @@ def write(tracks, combo, out_path, source):
     c = [sum(tracks[p][f0][i] for p in combo) / len(combo) for i in (0, 1)]
     steps = int(round((common[-1] - f0) * steps_per_frame))
     scenario = {
-        "name": "pedestrians-univ",
-        "description": f"Three pedestrians walking together in the UCY univ data ({source}, ids {', '.join(map(str, combo))}, "
+        "name": out_path.rsplit("/", 1)[-1].removesuffix(".json"),
+        "description": f"Three pedestrians walking together in the UCY data ({source}, ids {', '.join(map(str, combo))}, "
                        "frames %d-%d at 0.4 s, resampled to dt = 0.1 s). Source and licence: scenarios/data/SOURCES.md." % (f0, common[-1]),
         "steps": steps,
         "dt": LOOP_DT_S,

@@ -1,6 +1,7 @@
 #include "sensors/scenario.h"
 
 #include "sensors/json_read.h"
+#include "sensors/tum.h"
 
 #include <fstream>
 #include <numeric>
@@ -14,10 +15,40 @@ using nlohmann::json;
 
 namespace {
 
-MotionSpec parse_motion(const json& j, const std::string& path) {
+constexpr const char* kMotionTypes = "static, velocity, sinusoid, circle, random_walk, track, trajectory_file";
+
+/// A recorded trajectory as track points: the file's first pose is at step 0 + time_offset / dt, step k at k dt.
+void read_trajectory_file(const Object& o, double dt, const std::filesystem::path& base, MotionSpec& m) {
+  const std::string format = o.string("format", "tum");
+  if (format != "tum") throw Error(o.path("format"), "unknown trajectory format \"" + format + "\" (known: tum)");
+  const std::filesystem::path file = o.string("path", "");
+  if (file.empty()) throw Error(o.path("path"), "expected the path of a trajectory file");
+  Trajectory tr;
+  try {
+    tr = load_tum(file.is_absolute() ? file : base / file);
+  } catch (const TrajectoryError& e) {
+    throw Error(o.path("path"), e.what());
+  }
+  const double offset = o.number_in("time_offset", 0.0, -1e9, 1e9);
+  const double scale = o.number_in("scale", 1.0, -1e6, 1e6);
+  if (!(scale != 0.0)) throw Error(o.path("scale"), "must not be 0");
+  const Vec3 translate = o.has("translate") ? o.vec3("translate") : Vec3::Zero();
+  const bool planar = o.boolean("planar", false);
+  if (o.has("height") && !planar) throw Error(o.path("height"), "only with \"planar\": true");
+  m.type = MotionSpec::Type::track;
+  m.points.reserve(tr.t.size());
+  const double height = o.number_in("height", scale * tr.p.front().z() + translate.z(), -1e6, 1e6);
+  for (std::size_t i = 0; i < tr.t.size(); ++i) {
+    Vec3 p = scale * tr.p[i] + translate;
+    if (planar) p.z() = height;  // the planar projection: every pose at one height
+    m.points.push_back({(tr.t[i] - offset) / dt, p});
+  }
+}
+
+MotionSpec parse_motion(const json& j, const std::string& path, double dt, const std::filesystem::path& base) {
   if (!j.is_object()) throw Error(path, "expected an object with a \"type\", got " + json_read::type_name(j));
   if (!j.contains("type") || !j["type"].is_string())
-    throw Error(path, "missing \"type\" (one of static, velocity, sinusoid, circle, random_walk, track)");
+    throw Error(path, std::string("missing \"type\" (one of ") + kMotionTypes + ")");
   const std::string type = j["type"].get<std::string>();
   MotionSpec m;
   if (type == "static") {
@@ -62,21 +93,23 @@ MotionSpec parse_motion(const json& j, const std::string& path) {
         throw Error(p, "step k = " + pt[0].dump() + " must be greater than the previous point's");
       m.points.push_back(tp);
     }
+  } else if (type == "trajectory_file") {
+    Object o(j, path, {"type", "path", "format", "time_offset", "scale", "translate", "planar", "height"});
+    read_trajectory_file(o, dt, base, m);
   } else {
-    throw Error(json_read::child(path, "type"),
-                "unknown motion \"" + type + "\" (one of static, velocity, sinusoid, circle, random_walk, track)");
+    throw Error(json_read::child(path, "type"), "unknown motion \"" + type + "\" (one of " + kMotionTypes + ")");
   }
   return m;
 }
 
-TargetSpec parse_target(const json& j, const std::string& path) {
+TargetSpec parse_target(const json& j, const std::string& path, double dt, const std::filesystem::path& base) {
   Object o(j, path, {"start", "motion", "weight", "name"});
   TargetSpec t;
-  t.motion = o.has("motion") ? parse_motion(o.at("motion"), o.path("motion")) : MotionSpec{};
+  t.motion = o.has("motion") ? parse_motion(o.at("motion"), o.path("motion"), dt, base) : MotionSpec{};
   const bool positions_itself = t.motion.type == MotionSpec::Type::track || t.motion.type == MotionSpec::Type::circle;
   if (positions_itself && o.has("start"))
     throw Error(o.path("start"), "not allowed: a " +
-                                     std::string(t.motion.type == MotionSpec::Type::track ? "track" : "circle") +
+                                     std::string(t.motion.type == MotionSpec::Type::track ? "track or trajectory_file" : "circle") +
                                      " motion gives the position itself");
   if (!positions_itself) t.start = o.vec3("start");
   t.weight = o.number_in("weight", 0.0, 0.0, 1e9);
@@ -189,7 +222,7 @@ Scenario parse_scenario(const json& doc, const std::string& origin, const std::f
     s.center_estimate = o.vec3("center_estimate");
     const json& targets = json_read::array(o.at("targets"), "targets", 1, kMaxTargets);
     for (std::size_t j = 0; j < targets.size(); ++j)
-      s.targets.push_back(parse_target(targets[j], json_read::index("targets", j)));
+      s.targets.push_back(parse_target(targets[j], json_read::index("targets", j), s.dt, base));
     if (o.has("gains")) s.gains = parse_gains(o.at("gains"), "gains", s.gains);
     for (const auto& p : validate(s.gains))
       if (p.severity == GainProblem::Severity::error) throw Error(json_read::child("gains", p.field), p.message);

@@ -3,6 +3,7 @@
 #include "server/import_command.h"
 #include "server/run_command.h"
 #include "server/serve_command.h"
+#include "server/suite_command.h"
 
 #include <csignal>
 #include <cstdio>
@@ -19,7 +20,8 @@ void usage(std::FILE* to) {
                "  run     run a scenario headless (encircle run --help)\n"
                "  serve   start the dashboard server (encircle serve --help)\n"
                "  export  write a log as CSV (encircle export --help)\n"
-               "  import  turn recorded trajectories (TUM) into a log of ranges (encircle import --help)\n",
+               "  import  turn recorded trajectories (TUM) into a log of ranges (encircle import --help)\n"
+               "  suite   compare the estimators over a suite of scenarios and seeds (encircle suite --help)\n",
                ENCIRCLE_VERSION);
 }
 
@@ -39,6 +41,7 @@ int main(int argc, char** argv) {
   if (cmd == "serve") return encircle::serve_command(args);
   if (cmd == "export") return encircle::export_command(args);
   if (cmd == "import") return encircle::import_command(args);
+  if (cmd == "suite") return encircle::suite_command(args);
   if (cmd == "--help" || cmd == "-h" || cmd == "help") {
     usage(stdout);
     return 0;

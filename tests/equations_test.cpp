@@ -194,6 +194,7 @@ TEST(Radius, DegenerateGeometryIsFiniteAndConservative) {
 
 TEST(RadiusRule, QuantisedCeilingRisesAtOnceAndFallsAfterHold) {
   Gains g;  // q = 0.1, b = 0.8, margin 0.05, hold 20
+  g.radius_lead = 0.0;  // the ceiling alone; the lead has its own test
   RadiusRule rule(g);
   EXPECT_NEAR(rule.update(1.0), 1.8, 1e-12);           // exact multiple: no jump on rounding error
   EXPECT_NEAR(rule.update(1.0 + 1e-12), 1.8, 1e-12);   // within the 1e-9 tolerance
@@ -208,6 +209,29 @@ TEST(RadiusRule, QuantisedCeilingRisesAtOnceAndFallsAfterHold) {
   for (int i = 0; i < 10; ++i) rule.update(0.5);
   EXPECT_NEAR(rule.update(1.25), 2.1, 1e-12);
   EXPECT_EQ(rule.changes(), 3);
+}
+
+TEST(RadiusRule, LeadRisesEarlyByTheRecentGrowthOfTheRequirement) {
+  Gains g;  // q = 0.1, b = 0.8, lead 2 steps
+  RadiusRule rule(g);
+  EXPECT_NEAR(rule.update(1.0), 1.8, 1e-12);
+  // Growing 0.02 per step: at 1.02 the target will be at 1.06 in two steps -> level 1.1 now, not one step late.
+  EXPECT_NEAR(rule.update(1.02), 1.9, 1e-12);
+  // Without the lead the same input waits until the requirement itself crosses 1.1.
+  Gains no_lead = g;
+  no_lead.radius_lead = 0.0;
+  RadiusRule late(no_lead);
+  late.update(1.0);
+  EXPECT_NEAR(late.update(1.02), 1.9, 1e-12);  // ceiling of 1.02 is 1.1 as well
+  RadiusRule a(g), b(no_lead);
+  a.update(1.0);
+  b.update(1.0);
+  EXPECT_NEAR(a.update(1.09), 2.1, 1e-12);  // 1.09 + 2 * 0.09 = 1.27 -> 1.3
+  EXPECT_NEAR(b.update(1.09), 1.9, 1e-12);
+  // The lead only raises; the fall is the hysteresis rule's: 20 steps a margin below the next lower level,
+  // then to the lowest level that kept the margin (ceil(1.09 + 0.05) = 1.2).
+  for (int i = 0; i < 19; ++i) EXPECT_NEAR(a.update(1.09), 2.1, 1e-12) << i;
+  EXPECT_NEAR(a.update(1.09), 2.0, 1e-12);
 }
 
 TEST(RadiusRule, ClearanceNeverBelowBForTheFarthestTarget) {

@@ -84,7 +84,7 @@ TEST(Scenario, EachMistakeGetsItsOwnMessageWithThePath) {
       {with("[100, 3, 1, 0.5]", "[0, 3, 1, 0.5]"),
        "s.json: targets[1].motion.points[1]: step k = 0 must be greater than the previous point's"},
       {with("{\"motion\": {\"type\": \"track\"", "{\"start\": [0, 0, 0], \"motion\": {\"type\": \"track\""),
-       "s.json: targets[1].start: not allowed: a track motion gives the position itself"},
+       "s.json: targets[1].start: not allowed: a track or trajectory_file motion gives the position itself"},
       {with("\"targets\": [", "\"gains\": {\"beta\": 0.5}, \"targets\": ["),
        "s.json: gains.beta: beta = 0.5 makes |1 + beta| >= 1"},
       {with("\"targets\": [", "\"gains\": {\"bta\": -0.5}, \"targets\": ["), "s.json: gains.bta: unknown gain (known: estimator, beta"},
