@@ -23,6 +23,7 @@ add_compile_definitions(ENCIRCLE_VERSION="${PROJECT_VERSION}")
 add_subdirectory(core)
 add_subdirectory(sensors)
 add_subdirectory(replay)
+add_subdirectory(plot)
 add_subdirectory(server)
 
 enable_testing()

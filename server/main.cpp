@@ -1,6 +1,7 @@
 // encircle: the program. Subcommands live in their own files; this only dispatches.
 #include "server/export_command.h"
 #include "server/import_command.h"
+#include "server/plot_command.h"
 #include "server/run_command.h"
 #include "server/serve_command.h"
 #include "server/suite_command.h"
@@ -21,6 +22,7 @@ void usage(std::FILE* to) {
                "  serve   start the dashboard server (encircle serve --help)\n"
                "  export  write a log as CSV (encircle export --help)\n"
                "  import  turn recorded trajectories (TUM) into a log of ranges (encircle import --help)\n"
+               "  plot    draw the paper's figures from a log as PNG (encircle plot --help)\n"
                "  suite   compare the estimators over a suite of scenarios and seeds (encircle suite --help)\n",
                ENCIRCLE_VERSION);
 }
@@ -41,6 +43,7 @@ int main(int argc, char** argv) {
   if (cmd == "serve") return encircle::serve_command(args);
   if (cmd == "export") return encircle::export_command(args);
   if (cmd == "import") return encircle::import_command(args);
+  if (cmd == "plot") return encircle::plot_command(args);
   if (cmd == "suite") return encircle::suite_command(args);
   if (cmd == "--help" || cmd == "-h" || cmd == "help") {
     usage(stdout);

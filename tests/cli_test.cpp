@@ -9,25 +9,9 @@
 namespace encircle {
 namespace {
 
-struct Result { int code; std::string out, err; };
-
-Result shell(const std::string& command) {
-  const auto dir = std::filesystem::temp_directory_path();
-  const std::string err_file = (dir / ("encircle_cli_err_" + std::to_string(::getpid()))).string();
-  const std::string cmd = "sh -c '" + command + "' 2>" + err_file;
-  Result r{};
-  std::FILE* p = ::popen(cmd.c_str(), "r");
-  std::array<char, 4096> buf;
-  std::size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  r.code = WEXITSTATUS(::pclose(p));
-  std::ifstream e(err_file);
-  r.err.assign(std::istreambuf_iterator<char>(e), {});
-  std::filesystem::remove(err_file);
-  return r;
-}
-
-Result run(const std::string& args) { return shell(std::string(ENCIRCLE_BINARY) + " " + args); }
+using test::Result;
+using test::run;
+using test::shell;
 
 std::string paper() { return test::source_dir() + "/scenarios/paper.json"; }
 

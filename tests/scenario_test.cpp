@@ -1,5 +1,6 @@
 // Scenario files: every shipped one loads; every kind of mistake gets its own message naming the JSON path.
 #include "sensors/json_read.h"
+#include "sensors/tum.h"
 #include "test_support.h"
 
 #include <filesystem>
@@ -61,6 +62,80 @@ TEST(Scenario, TrackInterpolatesLinearlyAndHoldsOutside) {
   EXPECT_EIGEN_NEAR(m.advance_to(50), Vec3(2.5, 0.5, 0.5), 1e-15);
   for (int k = 51; k < 200; ++k) m.advance_to(k);
   EXPECT_EIGEN_NEAR(m.advance_to(200), Vec3(3, 1, 0.5), 1e-15);
+}
+
+TEST(Scenario, TrajectoryFileTargetsFollowTheRecordedPoses) {
+  // Issue 4's hybrid runs: a target flies a real recorded trajectory (TUM), path relative to the scenario file.
+  const auto dir = test::temp_dir("trajectory_file");
+  std::filesystem::create_directories(dir / "data");
+  const std::string tum = test::source_dir() + "/tests/data/trajectories/freiburg1_xyz-groundtruth.txt";
+  std::filesystem::copy_file(tum, dir / "data/fr1.txt");
+  std::ofstream(dir / "hybrid.json") << R"({"steps": 200, "dt": 0.1, "agents": [[0, 3, 0.5], [0, 6, 0.5]],
+    "center_estimate": [0, 0, 0.5], "targets": [
+      {"motion": {"type": "trajectory_file", "path": "data/fr1.txt", "format": "tum", "time_offset": 1.5,
+                  "scale": 2.0, "translate": [1, 2, 3]}},
+      {"motion": {"type": "trajectory_file", "path": "data/fr1.txt", "planar": true, "height": 0.5}},
+      {"start": [2, 0, 0.5]}]})";
+  const Scenario s = load_scenario(dir / "hybrid.json");
+  const Trajectory tr = load_tum(tum);
+  Simulator sim(s);
+  double worst = 0.0;
+  for (int k = 0; k < 200; ++k) {
+    const Frame& f = sim.frame();
+    // Step k is at k dt after the file's first pose, plus the offset for the first target.
+    const auto a = tr.at(k * 0.1 + 1.5, 1.0), b = tr.at(k * 0.1, 1.0);
+    ASSERT_TRUE(a && b) << k;
+    worst = std::max(worst, (f.targets_true[0] - (2.0 * *a + Vec3(1, 2, 3))).norm());
+    worst = std::max(worst, (f.targets_true[1] - Vec3(b->x(), b->y(), 0.5)).norm());
+    sim.apply({Vec3::Zero(), Vec3::Zero()});
+  }
+  EXPECT_LT(worst, 1e-9);
+  // After the recording ends the target holds its last pose (track semantics).
+  std::ofstream(dir / "long.json") << R"({"steps": 10, "dt": 10.0, "agents": [[0, 3, 0.5], [0, 6, 0.5]],
+    "center_estimate": [0, 0, 0.5], "targets": [{"motion": {"type": "trajectory_file", "path": "data/fr1.txt"}}]})";
+  Simulator held(load_scenario(dir / "long.json"));
+  for (int k = 0; k < 5; ++k) held.apply({Vec3::Zero(), Vec3::Zero()});
+  EXPECT_EIGEN_NEAR(held.frame().targets_true[0], tr.p.back(), 1e-12);
+
+  auto error_in = [&](const std::string& motion) {
+    std::ofstream(dir / "bad.json") << R"({"agents": [[0, 3, 0.5], [0, 6, 0.5]], "center_estimate": [0, 0, 0.5],
+      "targets": [{"motion": )" + motion + "}]}";
+    try {
+      load_scenario(dir / "bad.json");
+    } catch (const json_read::Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_NE(error_in(R"({"type": "trajectory_file", "path": "data/missing.txt"})").find("targets[0].motion.path: "),
+            std::string::npos);
+  EXPECT_NE(error_in(R"({"type": "trajectory_file", "path": "data/missing.txt"})").find("missing.txt: cannot read"),
+            std::string::npos);
+  EXPECT_NE(error_in(R"({"type": "trajectory_file", "path": "data/fr1.txt", "format": "csv"})")
+                .find("targets[0].motion.format: unknown trajectory format \"csv\" (known: tum)"),
+            std::string::npos);
+  EXPECT_NE(error_in(R"({"type": "trajectory_file", "path": "data/fr1.txt", "height": 1})")
+                .find("targets[0].motion.height: only with \"planar\": true"),
+            std::string::npos);
+  EXPECT_NE(error_in(R"({"type": "trajectory_file", "path": "data/fr1.txt", "scale": 0})").find("motion.scale: must not be 0"),
+            std::string::npos);
+  std::ofstream(dir / "data/broken.txt") << "1.0 0 0 0 0 0 0 1\n2.0 0 0 zero 0 0 0 1\n";
+  EXPECT_NE(error_in(R"({"type": "trajectory_file", "path": "data/broken.txt"})").find("broken.txt:2: "), std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Scenario, HybridRunEncirclesARealDroneFlight) {
+  // Issue 4: a target flying EuRoC V1_02 (planar), agents simulated in closed loop.
+  const Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/drone-v102.json");
+  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman}) {
+    Scenario run = s;
+    run.gains.estimator = e;
+    const RunStatistics st = test::run_closed_loop(run, run.steps);
+    std::printf("drone-v102 %-6s mean AS error %.3f m, max %.3f m, least clearance after settling %.3f m\n",
+                choice_name(e).c_str(), st.as_error_mean(), st.as_error_max, st.clearance_min_settled);
+    EXPECT_LT(st.as_error_mean(), 0.4);
+    EXPECT_EQ(st.steps_under_b, 0);
+  }
 }
 
 TEST(Scenario, EachMistakeGetsItsOwnMessageWithThePath) {

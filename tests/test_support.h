@@ -7,8 +7,14 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <functional>
 #include <sstream>
+#include <sys/wait.h>
+#include <unistd.h>
 
 namespace encircle::test {
 
@@ -23,6 +29,34 @@ template <typename A, typename B>
 #define EXPECT_EIGEN_NEAR(a, b, tol) EXPECT_PRED_FORMAT3(::encircle::test::eigen_near, a, b, tol)
 
 inline std::string source_dir() { return ENCIRCLE_SOURCE_DIR; }
+
+/// A shell command's exit code, stdout and stderr.
+struct Result { int code; std::string out, err; };
+inline Result shell(const std::string& command) {
+  const auto dir = std::filesystem::temp_directory_path();
+  const std::string err_file = (dir / ("encircle_test_err_" + std::to_string(::getpid()))).string();
+  const std::string cmd = "sh -c '" + command + "' 2>" + err_file;
+  Result r{};
+  std::FILE* p = ::popen(cmd.c_str(), "r");
+  std::array<char, 4096> buf;
+  std::size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  r.code = WEXITSTATUS(::pclose(p));
+  std::ifstream e(err_file);
+  r.err.assign(std::istreambuf_iterator<char>(e), {});
+  std::filesystem::remove(err_file);
+  return r;
+}
+/// The built program with `args`.
+inline Result run(const std::string& args) { return shell(std::string(ENCIRCLE_BINARY) + " " + args); }
+
+/// A fresh temporary directory for one test.
+inline std::filesystem::path temp_dir(const std::string& name) {
+  const auto p = std::filesystem::temp_directory_path() / ("encircle_" + std::to_string(::getpid()) + "_" + name);
+  std::filesystem::remove_all(p);
+  std::filesystem::create_directories(p);
+  return p;
+}
 
 inline Scenario scenario_from(const std::string& json_text) {
   return parse_scenario(nlohmann::json::parse(json_text), "test scenario");
