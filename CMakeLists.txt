@@ -18,6 +18,12 @@ find_package(benchmark REQUIRED)
 find_package(Threads REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# scripts/dev fuzz: clang, every object instrumented for libFuzzer, ASan and UBSan (tests/fuzz/).
+option(ENCIRCLE_FUZZ "build the fuzz harnesses against libFuzzer" OFF)
+if(ENCIRCLE_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 add_compile_definitions(ENCIRCLE_VERSION="${PROJECT_VERSION}")
 
 add_subdirectory(core)

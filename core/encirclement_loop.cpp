@@ -12,7 +12,7 @@ namespace encircle {
 
 bool Frame::range_ok(int agent, std::size_t target) const {
   const std::size_t idx = agent * target_count() + target;
-  return range_valid[idx] != 0 && std::isfinite(ranges[idx]) && ranges[idx] >= 0.0;
+  return range_valid[idx] != 0 && ranges[idx] >= 0.0 && ranges[idx] <= kMaxMetres;  // false for NaN
 }
 
 EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
@@ -35,7 +35,8 @@ StepResult EncirclementLoop::step(const Frame& f) {
   out.k = f.k;
   out.t = f.t;
   const std::size_t m = gamma_.size();
-  if (!f.agents[0].allFinite() || !f.agents[1].allFinite() || f.target_count() != m ||
+  auto sane = [](const Vec3& x) { return x.allFinite() && x.cwiseAbs().maxCoeff() <= kMaxMetres; };
+  if (!sane(f.agents[0]) || !sane(f.agents[1]) || f.target_count() != m ||
       f.range_valid.size() != f.ranges.size()) {
     // Nothing trustworthy to compute with: repeat the last result, flagged, and keep the state untouched.
     out = last_;

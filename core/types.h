@@ -14,6 +14,10 @@ using Mat3 = Eigen::Matrix3d;
 
 /// What is known about the world at step k. Ranges and displacements are what a real agent measures;
 /// the truth block is filled only by the simulator (or a log that recorded it).
+/// Coordinates and ranges beyond 1000 km are not a scene for this method: the loop rejects such agent positions
+/// and treats such ranges as missing, which also keeps every square far from overflow.
+constexpr double kMaxMetres = 1e6;
+
 struct Frame {
   std::int64_t k = 0;
   double t = 0.0;                          ///< seconds since the run started
@@ -42,7 +46,7 @@ enum StepFlag : std::uint32_t {
   kAgent2Saturated = 1u << 4,
   kClearanceUnderB = 1u << 5,     ///< an agent is closer than b to a target
   kFwnnStepConditionViolated = 1u << 6,  ///< 0 < alpha psi_k (2 - alpha psi_k) failed this step (28)
-  kInputRejected = 1u << 7,       ///< agent positions were not finite: nothing was updated
+  kInputRejected = 1u << 7,       ///< agent positions not finite or beyond kMaxMetres: nothing was updated
 };
 
 /// Everything the loop computed at step k, and the errors of ALGORITHM.md §3.

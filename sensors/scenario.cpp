@@ -156,7 +156,10 @@ std::vector<double> Scenario::target_weights() const {
 
 Gains parse_gains(const json& j, const std::string& path, Gains g) {
   if (!j.is_object()) throw Error(path, "expected an object of gains, got " + json_read::type_name(j));
-  for (const auto& [key, value] : j.items()) {
+  for (const auto& item : j.items()) {
+    // Not a structured binding: clang 14 (the fuzz build) cannot capture one in the lambda below.
+    const std::string& key = item.key();
+    const json& value = item.value();
     const std::string p = json_read::child(path, key);
     const GainField* f = find_gain_field(key);
     if (!f) {
