@@ -17,7 +17,7 @@ bool Frame::range_ok(int agent, std::size_t target) const {
 
 EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
     : gains_(gains), gamma_(setup.target_weights),
-      estimator_(make_estimator(gains, setup.center_estimate, Vec3::Zero())), radius_(gains) {
+      estimator_(make_estimator(gains, setup.center_estimate, Vec3::Zero())), radius_(gains), screen_(gains) {
   last_.center_estimate = setup.center_estimate;
 }
 
@@ -28,6 +28,7 @@ void EncirclementLoop::set_gains(const Gains& gains) {
     estimator_->set_gains(gains);
   gains_ = gains;
   radius_.set_gains(gains);
+  screen_.set_gains(gains);
 }
 
 StepResult EncirclementLoop::step(const Frame& f) {
@@ -49,10 +50,11 @@ StepResult EncirclementLoop::step(const Frame& f) {
   const Vec3& x2 = f.agents[1];
   const Vec3 p12 = x1 - x2;  // §2.1
 
+  out.flags |= screen_.screen(f, usable_);
   bool measured = m > 0;
   double psi = 0.0;
   for (std::size_t j = 0; j < m && measured; ++j) {
-    measured = f.range_ok(0, j) && f.range_ok(1, j);
+    measured = usable_[j] && usable_[m + j];  // range_ok and passed the screen
     if (measured) psi += gamma_[j] * target_output(x1, x2, f.range(0, j), f.range(1, j));  // (8)-(9)
   }
   out.psi = measured ? psi : std::numeric_limits<double>::quiet_NaN();
@@ -109,7 +111,7 @@ StepResult EncirclementLoop::step(const Frame& f) {
   } else {
     for (std::size_t j = 0; j < m; ++j)
       for (int i = 0; i < 2; ++i)
-        if (f.range_ok(i, j)) clearance = std::min(clearance, f.range(i, j));
+        if (usable_[i * m + j]) clearance = std::min(clearance, f.range(i, j));
   }
   out.clearance = clearance;
   if (clearance < gains_.b) out.flags |= kClearanceUnderB;

@@ -3,6 +3,7 @@
 #include "core/center_estimator_interface.h"
 #include "core/gains.h"
 #include "core/radius.h"
+#include "core/range_screen.h"
 #include "core/types.h"
 
 #include <vector>
@@ -20,6 +21,7 @@ struct LoopSetup {
 ///   consecutive measured psi); it keeps predicting from the last observed dpsi;
 /// - the radius is held at r(k-1) (b before any measurement);
 /// - the controller runs on the predicted centre, so the agents keep circling.
+/// A range the screen catches (frozen or jumping sensor, range_screen.h) is missing in the same sense, and flagged.
 /// psi_j needs both agents' ranges to target j and psi sums over every target, so one missing range makes the
 /// whole step a prediction step: a partial sum would measure the centre of a different set of targets.
 class EncirclementLoop {
@@ -42,6 +44,8 @@ class EncirclementLoop {
   std::vector<double> gamma_;
   std::unique_ptr<CenterEstimator> estimator_;
   RadiusRule radius_;
+  RangeScreen screen_;
+  std::vector<std::uint8_t> usable_;  ///< ranges that passed the screen this step
   StepResult last_;
 };
 

@@ -57,6 +57,8 @@ const std::vector<GainField>& gain_fields() {
       {"radius_hold_steps", &Gains::radius_hold_steps, "steps the margin must hold before r falls"},
       {"radius_lead", &Gains::radius_lead, "r covers the farthest target this many steps ahead [steps]"},
       {"conservative_mirror", &Gains::conservative_mirror, "take the larger mirror reading of d_j"},
+      {"frozen_range_steps", &Gains::frozen_range_steps, "steps a bit-identical range marks a frozen sensor; 0 = off"},
+      {"range_jump_limit", &Gains::range_jump_limit, "largest plausible target step; larger range changes are jumps [m]; 0 = off"},
       {"vertical_excitation", &Gains::vertical_excitation, "opposite height offsets of the agents, makes z observable [m]"},
       {"vertical_excitation_period", &Gains::vertical_excitation_period, "period of the vertical excitation [steps]"},
       {"kalman_position_noise", &Gains::kalman_position_noise, "Kalman: centre motion noise per step [m]"},
@@ -133,6 +135,10 @@ std::vector<GainProblem> validate(const Gains& g) {
                                            " is outside (0, 10000] m");
   if (!(g.radius_lead >= 0.0 && g.radius_lead <= 100.0))
     error("radius_lead", "radius_lead = " + number(g.radius_lead) + " is outside [0, 100] steps");
+  if (g.frozen_range_steps < 0 || g.frozen_range_steps > 1000000)
+    error("frozen_range_steps", "frozen_range_steps = " + std::to_string(g.frozen_range_steps) + " is outside 0..1000000");
+  if (!(g.range_jump_limit >= 0.0 && g.range_jump_limit <= 1e6))
+    error("range_jump_limit", "range_jump_limit = " + number(g.range_jump_limit) + " is outside [0, 1e6] m");
   if (g.radius_hold_steps < 0 || g.radius_hold_steps > 1000000)
     error("radius_hold_steps", "radius_hold_steps = " + std::to_string(g.radius_hold_steps) + " is outside 0..1000000");
 

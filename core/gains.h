@@ -55,6 +55,9 @@ struct Gains {
   int radius_hold_steps = 20;       ///< ... for this many consecutive steps
   double radius_lead = 2.0;         ///< r covers max d_j this many steps ahead at its present growth [steps]
   bool conservative_mirror = true;  ///< take the larger of the two acos readings of d_j
+  // Beyond the paper: range screening (range_screen.h)
+  int frozen_range_steps = 3;       ///< a range repeated bit for bit this many steps while its agent moves is frozen; 0 = off
+  double range_jump_limit = 1.0;    ///< a target's largest plausible step [m]; a range changing by more than that plus its agent's motion jumped; 0 = off
   // Beyond the paper: 3-D observability
   double vertical_excitation = 0.0;         ///< agents' opposite height offsets +-a sin(2 pi k / T) [m]; 0 = off
   double vertical_excitation_period = 40.0; ///< T [steps]

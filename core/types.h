@@ -47,6 +47,8 @@ enum StepFlag : std::uint32_t {
   kClearanceUnderB = 1u << 5,     ///< an agent is closer than b to a target
   kFwnnStepConditionViolated = 1u << 6,  ///< 0 < alpha psi_k (2 - alpha psi_k) failed this step (28)
   kInputRejected = 1u << 7,       ///< agent positions not finite or beyond kMaxMetres: nothing was updated
+  kRangeFrozen = 1u << 8,         ///< a range repeated bit for bit while its agent moved: treated as missing
+  kRangeJump = 1u << 9,           ///< a range changed more than motion allows: treated as missing this step
 };
 
 /// Everything the loop computed at step k, and the errors of ALGORITHM.md §3.

@@ -25,6 +25,7 @@ const std::pair<std::uint32_t, const char*> kFlagNames[] = {
     {kRadiusHeld, "radius_held"},             {kAgent1Saturated, "agent1_saturated"},
     {kAgent2Saturated, "agent2_saturated"},   {kClearanceUnderB, "clearance_under_b"},
     {kFwnnStepConditionViolated, "fwnn_step_condition_violated"}, {kInputRejected, "input_rejected"},
+    {kRangeFrozen, "range_frozen"},           {kRangeJump, "range_jump"},
 };
 
 // Reading helpers: each names the JSON path of what it reads.

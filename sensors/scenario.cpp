@@ -141,6 +141,41 @@ NoiseSpec parse_noise(const json& j, const std::string& path, const std::filesys
   return n;
 }
 
+FaultSpec parse_fault(const json& j, const std::string& path, std::size_t targets) {
+  if (!j.is_object() || !j.contains("kind") || !j["kind"].is_string())
+    throw Error(path, "expected an object with a \"kind\" (one of dropout_burst, frozen_range, target_jump)");
+  const std::string kind = j["kind"].get<std::string>();
+  FaultSpec f;
+  auto target = [&](const Object& o) {
+    const auto t = o.integer("target", 0, 1, static_cast<std::int64_t>(targets));
+    if (!o.has("target")) throw Error(o.path("target"), "missing (1.." + std::to_string(targets) + ")");
+    return static_cast<std::size_t>(t - 1);
+  };
+  if (kind == "dropout_burst") {
+    Object o(j, path, {"kind", "probability", "length"});
+    f.kind = FaultSpec::Kind::dropout_burst;
+    f.probability = o.number_in("probability", 0.01, 0.0, 1.0);
+    f.length = static_cast<int>(o.integer("length", 10, 1, 1'000'000));
+  } else if (kind == "frozen_range") {
+    Object o(j, path, {"kind", "agent", "target", "from_step", "steps"});
+    f.kind = FaultSpec::Kind::frozen_range;
+    f.agent = static_cast<int>(o.integer("agent", 1, 1, 2)) - 1;
+    f.target = target(o);
+    f.from_step = o.integer("from_step", 0, 0, kMaxSteps);
+    f.steps = o.integer("steps", 1, 1, kMaxSteps);
+  } else if (kind == "target_jump") {
+    Object o(j, path, {"kind", "target", "at_step", "offset"});
+    f.kind = FaultSpec::Kind::target_jump;
+    f.target = target(o);
+    f.at_step = o.integer("at_step", 0, 0, kMaxSteps);
+    f.offset = o.vec3("offset");
+  } else {
+    throw Error(json_read::child(path, "kind"),
+                "unknown fault \"" + kind + "\" (one of dropout_burst, frozen_range, target_jump)");
+  }
+  return f;
+}
+
 }  // namespace
 
 std::vector<double> Scenario::target_weights() const {
@@ -211,7 +246,7 @@ Scenario parse_scenario(const json& doc, const std::string& origin, const std::f
   auto at = [&](const std::string& p) { return origin.empty() ? p : p.empty() ? origin : origin + ": " + p; };
   try {
     Object o(doc, "", {"name", "description", "steps", "dt", "agents", "center_estimate", "targets", "gains",
-                       "agent_max_step", "noise"});
+                       "agent_max_step", "noise", "faults"});
     Scenario s;
     s.document = doc;
     s.name = o.string("name", "");
@@ -231,6 +266,11 @@ Scenario parse_scenario(const json& doc, const std::string& origin, const std::f
       if (p.severity == GainProblem::Severity::error) throw Error(json_read::child("gains", p.field), p.message);
     s.agent_max_step = o.number_in("agent_max_step", 0.0, 0.0, 1e6);
     if (o.has("noise")) s.noise = parse_noise(o.at("noise"), "noise", base);
+    if (o.has("faults")) {
+      const json& faults = json_read::array(o.at("faults"), "faults", 0, 1000);
+      for (std::size_t i = 0; i < faults.size(); ++i)
+        s.faults.push_back(parse_fault(faults[i], json_read::index("faults", i), s.targets.size()));
+    }
     return s;
   } catch (const Error& e) {
     throw Error(at(e.path()), std::string(e.what()).substr(e.path().empty() ? 0 : e.path().size() + 2));

@@ -49,6 +49,21 @@ struct NoiseSpec {
   std::shared_ptr<const RangeNoiseProfile> range_residuals;
 };
 
+/// A sensor or world fault injected by the simulator (docs/scenario-format.md, "faults"). Agents and targets are
+/// numbered from 1 in files and from 0 here.
+struct FaultSpec {
+  enum class Kind { dropout_burst, frozen_range, target_jump };
+  Kind kind = Kind::dropout_burst;
+  double probability = 0.0;     ///< dropout_burst: chance per step and range that a burst starts
+  int length = 10;              ///< dropout_burst: steps a burst lasts
+  int agent = 0;                ///< frozen_range
+  std::size_t target = 0;       ///< frozen_range, target_jump
+  std::int64_t from_step = 0;   ///< frozen_range: the value at this step is repeated ...
+  std::int64_t steps = 1;       ///< ... for this many steps
+  std::int64_t at_step = 0;     ///< target_jump: from this step on the target is moved by `offset`
+  Vec3 offset = Vec3::Zero();
+};
+
 struct Scenario {
   std::string name;
   std::string description;
@@ -60,6 +75,7 @@ struct Scenario {
   Gains gains;
   double agent_max_step = 0.0;       ///< the vehicles' physical limit per step [m]; 0 = same as gains.max_step
   NoiseSpec noise;
+  std::vector<FaultSpec> faults;
   nlohmann::json document;           ///< the file as read, recorded in log headers
   std::filesystem::path file;        ///< where it was read from; empty when parsed from memory
 

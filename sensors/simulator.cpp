@@ -70,10 +70,20 @@ Simulator::Simulator(const Scenario& s, std::uint64_t seed)
   frame_.range_valid.resize(2 * m);
   frame_.targets_true.resize(m);
   targets_next_.resize(m);
-  for (std::size_t j = 0; j < m; ++j) frame_.targets_true[j] = motions_[j].advance_to(0);
-  for (std::size_t j = 0; j < m; ++j) targets_next_[j] = motions_[j].advance_to(1);
+  faults_ = s.faults;
+  burst_left_.assign(2 * m, 0);
+  frozen_value_.assign(faults_.size(), 0.0);
+  for (std::size_t j = 0; j < m; ++j) frame_.targets_true[j] = target_at(j, 0);
+  for (std::size_t j = 0; j < m; ++j) targets_next_[j] = target_at(j, 1);
   frame_.has_truth = true;
   measure();
+}
+
+Vec3 Simulator::target_at(std::size_t j, std::int64_t k) {
+  Vec3 p = motions_[j].advance_to(k);
+  for (const FaultSpec& f : faults_)
+    if (f.kind == FaultSpec::Kind::target_jump && f.target == j && k >= f.at_step) p += f.offset;
+  return p;
 }
 
 std::string Simulator::describe() const { return "simulator: " + name_ + ", seed " + std::to_string(seed_); }
@@ -104,7 +114,26 @@ void Simulator::measure() {
           l += noise_.outlier_sigma * normal_(rng_);
         if (noise_.dropout > 0 && uniform_(rng_) < noise_.dropout) valid = false;
       }
-      f.ranges[idx] = valid ? std::max(0.0, l) : std::numeric_limits<double>::quiet_NaN();
+      l = std::max(0.0, l);
+      // Injected faults (scenario "faults"). Draws happen only when a burst fault exists, so a scenario
+      // without faults keeps its noise stream.
+      for (std::size_t n = 0; n < faults_.size(); ++n) {
+        const FaultSpec& fault = faults_[n];
+        if (fault.kind == FaultSpec::Kind::dropout_burst) {
+          if (burst_left_[idx] > 0) {
+            --burst_left_[idx];
+            valid = false;
+          } else if (uniform_(rng_) < fault.probability) {
+            burst_left_[idx] = fault.length - 1;
+            valid = false;
+          }
+        } else if (fault.kind == FaultSpec::Kind::frozen_range && fault.agent == i && fault.target == j &&
+                   f.k >= fault.from_step && f.k < fault.from_step + fault.steps) {
+          if (f.k == fault.from_step) frozen_value_[n] = l;
+          l = frozen_value_[n];
+        }
+      }
+      f.ranges[idx] = valid ? l : std::numeric_limits<double>::quiet_NaN();
       f.range_valid[idx] = valid ? 1 : 0;
     }
   }
@@ -124,7 +153,7 @@ void Simulator::apply(const std::array<Vec3, 2>& commands) {
   }
   ++frame_.k;
   std::swap(frame_.targets_true, targets_next_);
-  for (std::size_t j = 0; j < motions_.size(); ++j) targets_next_[j] = motions_[j].advance_to(frame_.k + 1);
+  for (std::size_t j = 0; j < motions_.size(); ++j) targets_next_[j] = target_at(j, frame_.k + 1);
   measure();
 }
 

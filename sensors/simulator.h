@@ -42,6 +42,7 @@ class Simulator final : public RangeSource {
 
  private:
   void measure();
+  Vec3 target_at(std::size_t j, std::int64_t k);  ///< the motion model's position plus any target_jump offsets
 
   std::string name_;
   NoiseSpec noise_;
@@ -57,6 +58,9 @@ class Simulator final : public RangeSource {
   std::normal_distribution<double> normal_{0.0, 1.0};
   std::uniform_real_distribution<double> uniform_{0.0, 1.0};
   Frame frame_;
+  std::vector<FaultSpec> faults_;
+  std::vector<int> burst_left_;        ///< per range: steps left of a dropout burst
+  std::vector<double> frozen_value_;   ///< per fault: the value a frozen_range repeats
 };
 
 }  // namespace encircle

@@ -184,6 +184,7 @@ std::string state(const StateView& v) {
     j["center_error_norm"] = nullptr;
   }
   if (!v.recorded.is_null()) j["recorded"] = v.recorded;
+  if (!v.sensor_faults.is_null()) j["sensor_faults"] = v.sensor_faults;
   return dump(j);
 }
 

@@ -21,6 +21,8 @@ struct Session::Run {
   std::string source_name;             ///< the scenario's or log's file name without folder
   json source_json;
   std::int64_t length = 0;             ///< steps (live) or frames (logs)
+  std::int64_t frozen_steps = 0;       ///< steps this run with a range caught frozen (range_screen.h)
+  std::int64_t jump_steps = 0;         ///< ... and with a range caught jumping
   double dt = 0.1;
 
   // live and recorded input
@@ -300,6 +302,8 @@ void Session::step_once() {
   if (r.finished || r.replaying()) return;
   r.frame = r.source->frame();
   r.result = r.loop->step(r.frame);
+  r.frozen_steps += r.result.has(kRangeFrozen);
+  r.jump_steps += r.result.has(kRangeJump);
   if (r.recorded_source) r.recorded_result = r.recorded_source->recorded().result;
   r.source->apply(r.result.commands);
   ++r.steps;
@@ -366,6 +370,7 @@ void Session::publish_state() {
                 {"first_k", r.log->step_of(0)}, {"last_k", r.log->step_of(r.log->frame_count() - 1)}};
     if (r.clock) v.replay["loop"] = r.clock->looping();
   }
+  if (!r.replaying()) v.sensor_faults = {{"range_frozen_steps", r.frozen_steps}, {"range_jump_steps", r.jump_steps}};
   if (r.recorded_source) {
     const StepResult& rec = r.recorded_result;
     v.recorded = {{"center_estimate", log_format::vec(rec.center_estimate)}, {"radius", rec.radius},

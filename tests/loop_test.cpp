@@ -1,5 +1,6 @@
 // The composed loop against the paper's reported behaviour and the project's safety requirements.
 #include "core/encirclement_loop.h"
+#include "core/range_screen.h"
 #include "test_support.h"
 
 #include <Eigen/Eigenvalues>
@@ -187,6 +188,95 @@ TEST(Loop, IsDeterministicBitForBit) {
 
 // A committed CSV of the paper scenario's first 300 steps; a behaviour change shows in review as a diff.
 // Regenerate with ENCIRCLE_REGENERATE=1 after a deliberate change.
+TEST(RangeScreen, CatchesFrozenAndJumpingRangesAndNeverLocksOut) {
+  Gains g;  // frozen after 3 bit-identical repeats while moving; jumps beyond 1 m per step plus the agent's travel
+  RangeScreen screen(g);
+  Frame f;
+  f.ranges = {5.0, 5.0};
+  f.range_valid = {1, 1};
+  f.displacements = {Vec3(0.1, 0, 0), Vec3::Zero()};  // agent 1 moves, agent 2 stands
+  std::vector<std::uint8_t> usable;
+  std::vector<std::uint32_t> flags;
+  for (int k = 0; k < 6; ++k) flags.push_back(screen.screen(f, usable));
+  // Agent 1's range repeats while it moves: frozen from the third repeat (the fourth step); agent 2's does not
+  // count, it did not move.
+  EXPECT_EQ(flags, (std::vector<std::uint32_t>{0, 0, 0, kRangeFrozen, kRangeFrozen, kRangeFrozen}));
+  EXPECT_EQ(usable, (std::vector<std::uint8_t>{0, 1}));
+  f.ranges[0] = 5.05;  // it changes: usable again
+  EXPECT_EQ(screen.screen(f, usable), 0u);
+  EXPECT_EQ(usable[0], 1);
+  // An outlier: dropped once; the next value agrees with the last good one and passes.
+  f.ranges[0] = 9.0;
+  EXPECT_EQ(screen.screen(f, usable), kRangeJump);
+  EXPECT_EQ(usable[0], 0);
+  f.ranges[0] = 5.1;
+  EXPECT_EQ(screen.screen(f, usable), 0u);
+  // A real jump (a target that moved 3 m): dropped once, then the world's new value is accepted for good.
+  f.ranges[0] = 8.1;
+  EXPECT_EQ(screen.screen(f, usable), kRangeJump);
+  f.ranges[0] = 8.15;
+  EXPECT_EQ(screen.screen(f, usable), 0u);
+  f.ranges[0] = 8.2;
+  EXPECT_EQ(screen.screen(f, usable), 0u);
+  // Off: nothing is judged.
+  g.frozen_range_steps = 0;
+  g.range_jump_limit = 0.0;
+  RangeScreen off(g);
+  for (int k = 0; k < 6; ++k) EXPECT_EQ(off.screen(f, usable), 0u);
+}
+
+TEST(Faults, InjectedFaultsAreCaughtFlaggedAndPredictedThrough) {
+  const Scenario base = load_scenario(test::source_dir() + "/scenarios/faults.json");
+  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman}) {
+    Scenario s = base;
+    s.gains.estimator = e;
+    std::vector<std::int64_t> frozen, jumps;
+    std::int64_t predicted = 0;
+    double after_jump = 0.0;
+    const RunStatistics st = test::run_closed_loop(s, s.steps, [&](const Frame&, const StepResult& r) {
+      ASSERT_TRUE(r.center_estimate.allFinite() && r.commands[0].allFinite() && r.commands[1].allFinite()) << r.k;
+      if (r.has(kRangeFrozen)) {
+        frozen.push_back(r.k);
+        EXPECT_FALSE(r.has(kMeasurementUsed)) << r.k;  // a frozen range never reaches the estimator
+      }
+      if (r.has(kRangeJump)) jumps.push_back(r.k);
+      predicted += !r.has(kMeasurementUsed);
+      if (r.k >= 350 && r.k < 400) after_jump = std::max(after_jump, r.as_error.norm());
+    });
+    // Frozen from step 150 for 40 steps: caught from the third repeat on, on every step it was not also dropped.
+    ASSERT_FALSE(frozen.empty());
+    EXPECT_GE(frozen.front(), 153);
+    EXPECT_LE(frozen.back(), 189);
+    EXPECT_GE(frozen.size(), 25u);
+    // Target 3 jumps 1.5 m at step 300: one step dropped, then the new distance is accepted.
+    EXPECT_EQ(jumps, (std::vector<std::int64_t>{300}));
+    std::printf("%-6s faults: %zu steps frozen (150-189 injected), jumps at %lld, %lld steps predicted only; mean AS "
+                "error %.3f m, max over steps 350-399 %.3f m\n",
+                choice_name(e).c_str(), frozen.size(), (long long)jumps.front(), (long long)predicted,
+                st.as_error_mean(), after_jump);
+    EXPECT_LT(after_jump, e == EstimatorKind::kalman ? 0.1 : 0.5);  // recovered after the jump
+  }
+}
+
+TEST(Faults, TheScreenRejectsOutliersThatWouldOtherwiseLeadTheEstimateAstray) {
+  // 2 % outliers of std 2 m on every range: the jump test drops most of them.
+  Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/drift.json");
+  s.noise.outlier_probability = 0.02;
+  s.noise.outlier_sigma = 2.0;
+  s.noise.seed = 3;
+  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman}) {
+    Scenario on = s, off = s;
+    on.gains.estimator = off.gains.estimator = e;
+    off.gains.frozen_range_steps = 0;
+    off.gains.range_jump_limit = 0.0;
+    const double with = test::run_closed_loop(on, on.steps).as_error_mean();
+    const double without = test::run_closed_loop(off, off.steps).as_error_mean();
+    std::printf("%-6s 2%% outliers: mean AS error %.3f m with the screen, %.3f m without\n", choice_name(e).c_str(),
+                with, without);
+    EXPECT_LT(with, without) << choice_name(e);
+  }
+}
+
 TEST(Regression, PaperScenarioFirst300StepsMatchTheCommittedCsv) {
   const std::string path = test::source_dir() + "/tests/data/paper_first_300_steps.csv";
   const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");

@@ -459,6 +459,14 @@
       `<span>|e_s| <b>${f(m.center_error_norm)}</b> m</span>` +
       `<span class="${under ? 'bad' : ''}">clearance <b>${f(m.clearance)}</b> m${under ? ' &lt; b' : ''}</span>` +
       `<span>${m.flags.includes('agent1_saturated') || m.flags.includes('agent2_saturated') ? 'speed-limited' : ''}</span>`;
+    // Sensor faults caught by the range screen: flagged now, and counted over the run.
+    const faults = m.sensor_faults || {};
+    for (const [flag, count, label] of [['range_frozen', faults.range_frozen_steps, 'frozen range'],
+      ['range_jump', faults.range_jump_steps, 'range jump']]) {
+      const now = m.flags.includes(flag);
+      if (now || count) el.innerHTML += `<span class="${now ? 'bad' : ''}" data-fault="${flag}">${label}${now ? ' now' : ''}` +
+        `${count ? ` · ${count} step${count === 1 ? '' : 's'}` : ''}</span>`;
+    }
     renderReplayBar(m);
     const rec = $('record');
     rec.hidden = !!(m.replay && m.replay.mode === 'replay');
