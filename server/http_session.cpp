@@ -70,7 +70,7 @@ void HttpSession::do_read() {
   // on_header sets the route's limit and checks the declared length itself. (Not boost::none: Boost 1.74
   // compares the length with the optional, and an empty optional is less than every length.)
   parser_->body_limit(std::numeric_limits<std::uint64_t>::max());
-  stream_.expires_after(kRequestTimeout);
+  stream_.expires_after(context_.options.request_timeout);  // also ends a slowloris that trickles headers
   http::async_read_header(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_header, shared_from_this()));
 }
 

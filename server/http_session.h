@@ -17,7 +17,6 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 
   static constexpr std::size_t kHeaderLimit = 8 * 1024;
   static constexpr std::size_t kBodyLimit = 16 * 1024;
-  static constexpr std::chrono::seconds kRequestTimeout{15};  ///< also ends a slowloris that trickles headers
 
  private:
   void do_read();

@@ -23,9 +23,10 @@ struct ServerOptions {
   std::size_t max_queued_messages = 512;    ///< acks, errors and events waiting for one client
   std::size_t max_queued_bytes = 4u << 20;
   std::chrono::milliseconds write_stall_limit{10000};  ///< a write pending this long closes the client
-  std::chrono::seconds idle_timeout{30};
+  std::chrono::seconds idle_timeout{30};    ///< no frames (pongs included) for this long closes the client
+  std::chrono::milliseconds request_timeout{15000};  ///< an HTTP request's header must arrive within this (slowloris)
   std::size_t upload_limit_bytes = 64u << 20;  ///< largest log accepted by POST /api/logs
-  int send_buffer_bytes = 0;                ///< SO_SNDBUF of each connection; 0 = the system's default    ///< no frames (pongs included) for this long closes the client
+  int send_buffer_bytes = 0;                ///< SO_SNDBUF of each connection; 0 = the system's default
   double commands_per_second = 50.0;        ///< per client, with bursts up to command_burst
   double command_burst = 100.0;
   SessionOptions session;

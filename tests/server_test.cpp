@@ -8,9 +8,11 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <sys/socket.h>
+#include <thread>
 
 namespace encircle {
 namespace {
@@ -617,6 +619,142 @@ TEST_F(ServerTest, UploadsALogWithLimitsAndNeverOverwrites) {
   int leftovers = 0;
   for (const auto& e : std::filesystem::directory_iterator(dir)) leftovers += e.path().filename().string()[0] == '.';
   EXPECT_EQ(leftovers, 0) << "temporary upload files were left behind";
+  std::filesystem::remove_all(dir);
+}
+
+
+// ---- abuse (issue 6): the server answers or closes each with a reason; the others keep their frame rate ----
+
+std::size_t open_descriptors() {
+  std::size_t n = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator("/proc/self/fd")) ++n;
+  return n;
+}
+long resident_kib() {
+  std::ifstream in("/proc/self/status");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
+  return -1;
+}
+/// States one client receives in `span`.
+int states_within(Client& c, std::chrono::milliseconds span) {
+  int n = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - t0 < span)
+    if (c.next_state().is_object()) ++n;
+  return n;
+}
+bool wait_for_clients(Server& s, std::size_t n) {
+  for (int i = 0; i < 500 && s.client_count() != n; ++i) std::this_thread::sleep_for(10ms);
+  return s.client_count() == n;
+}
+
+TEST_F(ServerTest, AThousandConnectDisconnectCyclesLeakNoDescriptorsOrMemory) {
+  const auto port = start(options());
+  auto cycle = [&] {
+    Client c(port);
+    EXPECT_EQ(c.read()["type"], "hello");
+  };
+  for (int i = 0; i < 50; ++i) cycle();  // warm up: allocator pools, the first states
+  ASSERT_TRUE(wait_for_clients(*server_, 0));
+  const std::size_t fds = open_descriptors();
+  const long rss = resident_kib();
+  for (int i = 0; i < 1000; ++i) cycle();
+  ASSERT_TRUE(wait_for_clients(*server_, 0));
+  const std::size_t fds_after = open_descriptors();
+  const long rss_after = resident_kib();
+  std::printf("1000 cycles: descriptors %zu -> %zu, resident %ld -> %ld KiB\n", fds, fds_after, rss, rss_after);
+  EXPECT_LE(fds_after, fds + 2);
+  EXPECT_LT(rss_after - rss, 20 * 1024);  // back near the baseline: no per-connection leak (1000 x 20 KiB would show)
+}
+
+TEST_F(ServerTest, TwoHundredClientsEachKeepTheFrameRate) {
+  const auto port = start(options());
+  constexpr int kClients = 200;
+  std::vector<std::unique_ptr<Client>> clients;
+  for (int i = 0; i < kClients; ++i) {
+    clients.push_back(std::make_unique<Client>(port));
+    ASSERT_EQ(clients.back()->read()["type"], "hello") << i;
+  }
+  std::vector<int> counts(kClients, 0);
+  std::vector<std::thread> readers;
+  for (int i = 0; i < kClients; ++i)
+    readers.emplace_back([&, i] { counts[i] = states_within(*clients[i], 3s); });
+  for (auto& t : readers) t.join();
+  const int worst = *std::min_element(counts.begin(), counts.end());
+  std::printf("200 clients, 3 s: worst %d states (%.1f Hz), best %d\n", worst, worst / 3.0,
+              *std::max_element(counts.begin(), counts.end()));
+  EXPECT_GE(worst, 3 * 30 * 0.6);  // 30 Hz display rate, with room for a loaded machine
+}
+
+TEST_F(ServerTest, TenThousandCommandsASecondAreAnsweredOrClosedAndOthersKeepTheirRate) {
+  const auto port = start(options());
+  Client watcher(port);
+  watcher.read();
+  std::atomic<bool> done{false};
+  int sent = 0;
+  std::thread flooder([&] {
+    Client f(port, "/ws", "", true);
+    f.read();
+    const auto t0 = std::chrono::steady_clock::now();
+    for (; sent < 10000 && f.error() == beast::error_code{}; ++sent) f.send_text(json{{"type", "list"}, {"id", sent}}.dump());
+    // 10^4 in well under a second on loopback; the server rate-limits, and closes a client whose answers pile up.
+    std::printf("flooder sent %d commands in %.2f s\n", sent,
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    done = true;
+  });
+  const int states = states_within(watcher, 3s);
+  flooder.join();
+  EXPECT_TRUE(done);
+  std::printf("watcher during the flood: %d states in 3 s\n", states);
+  EXPECT_GE(states, 3 * 30 * 0.6);
+  Client after(port);  // and the server still serves
+  EXPECT_EQ(after.read()["type"], "hello");
+}
+
+TEST_F(ServerTest, SlowlorisHalfRequestsAreClosedAndDoNotBlockOthers) {
+  ServerOptions o = options();
+  o.request_timeout = 1000ms;
+  const auto port = start(o);
+  net::io_context ioc;
+  std::vector<tcp::socket> stalled;
+  for (int i = 0; i < 100; ++i) {
+    stalled.emplace_back(ioc);
+    stalled.back().connect({net::ip::make_address("127.0.0.1"), port});
+    const std::string half = "GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websoc";  // and never the rest
+    net::write(stalled.back(), net::buffer(half));
+  }
+  Client c(port);  // a real client connects and is served meanwhile
+  EXPECT_EQ(c.read()["type"], "hello");
+  EXPECT_GE(states_within(c, 1500ms), 30);
+  // After the request timeout the server has closed every half request: reads end (EOF or reset).
+  int closed = 0;
+  for (auto& s : stalled) {
+    set_timeouts(s, 3s);
+    char byte;
+    beast::error_code ec;
+    s.read_some(net::buffer(&byte, 1), ec);
+    closed += ec == net::error::eof || ec == net::error::connection_reset;
+  }
+  EXPECT_EQ(closed, 100);
+}
+
+TEST(Recording, AKilledServerLeavesALogThatReadsUpToItsLastFlush) {
+  // kill -9 in the middle of a recording: what was flushed (every 200 ms) reads back; a cut last line is reported.
+  const auto dir = test::temp_dir("kill9");
+  const std::string cmd = std::string(ENCIRCLE_BINARY) + " serve --port 0 --speed 0 --web " + test::source_dir() +
+                          "/web --scenario " + test::source_dir() + "/bench/paper-long.json --record " +
+                          dir.string() + " >/dev/null & pid=$!; sleep 2; kill -9 $pid; wait $pid";
+  const auto r = test::shell(cmd);
+  EXPECT_NE(r.code, 0);  // it was killed
+  std::vector<std::filesystem::path> logs;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) logs.push_back(e.path());
+  ASSERT_EQ(logs.size(), 1u) << r.err;
+  LogReader reader(logs[0]);
+  EXPECT_GT(reader.frame_count(), 100u);
+  EXPECT_NO_THROW(reader.validate_all());
+  std::printf("server killed after 2 s: %zu frames read back%s%s\n", reader.frame_count(),
+              reader.warning().empty() ? "" : "; ", reader.warning().c_str());
   std::filesystem::remove_all(dir);
 }
 
