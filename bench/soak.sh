@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Soak: the server runs a scenario at 50x real time (500 steps/s) with recording on and 20 clients for HOURS; each
-# minute it prints one JSON line: the server's resident memory and open descriptors, the frame rate of the
-# worst and median client and the p99 delivery latency over that minute (bench/ws_load), and the loop's step
-# rate from the recording's growth. Flat memory and descriptors are the target (docs/reliability.md).
+# minute it prints one JSON line: the server's resident memory and open descriptors, the recording's growth
+# (lines per second), and from bench/ws_load over that minute the frame rate of the worst and median client, the
+# p99 delivery latency and the loop's step rate seen in the states (loop_steps_per_s; 500 when on time). Flat
+# memory and descriptors are the target (docs/reliability.md).
 # usage: bench/soak.sh BUILD_DIR [HOURS]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -32,7 +33,7 @@ for ((m = 1; m <= minutes; m++)); do
   rss=$(awk '/VmRSS/ { print $2 }' "/proc/$pid/status")
   fds=$(ls "/proc/$pid/fd" | wc -l)
   now=$(lines)
-  printf '{"minute": %d, "rss_kib": %s, "fds": %s, "steps_per_s": %.1f, "load": %s}\n' \
+  printf '{"minute": %d, "rss_kib": %s, "fds": %s, "recorded_lines_per_s": %.1f, "load": %s}\n' \
     "$m" "$rss" "$fds" "$(awk "BEGIN { print ($now - $before) / 60 }")" "$load"
   before=$now
 done
