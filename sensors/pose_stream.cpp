@@ -4,7 +4,16 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 namespace encircle {
 
@@ -83,6 +92,172 @@ std::optional<Vec3> PoseTrack::at(double t, double max_gap) const {
   if (after->t - before->t > max_gap) return std::nullopt;
   const double u = (t - before->t) / (after->t - before->t);
   return before->p + u * (after->p - before->p);
+}
+
+}  // namespace encircle
+
+// ---- PoseStreamSource ----
+
+namespace encircle {
+
+PoseStreamSource::PoseStreamSource(PoseStreamConfig config) : config_(std::move(config)) {
+  names_ = {config_.agents[0], config_.agents[1]};
+  names_.insert(names_.end(), config_.targets.begin(), config_.targets.end());
+  tracks_.assign(names_.size(), PoseTrack(10.0, 100'000));
+  const std::size_t m = config_.targets.size();
+  frame_.ranges.assign(2 * m, std::numeric_limits<double>::quiet_NaN());
+  frame_.range_valid.assign(2 * m, 0);
+  frame_.agents = {Vec3::Constant(NAN), Vec3::Constant(NAN)};
+}
+
+void PoseStreamSource::count_malformed(const std::string& why) {
+  std::lock_guard lock(mutex_);
+  ++counts_.received;
+  ++counts_.malformed;
+  last_error_ = why;
+}
+
+void PoseStreamSource::ingest(std::string_view line) {
+  std::string error;
+  const auto packet = parse_pose_packet(line, error);
+  std::lock_guard lock(mutex_);
+  ++counts_.received;
+  if (!packet) {
+    ++counts_.malformed;
+    last_error_ = error;
+    return;
+  }
+  const auto it = std::find(names_.begin(), names_.end(), packet->body);
+  if (it == names_.end()) {
+    ++counts_.unknown_body;
+    last_error_ = "unknown body \"" + packet->body + "\"";
+    return;
+  }
+  if (start_ && packet->t < sampled_until_) ++counts_.late;
+  switch (tracks_[it - names_.begin()].add(packet->t, packet->p)) {
+    case PoseTrack::Added::used: ++counts_.used; break;
+    case PoseTrack::Added::duplicate: ++counts_.duplicate; break;
+    case PoseTrack::Added::out_of_order: ++counts_.out_of_order; break;
+  }
+}
+
+void PoseStreamSource::sample() const {
+  if (!start_) {
+    // Step 0 is the first time at which every body has a pose.
+    double latest_first = -1.0;
+    for (const PoseTrack& t : tracks_) {
+      if (t.size() == 0) return;
+      latest_first = std::max(latest_first, *t.oldest());
+    }
+    start_ = latest_first;
+  }
+  const double t = *start_ + static_cast<double>(k_) * config_.dt;
+  sampled_until_ = std::max(sampled_until_, t);
+  frame_.k = k_;
+  frame_.t = t - *start_;
+  std::array<std::optional<Vec3>, 2> agents;
+  for (int i = 0; i < 2; ++i) {
+    agents[i] = tracks_[i].at(t, config_.max_gap);
+    frame_.agents[i] = agents[i].value_or(Vec3::Constant(NAN));
+    // w_i(k-1) (7): the agent's displacement since the last step, when both positions are known.
+    frame_.displacements[i] = agents[i] && previous_agents_[i] ? Vec3(*agents[i] - *previous_agents_[i]) : Vec3::Zero();
+  }
+  const std::size_t m = config_.targets.size();
+  for (std::size_t j = 0; j < m; ++j) {
+    const auto s = tracks_[2 + j].at(t, config_.max_gap);
+    for (int i = 0; i < 2; ++i) {
+      const bool ok = s && agents[i];
+      frame_.ranges[i * m + j] = ok ? (*agents[i] - *s).norm() : std::numeric_limits<double>::quiet_NaN();  // (7)
+      frame_.range_valid[i * m + j] = ok;
+    }
+  }
+}
+
+const Frame& PoseStreamSource::frame() const {
+  std::lock_guard lock(mutex_);
+  sample();
+  return frame_;
+}
+
+void PoseStreamSource::apply(const std::array<Vec3, 2>&) {
+  std::lock_guard lock(mutex_);
+  sample();
+  if (!start_) return;  // waiting for every body: step 0 has not begun
+  for (int i = 0; i < 2; ++i)
+    previous_agents_[i] = frame_.agents[i].allFinite() ? std::optional<Vec3>(frame_.agents[i]) : std::nullopt;
+  ++k_;
+}
+
+std::string PoseStreamSource::describe() const {
+  return "pose stream: " + std::to_string(names_.size()) + " bodies at " + std::to_string(1.0 / config_.dt) + " Hz";
+}
+
+PoseStreamCounts PoseStreamSource::counts() const {
+  std::lock_guard lock(mutex_);
+  return counts_;
+}
+std::string PoseStreamSource::last_error() const {
+  std::lock_guard lock(mutex_);
+  return last_error_;
+}
+std::optional<double> PoseStreamSource::start() const {
+  std::lock_guard lock(mutex_);
+  if (!start_) sample();
+  return start_;
+}
+
+// ---- UdpPoseReceiver ----
+
+UdpPoseReceiver::UdpPoseReceiver(PoseStreamSource& sink, const std::string& host, unsigned short port) : sink_(sink) {
+  fd_ = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  if (fd_ < 0) throw std::runtime_error("cannot open a UDP socket: " + std::string(std::strerror(errno)));
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(port);
+  if (::inet_pton(AF_INET, host.c_str(), &addr.sin_addr) != 1) {
+    ::close(fd_);
+    throw std::runtime_error("'" + host + "' is not an IPv4 address");
+  }
+  const int buffer = 4 << 20;  // bursts of poses wait here while the thread parses
+  ::setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &buffer, sizeof buffer);
+  timeval tv{0, 100'000};  // wake up to see stop_
+  ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  if (::bind(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    const std::string why = std::strerror(errno);
+    ::close(fd_);
+    throw std::runtime_error("cannot listen for poses on udp " + host + ":" + std::to_string(port) + " (" + why + ")");
+  }
+  socklen_t len = sizeof addr;
+  ::getsockname(fd_, reinterpret_cast<sockaddr*>(&addr), &len);
+  port_ = ntohs(addr.sin_port);
+  thread_ = std::thread([this] { run(); });
+}
+
+UdpPoseReceiver::~UdpPoseReceiver() {
+  stop_ = true;
+  if (thread_.joinable()) thread_.join();
+  ::close(fd_);
+}
+
+void UdpPoseReceiver::run() {
+  char buf[kMaxPoseLineBytes + 1];
+  while (!stop_) {
+    // MSG_TRUNC returns the datagram's real length, so an oversize one is refused, not half-read.
+    const ssize_t n = ::recv(fd_, buf, sizeof buf, MSG_TRUNC);
+    if (n < 0) continue;  // timeout or signal: look at stop_ again
+    if (static_cast<std::size_t>(n) > kMaxPoseLineBytes) {
+      sink_.count_malformed("a datagram of " + std::to_string(n) + " bytes; the limit is " +
+                            std::to_string(kMaxPoseLineBytes));
+      continue;
+    }
+    std::string_view rest(buf, static_cast<std::size_t>(n));
+    while (!rest.empty()) {  // one line per datagram is the format; several are accepted
+      const auto nl = rest.find('\n');
+      const std::string_view line = rest.substr(0, nl);
+      if (!line.empty()) sink_.ingest(line);
+      rest = nl == std::string_view::npos ? std::string_view() : rest.substr(nl + 1);
+    }
+  }
 }
 
 }  // namespace encircle

@@ -3,12 +3,17 @@
 // pose, `{"body": "agent1", "t": 12.31, "p": [x, y, z]}`, and per body a time-ordered buffer that is resampled
 // onto the loop's clock by interpolation only. Late, duplicated and out-of-order poses are counted, not used.
 #include "core/types.h"
+#include "sensors/range_source.h"
 
+#include <atomic>
 #include <cstdint>
 #include <deque>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <thread>
+#include <vector>
 
 namespace encircle {
 
@@ -36,6 +41,7 @@ class PoseTrack {
   /// across a gap longer than `max_gap` (never extrapolates).
   std::optional<Vec3> at(double t, double max_gap) const;
   std::optional<double> newest() const { return poses_.empty() ? std::nullopt : std::optional(poses_.back().t); }
+  std::optional<double> oldest() const { return poses_.empty() ? std::nullopt : std::optional(poses_.front().t); }
   std::size_t size() const { return poses_.size(); }
 
  private:
@@ -43,6 +49,77 @@ class PoseTrack {
   double horizon_;
   std::size_t max_poses_;
   std::deque<Pose> poses_;
+};
+
+struct PoseStreamConfig {
+  std::string agents[2] = {"agent1", "agent2"};
+  std::vector<std::string> targets{"target1"};
+  double dt = 1.0 / 7.0;   ///< loop period on the sender's clock [s] (the paper's experiment ran at about 7 Hz)
+  double max_gap = 0.5;    ///< no interpolation across a longer gap between two poses of a body [s]
+};
+
+struct PoseStreamCounts {
+  std::uint64_t received = 0;      ///< lines that arrived
+  std::uint64_t used = 0;          ///< poses stored
+  std::uint64_t malformed = 0;     ///< lines refused by the parser (or datagrams over the size limit)
+  std::uint64_t unknown_body = 0;  ///< well-formed poses of a body not in the configuration
+  std::uint64_t duplicate = 0;     ///< a time already seen for that body
+  std::uint64_t out_of_order = 0;  ///< older than that body's newest pose
+  std::uint64_t late = 0;          ///< older than a step the loop has already sampled
+};
+
+/// Frames from live pose streams: step k samples every body at start + k dt, where start is the first time at
+/// which every body has a pose. A body without a pose around that time gives missing ranges (an agent: a frame
+/// the loop rejects), never extrapolated or frozen ones. Open loop: the agents fly themselves.
+class PoseStreamSource final : public RangeSource {
+ public:
+  explicit PoseStreamSource(PoseStreamConfig config);
+
+  /// One line from the network or a file. Thread-safe; never throws.
+  void ingest(std::string_view line);
+  void count_malformed(const std::string& why);
+
+  const Frame& frame() const override;  ///< resampled on each call from what has arrived so far
+  void apply(const std::array<Vec3, 2>& commands) override;
+  std::string describe() const override;
+
+  PoseStreamCounts counts() const;
+  std::string last_error() const;        ///< the latest refusal, for a person
+  std::optional<double> start() const;   ///< sender time of step 0, once known
+
+ private:
+  void sample() const;  // mutex held
+  PoseStreamConfig config_;
+  mutable std::mutex mutex_;
+  std::vector<std::string> names_;       ///< agent1, agent2, then the targets
+  std::vector<PoseTrack> tracks_;
+  mutable std::optional<double> start_;
+  std::int64_t k_ = 0;
+  mutable double sampled_until_ = -1.0;  ///< the latest time a frame was sampled at
+  mutable Frame frame_;
+  std::array<std::optional<Vec3>, 2> previous_agents_;  ///< x_i at step k-1, for w_i
+  PoseStreamCounts counts_;
+  std::string last_error_;
+};
+
+/// Receives pose datagrams on a UDP port (one JSON line each, at most kMaxPoseLineBytes) on its own thread and
+/// feeds them to a PoseStreamSource. Stops and joins in the destructor.
+class UdpPoseReceiver {
+ public:
+  /// Binds host:port (port 0: any free one); throws std::runtime_error naming the address when it cannot.
+  UdpPoseReceiver(PoseStreamSource& sink, const std::string& host, unsigned short port);
+  ~UdpPoseReceiver();
+  UdpPoseReceiver(const UdpPoseReceiver&) = delete;
+  UdpPoseReceiver& operator=(const UdpPoseReceiver&) = delete;
+  unsigned short port() const { return port_; }
+
+ private:
+  void run();
+  PoseStreamSource& sink_;
+  int fd_ = -1;
+  unsigned short port_ = 0;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
 };
 
 }  // namespace encircle

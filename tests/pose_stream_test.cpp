@@ -3,6 +3,11 @@
 #include "sensors/tum.h"
 #include "test_support.h"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <thread>
+
 namespace encircle {
 namespace {
 
@@ -67,6 +72,119 @@ TEST(PoseTrack, ResamplesARealFlightOntoASlowerLoopExactly) {
     worst = std::max(worst, (*track.at(t, 0.1) - *tr.at(t, 0.1)).norm());
   EXPECT_GT(samples, 500);
   EXPECT_LT(worst, 1e-9);
+}
+
+/// Sends datagrams to 127.0.0.1:port.
+class UdpSender {
+ public:
+  explicit UdpSender(unsigned short port) : fd_(::socket(AF_INET, SOCK_DGRAM, 0)) {
+    to_.sin_family = AF_INET;
+    to_.sin_port = htons(port);
+    ::inet_pton(AF_INET, "127.0.0.1", &to_.sin_addr);
+  }
+  ~UdpSender() { ::close(fd_); }
+  void send(const std::string& datagram) {
+    ::sendto(fd_, datagram.data(), datagram.size(), 0, reinterpret_cast<const sockaddr*>(&to_), sizeof to_);
+  }
+
+ private:
+  int fd_;
+  sockaddr_in to_{};
+};
+
+std::string pose_line(const std::string& body, double t, const Vec3& p) {
+  char buf[160];
+  std::snprintf(buf, sizeof buf, R"({"body": "%s", "t": %.6f, "p": [%.17g, %.17g, %.17g]})", body.c_str(), t, p.x(),
+                p.y(), p.z());
+  return buf;
+}
+
+TEST(PoseStreamSource, ALiveUdpStreamWithDropsReorderingAndJunkGivesExactRanges) {
+  // Three bodies moving linearly (so interpolation is exact) at 100 Hz for 3 s of sender time, sampled at 7 Hz.
+  auto agent1 = [](double t) { return Vec3(0.5 * t, 3.0, 0.5); };
+  auto agent2 = [](double t) { return Vec3(-0.2 * t, -3.0, 0.5 + 0.1 * t); };
+  auto target = [](double t) { return Vec3(2.0 + 0.1 * t, 0.3 * t, 0.5); };
+  PoseStreamConfig config;
+  config.dt = 1.0 / 7.0;
+  config.max_gap = 0.05;  // two missing poses in a row (30 ms) are bridged, not more
+  PoseStreamSource source(config);
+  UdpPoseReceiver receiver(source, "127.0.0.1", 0);
+  UdpSender udp(receiver.port());
+  std::vector<std::string> datagrams;
+  for (int n = 0; n <= 300; ++n) {
+    const double t = 10.0 + 0.01 * n;
+    datagrams.push_back(pose_line("agent1", t, agent1(t)));
+    datagrams.push_back(pose_line("agent2", t, agent2(t)));
+    if (n % 7 != 3) datagrams.push_back(pose_line("target1", t, target(t)));  // dropped: every 7th target pose
+  }
+  // Reordered: ten pairs of neighbouring agent-1 poses swapped (the older arrives second: out of order).
+  int swapped = 0;
+  for (std::size_t i = 30; i + 3 < datagrams.size() && swapped < 10; i += 60, ++swapped) std::swap(datagrams[i], datagrams[i + 3]);
+  datagrams.insert(datagrams.begin() + 100, datagrams[99]);            // a duplicate
+  datagrams.insert(datagrams.begin() + 50, "{\"body\": \"agent1\", \"t\": oops}");  // malformed
+  datagrams.insert(datagrams.begin() + 60, pose_line("drone7", 10.5, Vec3::Zero()));   // unknown body
+  datagrams.insert(datagrams.begin() + 70, std::string(3000, 'x'));                       // oversize datagram
+  for (std::size_t i = 0; i < datagrams.size(); ++i) {
+    udp.send(datagrams[i]);
+    if (i % 50 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));  // loopback buffers are finite
+  }
+  for (int i = 0; i < 200 && source.counts().received < datagrams.size(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  const PoseStreamCounts c = source.counts();
+  EXPECT_EQ(c.received, datagrams.size());
+  EXPECT_EQ(c.malformed, 2u);
+  EXPECT_EQ(c.unknown_body, 1u);
+  EXPECT_EQ(c.duplicate, 1u);
+  EXPECT_EQ(c.out_of_order, 10u);
+  ASSERT_TRUE(source.start());
+  EXPECT_DOUBLE_EQ(*source.start(), 10.0);
+
+  double worst = 0.0;
+  int measured = 0, missing = 0;
+  for (int k = 0; 10.0 + k * config.dt <= 13.0; ++k) {
+    const Frame& f = source.frame();
+    const double t = 10.0 + k * config.dt;
+    ASSERT_EQ(f.k, k);
+    if (!f.agents[0].allFinite()) {
+      ++missing;  // an agent pose out of order was dropped: a gap the interpolation does not bridge
+    } else {
+      for (int i = 0; i < 2; ++i) {
+        if (!f.range_valid[i]) {
+          ++missing;
+          continue;
+        }
+        const Vec3 x = i == 0 ? agent1(t) : agent2(t);
+        worst = std::max(worst, std::fabs(f.ranges[i] - (x - target(t)).norm()));
+        ++measured;
+      }
+      if (k > 0) {
+        EXPECT_EIGEN_NEAR(f.displacements[0], agent1(t) - agent1(t - config.dt), 1e-9);
+      }
+    }
+    source.apply({Vec3::Zero(), Vec3::Zero()});
+  }
+  std::printf("udp stream: %llu datagrams, %d ranges measured, %d missing, worst range error %.2e m\n",
+              static_cast<unsigned long long>(c.received), measured, missing, worst);
+  EXPECT_GT(measured, 30);
+  EXPECT_LT(worst, 1e-9);
+  // After the stream ends the bodies go silent: ranges are missing, not frozen at the last value.
+  for (int k = 0; k < 5; ++k) source.apply({Vec3::Zero(), Vec3::Zero()});
+  const Frame& after = source.frame();
+  EXPECT_FALSE(after.agents[0].allFinite());
+  EXPECT_EQ(after.range_valid[0], 0);
+}
+
+TEST(UdpPoseReceiver, AnAddressInUseIsNamed) {
+  PoseStreamSource source(PoseStreamConfig{});
+  UdpPoseReceiver first(source, "127.0.0.1", 0);
+  try {
+    UdpPoseReceiver second(source, "127.0.0.1", first.port());
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot listen for poses on udp 127.0.0.1:" + std::to_string(first.port())),
+              std::string::npos) << e.what();
+  }
+  EXPECT_THROW(UdpPoseReceiver(source, "not-an-address", 0), std::runtime_error);
 }
 
 }  // namespace
