@@ -6,3 +6,6 @@ target_link_libraries(ws_load PRIVATE Boost::boost Threads::Threads)
 
 add_executable(encircle_log_bench log_bench.cpp)
 target_link_libraries(encircle_log_bench PRIVATE encircle_replay encircle_sensors benchmark::benchmark)
+
+add_executable(encircle_pose_bench pose_bench.cpp)
+target_link_libraries(encircle_pose_bench PRIVATE encircle_sensors benchmark::benchmark)
