@@ -30,6 +30,14 @@ template <typename A, typename B>
 
 inline std::string source_dir() { return ENCIRCLE_SOURCE_DIR; }
 
+/// Under AddressSanitizer (whose quarantine keeps freed memory) or ThreadSanitizer (5-15x slower), memory and
+/// frame-rate figures say nothing about the program; tests that measure them assert them in plain builds only.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+
 /// A shell command's exit code, stdout and stderr.
 struct Result { int code; std::string out, err; };
 inline Result shell(const std::string& command) {
