@@ -365,6 +365,9 @@ TEST_F(ServerTest, PauseStepPlayResetSpeedAndSource) {
   EXPECT_TRUE(fast.is_object()) << "max speed did not advance";
   c.send({{"type", "control"}, {"id", 5}, {"action", "reset"}});
   EXPECT_EQ(c.reply_to(5)["k"], 0);  // a reset starts the run again and shows its step 0
+  // Back to real time first: at max speed a repeating 600-step run is anywhere in its cycle by the first state.
+  c.send({{"type", "control"}, {"id", 7}, {"action", "speed"}, {"value", 1}});
+  EXPECT_EQ(c.reply_to(7)["speed"], 1.0);
   c.send({{"type", "select_source"}, {"id", 6}, {"source", {{"kind", "scenario"}, {"name", "paper-drift"}}}});
   const json ack = c.reply_to(6);
   ASSERT_EQ(ack["type"], "ack");
