@@ -353,7 +353,7 @@ Tables make_tables(const SuiteSpec& spec, const std::vector<RunRow>& rows, const
 
   md << "\n## The paper's own figures\n\n"
         "The paper gives its results as plots only. For its numerical simulation (the initial conditions and gains "
-        "every scenario here starts from; the targets' motion is not stated) the AS error stays below 0.5 m (its "
+        "of `static`, `drift` and the other synthetic scenarios here; its targets' motion is not stated) the AS error stays below 0.5 m (its "
         "figure \"The AS error in the whole simulation process\"); with the targets' displacements known the "
         "centre estimation error reaches about 1e-14; for the 3-D case (`3d`) the estimator and controller "
         "\"still work well\". The flight experiment (Tello drones, ranges from SLAM poses at about 7 Hz) gives no "
