@@ -361,7 +361,12 @@ TEST_F(ServerTest, PauseStepPlayResetSpeedAndSource) {
   EXPECT_EQ(c.reply_to(3)["speed"], 0.0);
   c.send({{"type", "control"}, {"id", 4}, {"action", "play"}});
   c.reply_to(4);
-  const json fast = c.read_until([&](const json& m) { return m["type"] == "state" && m["k"].get<int>() > k + 100; });
+  // Advanced by more than 100 steps, or past the run's end into its repeat (a new run): with a late pause the
+  // 300-step run has fewer than 100 steps left.
+  const json run_then = st["run"];
+  const json fast = c.read_until([&](const json& m) {
+    return m["type"] == "state" && (m["k"].get<int>() > k + 100 || m["run"] != run_then);
+  });
   EXPECT_TRUE(fast.is_object()) << "max speed did not advance";
   c.send({{"type", "control"}, {"id", 5}, {"action", "reset"}});
   EXPECT_EQ(c.reply_to(5)["k"], 0);  // a reset starts the run again and shows its step 0
