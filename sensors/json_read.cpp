@@ -122,6 +122,11 @@ json parse(const std::string& text, const std::string& origin) {
     const auto cut = what.find("syntax error");
     throw Error(origin, "not valid JSON at line " + std::to_string(line) + ", column " + std::to_string(col) + " (" +
                             (cut == std::string::npos ? what : what.substr(cut)) + ")");
+  } catch (const json::exception& e) {
+    // Found by fuzz_scenario: a number too large for a double throws out_of_range, not parse_error.
+    const std::string what = e.what();
+    const auto cut = what.find("] ");
+    throw Error(origin, "not valid JSON (" + (cut == std::string::npos ? what : what.substr(cut + 2)) + ")");
   }
 }
 
