@@ -99,6 +99,19 @@ Header simulation_header(const Scenario& s, std::uint64_t seed, const std::strin
   return h;
 }
 
+Header rig_header(const Rig& rig, const std::string& rig_path) {
+  Header h;
+  h.program = std::string("encircle ") + ENCIRCLE_VERSION;
+  h.created = utc_now_iso8601();
+  h.source = {{"kind", "rig"}, {"rig", rig_path}, {"type", rig.type == Rig::Type::camera ? "camera" : "pose_stream"},
+              {"document", rig.document}};
+  h.gains = rig.gains;
+  h.targets = rig.target_bodies.size();
+  h.dt = rig.dt;
+  h.setup = {rig.center_estimate, std::vector<double>(h.targets, 1.0 / static_cast<double>(h.targets))};
+  return h;
+}
+
 Line frame(const Frame& f, const StepResult& r, const std::vector<std::string>& gains_outside_proof) {
   const std::size_t m = f.target_count();
   json ranges = json::array();

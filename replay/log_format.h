@@ -4,6 +4,7 @@
 #include "core/encirclement_loop.h"
 #include "core/gains.h"
 #include "core/types.h"
+#include "sensors/rig.h"
 #include "sensors/scenario.h"
 
 #include <nlohmann/json.hpp>
@@ -41,6 +42,8 @@ struct Record {
 Line header(const Header& h);
 /// The header of a simulated run of `s` with `seed`; `scenario_path` is how the person named the file.
 Header simulation_header(const Scenario& s, std::uint64_t seed, const std::string& scenario_path);
+/// The header of a run on a rig (sensors/rig.h): gamma_j = 1/M, the rig document in place of a scenario.
+Header rig_header(const Rig& rig, const std::string& rig_path);
 /// One step: the frame's measurements (and truth when known) beside everything the loop computed.
 Line frame(const Frame& f, const StepResult& r, const std::vector<std::string>& gains_outside_proof);
 /// Something that happened between steps: a gain change, a source switch, a note. `detail` is merged in.

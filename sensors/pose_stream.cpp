@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <random>
 #include <stdexcept>
 
 #include <arpa/inet.h>
@@ -110,6 +111,39 @@ PoseStreamSource::PoseStreamSource(PoseStreamConfig config) : config_(std::move(
   frame_.agents = {Vec3::Constant(NAN), Vec3::Constant(NAN)};
 }
 
+void PoseStreamSource::preload(const std::string& body, const std::vector<double>& t, const std::vector<Vec3>& p,
+                               double time_offset) {
+  std::lock_guard lock(mutex_);
+  const auto it = std::find(names_.begin(), names_.end(), body);
+  if (it == names_.end()) throw std::invalid_argument("no body \"" + body + "\" in this pose stream");
+  PoseTrack track(std::numeric_limits<double>::infinity(), t.size() + 1);
+  for (std::size_t i = 0; i < t.size() && i < p.size(); ++i) track.add(time_offset + t[i], p[i]);
+  tracks_[it - names_.begin()] = std::move(track);
+}
+
+bool PoseStreamSource::ready() const {
+  std::lock_guard lock(mutex_);
+  sample();
+  if (!start_) return false;
+  const double t = *start_ + static_cast<double>(k_) * config_.dt;
+  double newest_any = -std::numeric_limits<double>::infinity();
+  for (const PoseTrack& track : tracks_) newest_any = std::max(newest_any, track.newest().value_or(newest_any));
+  for (const PoseTrack& track : tracks_) {
+    const double newest = track.newest().value_or(-std::numeric_limits<double>::infinity());
+    if (newest < t && newest_any < t + config_.silence_timeout) return false;
+  }
+  return true;
+}
+
+std::int64_t PoseStreamSource::steps_covered() const {
+  std::lock_guard lock(mutex_);
+  sample();
+  if (!start_) return 0;
+  double newest_all = std::numeric_limits<double>::infinity();
+  for (const PoseTrack& track : tracks_) newest_all = std::min(newest_all, *track.newest());
+  return static_cast<std::int64_t>(std::floor((newest_all - *start_) / config_.dt + 1e-9)) + 1;
+}
+
 void PoseStreamSource::count_malformed(const std::string& why) {
   std::lock_guard lock(mutex_);
   ++counts_.received;
@@ -167,9 +201,35 @@ void PoseStreamSource::sample() const {
     const auto s = tracks_[2 + j].at(t, config_.max_gap);
     for (int i = 0; i < 2; ++i) {
       const bool ok = s && agents[i];
-      frame_.ranges[i * m + j] = ok ? (*agents[i] - *s).norm() : std::numeric_limits<double>::quiet_NaN();  // (7)
+      double l = ok ? (*agents[i] - *s).norm() : std::numeric_limits<double>::quiet_NaN();  // l_ij (7)
+      if (ok && config_.range_sigma > 0) {
+        // One generator per step and range, so that sampling a step twice gives the same noise.
+        std::mt19937_64 rng(config_.seed ^ (0x9E3779B97F4A7C15ull * static_cast<std::uint64_t>(k_ * 2 * m + i * m + j + 1)));
+        l = std::max(0.0, l + std::normal_distribution<double>(0.0, config_.range_sigma)(rng));
+      }
+      frame_.ranges[i * m + j] = l;
       frame_.range_valid[i * m + j] = ok;
     }
+  }
+  // The bodies' own poses are the truth the AS error is measured against, when every one is known.
+  frame_.has_truth = agents[0] && agents[1] && m > 0;
+  frame_.targets_true.assign(m, Vec3::Zero());
+  Vec3 next_center = Vec3::Zero();
+  bool next_known = true;
+  for (std::size_t j = 0; j < m && frame_.has_truth; ++j) {
+    const auto s = tracks_[2 + j].at(t, config_.max_gap);
+    const auto s_next = tracks_[2 + j].at(t + config_.dt, config_.max_gap);
+    frame_.has_truth = s.has_value();
+    if (s) frame_.targets_true[j] = *s;
+    if (s_next) next_center += *s_next / static_cast<double>(m);
+    next_known = next_known && s_next.has_value();
+  }
+  if (frame_.has_truth) {
+    frame_.agents_true = {*agents[0], *agents[1]};
+    frame_.center_true = Vec3::Zero();
+    for (const Vec3& s : frame_.targets_true) frame_.center_true += s / static_cast<double>(m);  // gamma_j = 1/M
+    // h(k) = C(k+1) - C(k) (3), when the poses already reach the next step.
+    frame_.center_displacement_true = next_known ? Vec3(next_center - frame_.center_true) : Vec3::Zero();
   }
 }
 

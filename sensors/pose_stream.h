@@ -56,6 +56,10 @@ struct PoseStreamConfig {
   std::vector<std::string> targets{"target1"};
   double dt = 1.0 / 7.0;   ///< loop period on the sender's clock [s] (the paper's experiment ran at about 7 Hz)
   double max_gap = 0.5;    ///< no interpolation across a longer gap between two poses of a body [s]
+  /// A body whose newest pose is this far behind the newest of any body is silent: ready() stops waiting for it.
+  double silence_timeout = 1.0;
+  double range_sigma = 0.0;  ///< Gaussian noise added to each range [m]
+  std::uint64_t seed = 1;
 };
 
 struct PoseStreamCounts {
@@ -79,7 +83,16 @@ class PoseStreamSource final : public RangeSource {
   void ingest(std::string_view line);
   void count_malformed(const std::string& why);
 
+  /// Recorded poses of one body (a TUM file): sender time = time_offset + the file's own time. Throws
+  /// std::invalid_argument for a body not in the configuration.
+  void preload(const std::string& body, const std::vector<double>& t, const std::vector<Vec3>& p, double time_offset);
+
   const Frame& frame() const override;  ///< resampled on each call from what has arrived so far
+  /// True when every body has a pose at or after this step's time, or is silent (see silence_timeout): the
+  /// step can be sampled without waiting longer.
+  bool ready() const override;
+  /// Steps whose time every body's poses already reach (0 before step 0 is known).
+  std::int64_t steps_covered() const;
   void apply(const std::array<Vec3, 2>& commands) override;
   std::string describe() const override;
 

@@ -2,6 +2,8 @@
 // What the loop reads from: a Frame per step, and (for closed-loop sources) the commands it computed.
 #include "core/types.h"
 
+#include <nlohmann/json.hpp>
+
 #include <array>
 #include <cstdint>
 #include <string>
@@ -15,8 +17,13 @@ class RangeSource {
   virtual const Frame& frame() const = 0;
   /// Advances one step. Closed-loop sources move the agents by `commands`; open-loop ones ignore them.
   virtual void apply(const std::array<Vec3, 2>& commands) = 0;
+  /// Live sources: false while the current step's measurements are still on their way (the session waits, up
+  /// to the source's own timeout). Simulated and recorded sources are always ready.
+  virtual bool ready() const { return true; }
   /// Steps this source can give; -1 when it has no end.
   virtual std::int64_t length() const { return -1; }
+  /// Counts and warnings a person should see while it runs (received, malformed, stalled ...); null: none.
+  virtual nlohmann::json status() const { return nullptr; }
   /// A one-line description for people ("simulator: scenarios/paper.json, seed 1").
   virtual std::string describe() const = 0;
 };

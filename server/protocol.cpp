@@ -185,6 +185,7 @@ std::string state(const StateView& v) {
   }
   if (!v.recorded.is_null()) j["recorded"] = v.recorded;
   if (!v.sensor_faults.is_null()) j["sensor_faults"] = v.sensor_faults;
+  if (!v.source_status.is_null()) j["source_status"] = v.source_status;
   return dump(j);
 }
 

@@ -63,6 +63,7 @@ struct StateView {
   nlohmann::json recorded;   ///< recorded input: what the recording computed at this frame
   std::int64_t server_time_us = 0;  ///< wall clock when the state was serialised, for delivery latency
   nlohmann::json recording;  ///< null or {"file": ..., "lines": ...}
+  nlohmann::json source_status;  ///< null, or what a rig's inputs and outputs counted (RangeSource::status)
   nlohmann::json sensor_faults;  ///< null (replay) or {"range_frozen_steps": n, "range_jump_steps": n} this run
 };
 std::string state(const StateView& v);

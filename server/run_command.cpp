@@ -6,13 +6,16 @@
 #include "replay/log_writer.h"
 #include "sensors/json_read.h"
 #include "sensors/scenario.h"
+#include "sensors/rig.h"
 #include "sensors/simulator.h"
+#include "server/rig_source.h"
 
 #include <nlohmann/json.hpp>
 
 #include <chrono>
 #include <cstdio>
 #include <optional>
+#include <thread>
 #include <unistd.h>
 
 namespace encircle {
@@ -21,6 +24,7 @@ namespace {
 
 struct RunOptions {
   std::string scenario;
+  std::string rig;
   std::string out;
   std::optional<std::int64_t> steps;
   std::optional<std::uint64_t> seed;
@@ -55,6 +59,8 @@ std::optional<RunOptions> parse(const std::vector<std::string>& args) {
     std::int64_t n = 0;
     if (a == "--scenario") {
       auto v = value(); if (!v) return std::nullopt; o.scenario = *v;
+    } else if (a == "--rig") {
+      auto v = value(); if (!v) return std::nullopt; o.rig = *v;
     } else if (a == "--out") {
       auto v = value(); if (!v) return std::nullopt; o.out = *v;
     } else if (a == "--steps") {
@@ -87,8 +93,8 @@ std::optional<RunOptions> parse(const std::vector<std::string>& args) {
       return std::nullopt;
     }
   }
-  if (o.scenario.empty()) {
-    std::fprintf(stderr, "encircle run: --scenario FILE is required (see encircle run --help)\n");
+  if (o.scenario.empty() == o.rig.empty()) {
+    std::fprintf(stderr, "encircle run: give --scenario FILE or --rig FILE, one of them (see encircle run --help)\n");
     return std::nullopt;
   }
   return o;
@@ -104,11 +110,13 @@ void progress(std::int64_t done, std::int64_t total, double seconds) {
 
 void print_run_help(std::FILE* to) {
   std::fprintf(to,
-               "usage: encircle run --scenario FILE.json [--out LOG.jsonl] [--steps N] [--seed S]\n"
+               "usage: encircle run (--scenario FILE.json | --rig FILE.json) [--out LOG.jsonl] [--steps N] [--seed S]\n"
                "                    [--estimator NAME] [--settle K] [--summary]\n"
-               "  --scenario FILE   scenario file (docs/scenario-format.md)\n"
+               "  --scenario FILE   a simulated run (docs/scenario-format.md)\n"
+               "  --rig FILE        ranges from outside: pose streams (UDP, TUM files) or cameras (docs/sources.md);\n"
+               "                    a live rig waits for its poses and needs --steps\n"
                "  --out LOG         write the log (docs/log-format.md); '-' writes it to stdout; none: no log\n"
-               "  --steps N         run N steps instead of the scenario's\n"
+               "  --steps N         run N steps instead of the scenario's or rig's\n"
                "  --seed S          seed for every random draw instead of the scenario's noise.seed\n"
                "  --estimator NAME  centre estimator:\n"
                "                      paper   the paper's FWNN displacement predictor + RLS (12)-(15)\n"
@@ -126,19 +134,52 @@ int run_command(const std::vector<std::string>& args) {
     }
   const auto opt = parse(args);
   if (!opt) return 2;
-  Scenario scenario;
+  // One loop over either source: the simulator (closed loop) or a rig (sensors/rig.h, server/rig_source.h).
+  std::unique_ptr<RangeSource> source;
+  RigSource* rig = nullptr;
+  log_format::Header header;
+  Gains gains;
+  LoopSetup setup;
+  std::int64_t steps = 0;
+  std::uint64_t seed = 0;
   try {
-    scenario = load_scenario(opt->scenario);
+    if (!opt->scenario.empty()) {
+      const Scenario scenario = load_scenario(opt->scenario);
+      seed = opt->seed.value_or(scenario.noise.seed);
+      source = std::make_unique<Simulator>(scenario, seed);
+      header = log_format::simulation_header(scenario, seed, opt->scenario);
+      gains = scenario.gains;
+      setup = {scenario.center_estimate, scenario.target_weights()};
+      steps = opt->steps.value_or(scenario.steps);
+    } else {
+      Rig r = load_rig(opt->rig);
+      if (opt->seed) r.seed = *opt->seed;
+      seed = r.seed;
+      auto s = std::make_unique<RigSource>(r);
+      rig = s.get();
+      header = log_format::rig_header(r, opt->rig);
+      gains = r.gains;
+      setup = header.setup;
+      if (s->length() < 0 && !opt->steps) {
+        std::fprintf(stderr, "encircle run: %s: a live rig has no end of its own; give --steps N\n", opt->rig.c_str());
+        return 2;
+      }
+      steps = opt->steps ? (s->length() < 0 ? *opt->steps : std::min(*opt->steps, s->length())) : s->length();
+      if (r.listen) std::fprintf(stderr, "encircle run: waiting for poses on udp %s:%u\n", r.listen->first.c_str(), unsigned(s->listen_port()));
+      source = std::move(s);
+    }
   } catch (const json_read::Error& e) {
     std::fprintf(stderr, "encircle run: %s\n", e.what());
     return 1;
+  } catch (const RigError& e) {
+    std::fprintf(stderr, "encircle run: %s: %s\n", opt->rig.c_str(), e.what());
+    return 1;
   }
-  if (!opt->estimator.empty() && !parse_choice(opt->estimator, scenario.gains.estimator)) {
+  if (!opt->estimator.empty() && !parse_choice(opt->estimator, gains.estimator)) {
     std::fprintf(stderr, "encircle run: unknown estimator '%s' (known: paper, kalman)\n", opt->estimator.c_str());
     return 2;
   }
-  const std::int64_t steps = opt->steps.value_or(scenario.steps);
-  const std::uint64_t seed = opt->seed.value_or(scenario.noise.seed);
+  header.gains = gains;
   const bool log_to_stdout = opt->out == "-";
   if (log_to_stdout && opt->summary) {
     std::fprintf(stderr, "encircle run: --out - and --summary both write to stdout; choose one\n");
@@ -151,17 +192,17 @@ int run_command(const std::vector<std::string>& args) {
       std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
       return 1;
     }
-    log.write(log_format::header(log_format::simulation_header(scenario, seed, opt->scenario)));
+    log.write(log_format::header(header));
   }
 
-  Simulator sim(scenario, seed);
-  EncirclementLoop loop(scenario.gains, {scenario.center_estimate, scenario.target_weights()});
+  EncirclementLoop loop(gains, setup);
   std::vector<std::string> outside;
-  for (const auto& p : validate(scenario.gains))
+  for (const auto& p : validate(gains))
     if (p.severity == GainProblem::Severity::outside_proof) {
       outside.push_back(p.field);
       std::fprintf(stderr, "encircle run: note: %s\n", p.message.c_str());
     }
+  const double wait_limit = rig ? rig->rig().silence_timeout : 0.0;
 
   RunStatistics stats;
   stats.settle_step = opt->settle;
@@ -170,14 +211,20 @@ int run_command(const std::vector<std::string>& args) {
   auto last_progress = start;
   bool log_failed = false;
   for (std::int64_t k = 0; k < steps; ++k) {
-    const Frame& f = sim.frame();
+    if (!source->ready()) {
+      // A live rig: wait for this step's poses, but never longer than its silence timeout.
+      const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(wait_limit);
+      while (!source->ready() && std::chrono::steady_clock::now() < until)
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    const Frame& f = source->frame();
     const StepResult r = loop.step(f);
     stats.add(r);
     if (log.is_open() && !log.write(log_format::frame(f, r, outside)) && !log_failed) {
       log_failed = true;
       std::fprintf(stderr, "encircle run: %s; the run goes on without it\n", log.error().c_str());
     }
-    sim.apply(r.commands);
+    source->apply(r.commands);
     if (show_progress && (k & 1023) == 0) {
       const auto now = std::chrono::steady_clock::now();
       if (now - last_progress > std::chrono::milliseconds(250)) {
@@ -196,8 +243,8 @@ int run_command(const std::vector<std::string>& args) {
 
   if (opt->summary) {
     auto finite_or_null = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
-    nlohmann::json s{{"scenario", opt->scenario},
-                     {"estimator", choice_name(scenario.gains.estimator)},
+    nlohmann::json s{{opt->rig.empty() ? "scenario" : "rig", opt->rig.empty() ? opt->scenario : opt->rig},
+                     {"estimator", choice_name(gains.estimator)},
                      {"seed", seed},
                      {"steps", stats.steps},
                      {"settle_step", stats.settle_step},
@@ -214,6 +261,7 @@ int run_command(const std::vector<std::string>& args) {
                      {"saturated_steps", stats.saturated_steps},
                      {"measured_steps", stats.measured_steps},
                      {"steps_per_second", seconds > 0 ? stats.steps / seconds : 0.0}};
+    if (rig) s["source_status"] = rig->status();
     std::printf("%s\n", s.dump(2).c_str());
   }
   return log_failed ? 1 : 0;

@@ -2,6 +2,7 @@
 
 #include "replay/log_reader.h"
 #include "sensors/json_read.h"
+#include "server/rig_source.h"
 #include "server/server.h"
 
 #include <boost/asio/ip/address.hpp>
@@ -30,6 +31,8 @@ void help(std::FILE* to) {
                "  --scenario FILE       the first run (default scenarios/paper.json)\n"
                "  --scenarios DIR       scenarios the dashboard can pick (default scenarios/)\n"
                "  --log FILE            start by replaying FILE instead of running a scenario\n"
+               "  --rig FILE            start on a rig (pose stream or cameras, docs/sources.md) instead\n"
+               "  --rigs DIR            rigs the dashboard can pick (default rigs/)\n"
                "  --logs DIR            logs the dashboard can replay or use as recorded input, and where the\n"
                "                        record button writes (default logs/)\n"
                "  --web DIR             dashboard files (default web/)\n"
@@ -60,6 +63,7 @@ int serve_command(const std::vector<std::string>& args) {
   o.session.scenarios_dir = root / "scenarios";
   o.session.scenario = root / "scenarios" / "paper.json";
   o.session.logs_dir = root / "logs";
+  o.session.rigs_dir = root / "rigs";
   for (std::size_t i = 0; i < args.size(); ++i) {
     const std::string& a = args[i];
     if (a == "--help" || a == "-h") {
@@ -91,6 +95,10 @@ int serve_command(const std::vector<std::string>& args) {
       o.session.scenarios_dir = v;
     } else if (a == "--log") {
       o.session.log = v;
+    } else if (a == "--rig") {
+      o.session.rig = v;
+    } else if (a == "--rigs") {
+      o.session.rigs_dir = v;
     } else if (a == "--logs") {
       o.session.logs_dir = v;
     } else if (a == "--web") {
@@ -141,6 +149,9 @@ int serve_command(const std::vector<std::string>& args) {
     return 1;
   } catch (const LogError& e) {
     std::fprintf(stderr, "encircle serve: %s\n", e.what());
+    return 1;
+  } catch (const RigError& e) {
+    std::fprintf(stderr, "encircle serve: %s: %s\n", o.session.rig.c_str(), e.what());
     return 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "encircle serve: cannot listen on %s:%u (%s)\n", o.host.c_str(), unsigned(o.port), e.what());

@@ -5,6 +5,7 @@
 #include "replay/recorded_source.h"
 #include "sensors/json_read.h"
 #include "sensors/simulator.h"
+#include "server/rig_source.h"
 
 #include <optional>
 #include <regex>
@@ -27,6 +28,7 @@ struct Session::Run {
 
   // live and recorded input
   std::optional<Scenario> scenario;
+  std::optional<Rig> rig;
   std::unique_ptr<RangeSource> source;
   RecordedSource* recorded_source = nullptr;  ///< source, when it plays a log
   std::unique_ptr<EncirclementLoop> loop;
@@ -95,6 +97,9 @@ Session::Session(SessionOptions options, SessionHandlers handlers)
   record_ = !options_.record_dir.empty();
   if (!options_.log.empty()) {
     begin_log_run(std::make_shared<const LogReader>(options_.log), false, Gains{});
+  } else if (!options_.rig.empty()) {
+    const Rig first = load_rig(options_.rig);
+    begin_rig_run(first, first.gains);
   } else {
     const Scenario first = load_scenario(options_.scenario);
     begin_run(first, first.gains);
@@ -157,6 +162,18 @@ json Session::list_sources() const {
     }
     out.push_back(std::move(entry));
   }
+  for (const auto& p : files_in(options_.rigs_dir, ".json")) {
+    json entry = {{"kind", "rig"}, {"name", p.stem().string()}};
+    try {
+      const Rig r = load_rig(p);
+      entry["description"] = r.description;
+      entry["targets"] = r.target_bodies.size();
+      entry["type"] = r.type == Rig::Type::camera ? "camera" : "pose_stream";
+    } catch (const json_read::Error& e) {
+      entry["error"] = e.what();
+    }
+    out.push_back(std::move(entry));
+  }
   // Logs are listed by name and size only: indexing a large log takes a moment, so it waits until picked.
   for (const auto& p : files_in(options_.logs_dir, ".jsonl")) {
     std::error_code ec;
@@ -208,6 +225,29 @@ void Session::begin_run(const Scenario& scenario, const Gains& gains) {
   run->source_json = {{"kind", "scenario"}, {"name", run->source_name}, {"description", scenario.description},
                       {"targets", scenario.targets.size()}, {"dt", scenario.dt}, {"steps", scenario.steps},
                       {"detail", run->source->describe()}};
+  run_ = std::move(run);
+  finish_begin();
+}
+
+void Session::begin_rig_run(const Rig& rig, const Gains& gains) {
+  // Open the inputs first: a port in use or a missing camera leaves the current run as it was.
+  auto source = std::make_unique<RigSource>(rig);
+  if (run_) run_->recorder.close();
+  auto run = std::make_unique<Run>();
+  run->mode = Run::Mode::live;
+  run->rig = rig;
+  run->source_name = rig.file.empty() ? rig.name : rig.file.stem().string();
+  run->length = source->length();
+  run->dt = rig.dt;
+  const log_format::Header h = log_format::rig_header(rig, rig.file.string());
+  run->setup = h.setup;
+  run->gains = gains;
+  run->loop = std::make_unique<EncirclementLoop>(gains, run->setup);
+  run->source_json = {{"kind", "rig"}, {"name", run->source_name}, {"description", rig.description},
+                      {"type", h.source["type"]}, {"targets", rig.target_bodies.size()}, {"dt", rig.dt},
+                      {"steps", run->length}, {"detail", source->describe()}};
+  if (source->listen_port()) run->source_json["listen_port"] = source->listen_port();
+  run->source = std::move(source);
   run_ = std::move(run);
   finish_begin();
 }
@@ -283,6 +323,8 @@ bool Session::start_recording() {
   log_format::Header h;
   if (r.scenario) {
     h = log_format::simulation_header(*r.scenario, r.scenario->noise.seed, r.scenario->file.string());
+  } else if (r.rig) {
+    h = log_format::rig_header(*r.rig, r.rig->file.string());
   } else {
     h.program = std::string("encircle ") + ENCIRCLE_VERSION;
     h.created = log_format::utc_now_iso8601();
@@ -311,7 +353,7 @@ void Session::step_once() {
   dirty_ = true;
   if (r.recorder.is_open() && !r.recorder.write(log_format::frame(r.frame, r.result, r.outside_proof)))
     emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "stopped"}, {"error", r.recorder.error()}});
-  if (r.steps >= r.length) {
+  if (r.length >= 0 && r.steps >= r.length) {
     if (options_.repeat && r.scenario) {
       const Scenario again = *r.scenario;
       const Gains gains = r.gains;
@@ -370,6 +412,7 @@ void Session::publish_state() {
                 {"first_k", r.log->step_of(0)}, {"last_k", r.log->step_of(r.log->frame_count() - 1)}};
     if (r.clock) v.replay["loop"] = r.clock->looping();
   }
+  if (r.rig) v.source_status = r.source->status();
   if (!r.replaying()) v.sensor_faults = {{"range_frozen_steps", r.frozen_steps}, {"range_jump_steps", r.jump_steps}};
   if (r.recorded_source) {
     const StepResult& rec = r.recorded_result;
@@ -564,8 +607,8 @@ void Session::handle_set_gains(ClientId from, const protocol::Command& c) {
 void Session::handle_select_source(ClientId from, const protocol::Command& c) {
   const json& s = c.source;
   const std::string kind = s.value("kind", "");
-  if (kind != "scenario" && kind != "log") {
-    reply(from, protocol::error(c.id, "unknown source kind \"" + kind + "\" (available: scenario, log)"));
+  if (kind != "scenario" && kind != "log" && kind != "rig") {
+    reply(from, protocol::error(c.id, "unknown source kind \"" + kind + "\" (available: scenario, log, rig)"));
     return;
   }
   for (const auto& [key, value] : s.items())
@@ -573,14 +616,15 @@ void Session::handle_select_source(ClientId from, const protocol::Command& c) {
       reply(from, protocol::error(c.id, "unknown key \"" + key + "\" in a " + kind + " source"));
       return;
     }
-  const auto& dir = kind == "scenario" ? options_.scenarios_dir : options_.logs_dir;
+  const bool named_json = kind == "scenario" || kind == "rig";
+  const auto& dir = kind == "scenario" ? options_.scenarios_dir : kind == "rig" ? options_.rigs_dir : options_.logs_dir;
   if (!s.contains("name") || !s["name"].is_string() || !is_plain_file_name(s["name"])) {
     reply(from, protocol::error(c.id, "a " + kind + " source needs \"name\": a file name in " + dir.string() +
-                                          (kind == "scenario" ? " without .json" : "")));
+                                          (named_json ? " without .json" : "")));
     return;
   }
   const std::string name = s["name"];
-  const auto path = dir / (kind == "scenario" ? name + ".json" : name);
+  const auto path = dir / (named_json ? name + ".json" : name);
   if (!std::filesystem::is_regular_file(path)) {
     reply(from, protocol::error(c.id, "no " + kind + " \"" + name + "\" in " + dir.string()));
     return;
@@ -594,6 +638,17 @@ void Session::handle_select_source(ClientId from, const protocol::Command& c) {
       return;
     }
     begin_run(scenario, scenario.gains);
+  } else if (kind == "rig") {
+    try {
+      const Rig rig = load_rig(path);
+      begin_rig_run(rig, rig.gains);
+    } catch (const json_read::Error& e) {
+      reply(from, protocol::error(c.id, e.what()));
+      return;
+    } catch (const RigError& e) {
+      reply(from, protocol::error(c.id, "rig " + name + ": " + e.what()));
+      return;
+    }
   } else {
     const std::string mode = s.value("mode", "replay");
     if (mode != "replay" && mode != "recorded_input") {
@@ -618,6 +673,8 @@ void Session::handle_select_source(ClientId from, const protocol::Command& c) {
   emit_event({{"event", "source"}, {"k", run_->result.k}, {"source", run_->source_json}, {"run", run_id_}, {"by", from}});
   publish_state();
 }
+
+double Session::silence_wait() const { return run_ && run_->rig ? run_->rig->silence_timeout : 0.0; }
 
 void Session::thread_main() {
   const auto publish_interval = std::chrono::duration_cast<Clock::duration>(
@@ -654,15 +711,20 @@ void Session::thread_main() {
       }
     } else {
       const bool running = playing_ && !r.finished;
-      if (running && speed_ == 0.0) {
+      const bool ready = r.source->ready();
+      const auto wait = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(silence_wait()));
+      if (running && speed_ == 0.0 && ready) {
         const auto until = now + std::chrono::milliseconds(5);  // as fast as possible, but answer commands
-        while (playing_ && !run_->finished && !run_->replaying() && Clock::now() < until) step_once();
+        while (playing_ && !run_->finished && !run_->replaying() && Clock::now() < until && run_->source->ready())
+          step_once();
         next_step = Clock::now();
-      } else if (running && now >= next_step) {
+      } else if (running && now >= next_step && (ready || now >= next_step + wait)) {
+        // A live rig's step waits for its poses, up to the rig's silence timeout; then it goes ahead with
+        // what it has (missing ranges), so a silent body never freezes the loop.
         step_once();
-        const auto interval =
-            std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(run_->dt / speed_));
-        next_step += interval;
+        const auto interval = std::chrono::duration_cast<Clock::duration>(
+            std::chrono::duration<double>(speed_ > 0 ? run_->dt / speed_ : 0.0));
+        next_step = (ready ? next_step : now) + interval;
         if (now - next_step > std::chrono::seconds(1)) next_step = now + interval;  // fell behind: do not sprint
       } else if (!running) {
         next_step = now;
@@ -687,7 +749,9 @@ void Session::thread_main() {
     if (cur.replaying()) {
       if (cur.clock->playing()) wake_at = std::min(wake_at, next_publish);
     } else if (playing_ && !cur.finished) {
-      wake_at = std::min(wake_at, speed_ == 0.0 ? now : next_step);
+      // A source that is not ready is looked at again every 2 ms.
+      const bool waiting = !cur.source->ready();
+      wake_at = std::min(wake_at, waiting ? now + std::chrono::milliseconds(2) : speed_ == 0.0 ? now : next_step);
     }
     if (dirty_) wake_at = std::min(wake_at, next_publish);
     lock.lock();

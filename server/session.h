@@ -6,6 +6,7 @@
 #include "replay/log_reader.h"
 #include "replay/log_writer.h"
 #include "sensors/range_source.h"
+#include "sensors/rig.h"
 #include "sensors/scenario.h"
 #include "server/protocol.h"
 
@@ -32,7 +33,9 @@ using SharedText = std::shared_ptr<const std::string>;
 struct SessionOptions {
   std::filesystem::path scenarios_dir = "scenarios";  ///< select_source picks scenarios by name from here
   std::filesystem::path logs_dir = "logs";            ///< ... and logs (replay, recorded input) from here
-  std::filesystem::path scenario = "scenarios/paper.json";  ///< the first run, unless `log` is set
+  std::filesystem::path rigs_dir = "rigs";            ///< ... and rigs (pose streams, cameras: docs/sources.md)
+  std::filesystem::path scenario = "scenarios/paper.json";  ///< the first run, unless `log` or `rig` is set
+  std::filesystem::path rig;       ///< run on this rig first instead of `scenario`
   std::filesystem::path log;       ///< replay this log first instead of running `scenario`
   double display_rate_hz = 30.0;   ///< states go out at most this often
   double speed = 1.0;              ///< times real time; 0 = as fast as possible
@@ -50,7 +53,8 @@ struct SessionHandlers {
 
 class Session {
  public:
-  /// Loads the first scenario (json_read::Error when it is bad) or the first log (LogError).
+  /// Loads the first scenario or rig (json_read::Error when it is bad, RigError when it cannot start) or the
+  /// first log (LogError).
   Session(SessionOptions options, SessionHandlers handlers);
   ~Session();
   Session(const Session&) = delete;
@@ -83,6 +87,8 @@ class Session {
   void handle_replay_control(ClientId from, const protocol::Command& c);
   /// Starts a live run of `scenario` with `gains`; computes its step 0.
   void begin_run(const Scenario& scenario, const Gains& gains);
+  /// Starts a run on a rig; throws RigError (and changes nothing) when its inputs or outputs cannot open.
+  void begin_rig_run(const Rig& rig, const Gains& gains);
   /// Starts a replay of `log` (recorded_input false) or a recomputation on its measurements with `gains`.
   void begin_log_run(std::shared_ptr<const LogReader> log, bool recorded_input, const Gains& gains);
   void finish_begin();
@@ -95,6 +101,7 @@ class Session {
   void reply(ClientId to, std::string text);
   nlohmann::json list_sources() const;
   nlohmann::json play_json() const;
+  double silence_wait() const;  ///< how long a step waits for a live source that is not ready [s]
   void refresh_hello();
 
   SessionOptions options_;

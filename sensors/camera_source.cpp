@@ -1,0 +1,219 @@
+#include "sensors/camera_source.h"
+
+#include <opencv2/core/persistence.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace encircle {
+
+namespace {
+
+const std::pair<const char*, cv::aruco::PREDEFINED_DICTIONARY_NAME> kDictionaries[] = {
+    {"DICT_4X4_50", cv::aruco::DICT_4X4_50},       {"DICT_4X4_100", cv::aruco::DICT_4X4_100},
+    {"DICT_4X4_250", cv::aruco::DICT_4X4_250},     {"DICT_4X4_1000", cv::aruco::DICT_4X4_1000},
+    {"DICT_5X5_50", cv::aruco::DICT_5X5_50},       {"DICT_5X5_100", cv::aruco::DICT_5X5_100},
+    {"DICT_5X5_250", cv::aruco::DICT_5X5_250},     {"DICT_5X5_1000", cv::aruco::DICT_5X5_1000},
+    {"DICT_6X6_50", cv::aruco::DICT_6X6_50},       {"DICT_6X6_100", cv::aruco::DICT_6X6_100},
+    {"DICT_6X6_250", cv::aruco::DICT_6X6_250},     {"DICT_6X6_1000", cv::aruco::DICT_6X6_1000},
+    {"DICT_7X7_50", cv::aruco::DICT_7X7_50},       {"DICT_7X7_100", cv::aruco::DICT_7X7_100},
+    {"DICT_7X7_250", cv::aruco::DICT_7X7_250},     {"DICT_7X7_1000", cv::aruco::DICT_7X7_1000},
+    {"DICT_ARUCO_ORIGINAL", cv::aruco::DICT_ARUCO_ORIGINAL}, {"DICT_APRILTAG_16h5", cv::aruco::DICT_APRILTAG_16h5},
+    {"DICT_APRILTAG_25h9", cv::aruco::DICT_APRILTAG_25h9},   {"DICT_APRILTAG_36h10", cv::aruco::DICT_APRILTAG_36h10},
+    {"DICT_APRILTAG_36h11", cv::aruco::DICT_APRILTAG_36h11},
+};
+
+/// Markers per dictionary: an id beyond it can never be seen, which is a configuration error.
+int dictionary_size(cv::aruco::PREDEFINED_DICTIONARY_NAME d) {
+  return cv::aruco::getPredefinedDictionary(d)->bytesList.rows;
+}
+
+}  // namespace
+
+std::optional<cv::aruco::PREDEFINED_DICTIONARY_NAME> aruco_dictionary(const std::string& name) {
+  for (const auto& [n, d] : kDictionaries)
+    if (name == n) return d;
+  return std::nullopt;
+}
+
+CameraIntrinsics load_intrinsics(const std::filesystem::path& file) {
+  const std::string name = file.string();
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(file, ec);
+  if (ec) throw std::runtime_error(name + ": cannot read the intrinsics file (" + ec.message() + ")");
+  if (size > (1u << 20)) throw std::runtime_error(name + ": intrinsics file of " + std::to_string(size) + " bytes; the limit is 1 MiB");
+  CameraIntrinsics c;
+  try {
+    cv::FileStorage fs(name, cv::FileStorage::READ);
+    if (!fs.isOpened()) throw std::runtime_error(name + ": not an OpenCV YAML or XML file");
+    fs["camera_matrix"] >> c.camera_matrix;
+    fs["distortion_coefficients"] >> c.distortion;
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error(name + ": not a readable OpenCV YAML file (" + e.msg + ")");
+  }
+  if (c.camera_matrix.empty()) throw std::runtime_error(name + ": missing camera_matrix (a 3 x 3 matrix)");
+  if (c.camera_matrix.rows != 3 || c.camera_matrix.cols != 3)
+    throw std::runtime_error(name + ": camera_matrix is " + std::to_string(c.camera_matrix.rows) + " x " +
+                             std::to_string(c.camera_matrix.cols) + ", not 3 x 3");
+  c.camera_matrix.convertTo(c.camera_matrix, CV_64F);
+  const double fx = c.camera_matrix.at<double>(0, 0), fy = c.camera_matrix.at<double>(1, 1);
+  if (!cv::checkRange(c.camera_matrix) || !(fx > 0) || !(fy > 0) || fx > 1e6 || fy > 1e6)
+    throw std::runtime_error(name + ": camera_matrix needs finite focal lengths fx, fy in (0, 1e6] pixels");
+  if (c.distortion.empty()) {
+    c.distortion = cv::Mat::zeros(1, 5, CV_64F);
+  } else {
+    c.distortion = c.distortion.reshape(1, 1);
+    const int n = c.distortion.cols;
+    if (n != 4 && n != 5 && n != 8 && n != 12 && n != 14)
+      throw std::runtime_error(name + ": distortion_coefficients has " + std::to_string(n) +
+                               " entries; OpenCV takes 4, 5, 8, 12 or 14");
+    c.distortion.convertTo(c.distortion, CV_64F);
+    if (!cv::checkRange(c.distortion)) throw std::runtime_error(name + ": distortion_coefficients are not all finite");
+  }
+  return c;
+}
+
+MarkerRanger::MarkerRanger(cv::aruco::PREDEFINED_DICTIONARY_NAME dictionary, double marker_size,
+                           CameraIntrinsics intrinsics)
+    : dictionary_(cv::aruco::getPredefinedDictionary(dictionary)),
+      parameters_(cv::aruco::DetectorParameters::create()),
+      marker_size_(marker_size),
+      intrinsics_(std::move(intrinsics)) {
+  // Sub-pixel corners: at 5 m a marker is ~20 px wide and a whole-pixel corner error is ~5 % of range.
+  parameters_->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
+}
+
+std::vector<MarkerSighting> MarkerRanger::measure(const cv::Mat& image) {
+  if (image.channels() == 1) gray_ = image;
+  else cv::cvtColor(image, gray_, cv::COLOR_BGR2GRAY);
+  std::vector<std::vector<cv::Point2f>> corners;
+  std::vector<int> ids;
+  cv::aruco::detectMarkers(gray_, dictionary_, corners, ids, parameters_);
+  std::vector<MarkerSighting> out;
+  if (ids.empty()) return out;
+  std::vector<cv::Vec3d> rvecs, tvecs;
+  cv::aruco::estimatePoseSingleMarkers(corners, static_cast<float>(marker_size_), intrinsics_.camera_matrix,
+                                       intrinsics_.distortion, rvecs, tvecs);
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    MarkerSighting s;
+    s.id = ids[i];
+    s.position = Vec3(tvecs[i][0], tvecs[i][1], tvecs[i][2]);
+    s.range = s.position.norm();
+    out.push_back(s);
+  }
+  return out;
+}
+
+CameraSource::CameraSource(const Rig& rig) : rig_(rig) {
+  const CameraSpec& spec = rig_.camera;
+  const auto dictionary = aruco_dictionary(spec.dictionary);
+  if (!dictionary) throw std::runtime_error("camera.dictionary: \"" + spec.dictionary + "\" is not an OpenCV ArUco dictionary");
+  for (const int id : spec.marker_ids)
+    if (id >= dictionary_size(*dictionary))
+      throw std::runtime_error("camera.marker_ids: " + std::to_string(id) + " is not in " + spec.dictionary);
+  std::int64_t shortest = std::numeric_limits<std::int64_t>::max();
+  bool all_files = true;
+  for (int i = 0; i < 2; ++i) {
+    Eye& eye = eyes_[i];
+    const CameraSpec::Eye& e = spec.agents[i];
+    eye.ranger.emplace(*dictionary, spec.marker_size, load_intrinsics(e.intrinsics));
+    eye.is_file = !e.video.empty();
+    eye.name = "agent " + std::to_string(i + 1) + "'s camera (" + (eye.is_file ? e.video : "device " + std::to_string(e.device)) + ")";
+    if (eye.is_file) {
+      if (!std::filesystem::is_regular_file(e.video)) throw std::runtime_error(eye.name + ": no such file");
+      eye.capture.open(e.video, cv::CAP_ANY);
+    } else {
+      eye.capture.open(e.device, cv::CAP_ANY);
+    }
+    if (!eye.capture.isOpened()) throw std::runtime_error(eye.name + " cannot be opened");
+    if (eye.is_file) {
+      eye.fps = eye.capture.get(cv::CAP_PROP_FPS);
+      if (!(eye.fps > 0 && eye.fps < 10000)) throw std::runtime_error(eye.name + ": the video has no frame rate");
+      const double frames = eye.capture.get(cv::CAP_PROP_FRAME_COUNT);
+      if (frames > 0) shortest = std::min(shortest, static_cast<std::int64_t>(std::floor((frames - 1) / eye.fps / rig_.dt)) + 1);
+    } else {
+      all_files = false;
+      eye.capture.set(cv::CAP_PROP_BUFFERSIZE, 1);  // the newest image, not a queue of old ones
+    }
+  }
+  if (all_files && shortest != std::numeric_limits<std::int64_t>::max()) length_ = shortest;
+  if (rig_.steps > 0) length_ = length_ < 0 ? rig_.steps : std::min(length_, rig_.steps);
+  const std::size_t m = rig_.target_bodies.size();
+  frame_.k = 0;
+  frame_.agents = rig_.agents_start;
+  frame_.ranges.assign(2 * m, std::numeric_limits<double>::quiet_NaN());
+  frame_.range_valid.assign(2 * m, 0);
+  capture();
+}
+
+void CameraSource::capture() {
+  const std::size_t m = rig_.target_bodies.size();
+  std::fill(frame_.ranges.begin(), frame_.ranges.end(), std::numeric_limits<double>::quiet_NaN());
+  std::fill(frame_.range_valid.begin(), frame_.range_valid.end(), 0);
+  const double t = static_cast<double>(frame_.k) * rig_.dt;
+  for (int i = 0; i < 2; ++i) {
+    Eye& eye = eyes_[i];
+    bool got = false;
+    if (eye.is_file) {
+      // The image shown at time t: skip the ones between loop steps (the video usually runs faster).
+      const auto wanted = static_cast<std::int64_t>(std::llround(t * eye.fps));
+      while (eye.next_index < wanted && eye.capture.grab()) ++eye.next_index;
+      got = eye.next_index == wanted && eye.capture.read(image_);
+      if (got) ++eye.next_index;
+    } else {
+      got = eye.capture.read(image_);
+    }
+    if (!got || image_.empty()) {
+      ++counts_.frames_missing;
+      eye.stalled = true;
+      continue;  // this agent's ranges stay missing
+    }
+    eye.stalled = false;
+    ++counts_.frames;
+    for (const MarkerSighting& s : eye.ranger->measure(image_)) {
+      const auto it = std::find(rig_.camera.marker_ids.begin(), rig_.camera.marker_ids.end(), s.id);
+      if (it == rig_.camera.marker_ids.end()) {
+        ++counts_.unknown_markers;
+        continue;
+      }
+      if (!std::isfinite(s.range) || s.position.z() <= 0 || s.range > kMaxMetres) {
+        ++counts_.absurd;
+        continue;
+      }
+      const std::size_t j = static_cast<std::size_t>(it - rig_.camera.marker_ids.begin());
+      frame_.ranges[i * m + j] = s.range;  // l_ij (7), measured instead of computed from poses
+      frame_.range_valid[i * m + j] = 1;
+      ++counts_.sightings;
+    }
+  }
+}
+
+void CameraSource::apply(const std::array<Vec3, 2>& commands) {
+  for (int i = 0; i < 2; ++i) {
+    // Dead reckoning from the commands (stated in docs/sources.md): the vehicle is assumed to fly what it was told.
+    const Vec3 u = commands[i].allFinite() ? commands[i] : Vec3::Zero();
+    frame_.agents[i] += u;        // x_i(k+1) = x_i(k) + u_i(k) (8)
+    frame_.displacements[i] = u;  // w_i(k)
+  }
+  ++frame_.k;
+  frame_.t = static_cast<double>(frame_.k) * rig_.dt;
+  capture();
+}
+
+std::string CameraSource::describe() const {
+  return "cameras: " + eyes_[0].name + ", " + eyes_[1].name + "; " + std::to_string(rig_.target_bodies.size()) +
+         " markers of " + rig_.camera.dictionary;
+}
+
+nlohmann::json CameraSource::status() const {
+  nlohmann::json j = {{"frames", counts_.frames}, {"frames_missing", counts_.frames_missing},
+                      {"sightings", counts_.sightings}, {"unknown_markers", counts_.unknown_markers},
+                      {"absurd_poses", counts_.absurd}};
+  for (const Eye& eye : eyes_)
+    if (eye.stalled) j["warning"] = eye.name + " delivered no image for the last step";
+  return j;
+}
+
+}  // namespace encircle

@@ -1,0 +1,95 @@
+#pragma once
+// Ranges from cameras (issue 4, docs/sources.md): each agent carries a calibrated camera, each target an ArUco
+// marker of known size; l_ij is the distance from agent i's camera to the centre of target j's marker, from the
+// marker's pose (OpenCV 4.6 cv::aruco). A marker not seen in a frame is a missing range, never a zero.
+#include "core/types.h"
+#include "sensors/range_source.h"
+#include "sensors/rig.h"
+
+#include <opencv2/aruco.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/videoio.hpp>
+
+#include <array>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace encircle {
+
+struct CameraIntrinsics {
+  cv::Mat camera_matrix;  ///< 3 x 3, CV_64F
+  cv::Mat distortion;     ///< 1 x N, CV_64F (N = 4, 5, 8, 12 or 14; 0 entries: none)
+};
+
+/// Reads an OpenCV YAML (or XML) file with `camera_matrix` and `distortion_coefficients` (the names OpenCV's
+/// calibration tool writes); throws std::runtime_error naming the file and what is wrong with it.
+CameraIntrinsics load_intrinsics(const std::filesystem::path& file);
+
+/// cv::aruco's predefined dictionary for a name such as "DICT_4X4_50"; nullopt for an unknown name.
+std::optional<cv::aruco::PREDEFINED_DICTIONARY_NAME> aruco_dictionary(const std::string& name);
+
+struct MarkerSighting {
+  int id = 0;
+  Vec3 position = Vec3::Zero();  ///< marker centre in the camera frame [m]
+  double range = 0.0;            ///< |position|
+};
+
+/// Detects markers in one image and estimates each one's pose. Not thread-safe (keeps scratch buffers).
+class MarkerRanger {
+ public:
+  MarkerRanger(cv::aruco::PREDEFINED_DICTIONARY_NAME dictionary, double marker_size, CameraIntrinsics intrinsics);
+  std::vector<MarkerSighting> measure(const cv::Mat& image);
+
+ private:
+  cv::Ptr<cv::aruco::Dictionary> dictionary_;
+  cv::Ptr<cv::aruco::DetectorParameters> parameters_;
+  double marker_size_;
+  CameraIntrinsics intrinsics_;
+  cv::Mat gray_;
+};
+
+struct CameraCounts {
+  std::uint64_t frames = 0;         ///< images read, both cameras
+  std::uint64_t frames_missing = 0; ///< steps a camera gave no image (ended, unplugged, stalled)
+  std::uint64_t sightings = 0;      ///< markers of the rig's targets seen
+  std::uint64_t unknown_markers = 0;///< markers seen whose id is not a target's
+  std::uint64_t absurd = 0;         ///< poses refused (behind the camera, beyond 1000 km, not finite)
+};
+
+/// One step per loop step: each camera's image at time k dt (video files: the frame at that time; devices: the
+/// newest image). Agent positions are dead-reckoned from the loop's own commands, x_i(k+1) = x_i(k) + u_i(k),
+/// from the rig's agents_start; a rig whose displacements come from a pose stream overrides them (RigSource).
+class CameraSource final : public RangeSource {
+ public:
+  /// Opens both cameras and reads both intrinsics; throws std::runtime_error naming the camera or file.
+  explicit CameraSource(const Rig& rig);
+
+  const Frame& frame() const override { return frame_; }
+  void apply(const std::array<Vec3, 2>& commands) override;
+  std::int64_t length() const override { return length_; }
+  std::string describe() const override;
+  nlohmann::json status() const override;
+  CameraCounts counts() const { return counts_; }
+
+ private:
+  void capture();  // the images of step frame_.k, into frame_.ranges
+  struct Eye {
+    cv::VideoCapture capture;
+    bool is_file = false;
+    double fps = 0.0;
+    std::int64_t next_index = 0;  ///< video files: the index of the next image read() returns
+    std::optional<MarkerRanger> ranger;
+    std::string name;
+    bool stalled = false;
+  };
+  Rig rig_;
+  std::array<Eye, 2> eyes_;
+  Frame frame_;
+  std::int64_t length_ = -1;
+  CameraCounts counts_;
+  cv::Mat image_;
+};
+
+}  // namespace encircle

@@ -1,0 +1,177 @@
+#include "sensors/rig.h"
+
+#include "sensors/json_read.h"
+#include "sensors/scenario.h"
+
+#include <arpa/inet.h>
+
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <regex>
+#include <set>
+#include <sstream>
+
+namespace encircle {
+
+using json_read::Error;
+using json_read::Object;
+using nlohmann::json;
+
+namespace {
+
+std::string body_name(const json& j, const std::string& path) {
+  static const std::regex ok("[A-Za-z0-9_.-]{1,64}");
+  if (!j.is_string() || !std::regex_match(j.get<std::string>(), ok))
+    throw Error(path, "a body name is 1-64 letters, digits, '_', '.' or '-'");
+  return j;
+}
+
+std::pair<std::string, unsigned short> host_port(const json& j, const std::string& path) {
+  if (!j.is_string()) throw Error(path, "expected \"host:port\", got " + json_read::type_name(j));
+  const std::string s = j;
+  const auto colon = s.rfind(':');
+  if (colon == std::string::npos) throw Error(path, "\"" + s + "\" is not host:port");
+  const std::string host = s.substr(0, colon), port = s.substr(colon + 1);
+  in_addr probe{};
+  if (::inet_pton(AF_INET, host.c_str(), &probe) != 1) throw Error(path, "\"" + host + "\" is not an IPv4 address");
+  char* end = nullptr;
+  const long p = std::strtol(port.c_str(), &end, 10);
+  if (port.empty() || *end != '\0' || p < 0 || p > 65535) throw Error(path, "\"" + port + "\" is not a port 0..65535");
+  return {host, static_cast<unsigned short>(p)};
+}
+
+CameraSpec parse_camera(const json& j, const std::string& path, const std::filesystem::path& base, std::size_t targets) {
+  const Object o(j, path, {"agents", "dictionary", "marker_size", "marker_ids", "displacements", "frame_timeout"});
+  CameraSpec c;
+  const json& agents = json_read::array(o.at("agents"), o.path("agents"), 2, 2);
+  for (std::size_t i = 0; i < 2; ++i) {
+    const std::string p = json_read::index(o.path("agents"), i);
+    const Object a(agents[i], p, {"video", "device", "intrinsics"});
+    if (a.has("video") == a.has("device")) throw Error(p, "give either \"video\" (a file) or \"device\" (an index)");
+    if (a.has("video")) {
+      const std::string v = a.string("video", "");
+      if (v.empty()) throw Error(a.path("video"), "empty file name");
+      c.agents[i].video = (base / v).string();
+    } else {
+      c.agents[i].device = static_cast<int>(a.integer("device", 0, 0, 63));
+    }
+    const std::string intrinsics = a.string("intrinsics", "");
+    if (intrinsics.empty()) throw Error(p, "missing required key \"intrinsics\" (an OpenCV YAML file)");
+    c.agents[i].intrinsics = base / intrinsics;
+  }
+  c.dictionary = o.string("dictionary", c.dictionary);
+  c.marker_size = o.number_in("marker_size", c.marker_size, 0.01, 10.0);
+  const json& ids = json_read::array(o.at("marker_ids"), o.path("marker_ids"), targets, targets);
+  std::set<int> seen;
+  for (std::size_t j = 0; j < ids.size(); ++j) {
+    const std::string p = json_read::index(o.path("marker_ids"), j);
+    const double v = json_read::number(ids[j], p);
+    if (v != std::floor(v) || v < 0 || v > 1023) throw Error(p, "a marker id is an integer 0..1023");
+    if (!seen.insert(static_cast<int>(v)).second) throw Error(p, "marker id " + std::to_string(int(v)) + " is used twice");
+    c.marker_ids.push_back(static_cast<int>(v));
+  }
+  c.displacements = o.string("displacements", c.displacements);
+  if (c.displacements != "commands" && c.displacements != "pose_stream")
+    throw Error(o.path("displacements"), "\"" + c.displacements + "\" is not \"commands\" or \"pose_stream\"");
+  c.frame_timeout = o.number_in("frame_timeout", c.frame_timeout, 0.01, 60.0);
+  return c;
+}
+
+}  // namespace
+
+Rig parse_rig(const json& doc, const std::string& origin, const std::filesystem::path& base) {
+  auto at = [&](const std::string& p) { return origin.empty() ? p : p.empty() ? origin : origin + ": " + p; };
+  try {
+    const Object o(doc, "", {"type", "name", "description", "dt", "steps", "agents", "targets", "max_gap",
+                             "silence_timeout", "listen", "files", "range_sigma", "seed", "agents_start",
+                             "center_estimate", "gains", "camera", "commands"});
+    Rig r;
+    r.document = doc;
+    const std::string type = o.string("type", "");
+    if (type == "pose_stream") r.type = Rig::Type::pose_stream;
+    else if (type == "camera") r.type = Rig::Type::camera;
+    else throw Error("type", "\"" + type + "\" is not a rig type (pose_stream, camera)");
+    r.name = o.string("name", "");
+    r.description = o.string("description", "");
+    r.dt = o.number_in("dt", r.dt, 1e-3, 60.0);
+    r.steps = o.integer("steps", 0, 0, kMaxSteps);
+    if (o.has("agents")) {
+      const json& a = json_read::array(o.at("agents"), "agents", 2, 2);
+      for (std::size_t i = 0; i < 2; ++i) r.agent_bodies[i] = body_name(a[i], json_read::index("agents", i));
+    }
+    const json& targets = json_read::array(o.at("targets"), "targets", 1, kMaxTargets);
+    std::set<std::string> names(r.agent_bodies.begin(), r.agent_bodies.end());
+    if (names.size() != 2) throw Error("agents", "the two agents need different names");
+    for (std::size_t j = 0; j < targets.size(); ++j) {
+      r.target_bodies.push_back(body_name(targets[j], json_read::index("targets", j)));
+      if (!names.insert(r.target_bodies.back()).second)
+        throw Error(json_read::index("targets", j), "body \"" + r.target_bodies.back() + "\" is named twice");
+    }
+    r.max_gap = o.number_in("max_gap", r.max_gap, 1e-3, 60.0);
+    r.silence_timeout = o.number_in("silence_timeout", r.silence_timeout, 0.01, 60.0);
+    if (o.has("listen")) r.listen = host_port(o.at("listen"), "listen");
+    if (o.has("files")) {
+      const json& files = o.at("files");
+      if (!files.is_object() || files.empty())
+        throw Error("files", "expected an object of {body: {\"path\": FILE.tum}}, got " + json_read::type_name(files));
+      for (const auto& item : files.items()) {
+        const std::string p = json_read::child("files", item.key());
+        if (!names.count(item.key()))
+          throw Error(p, "\"" + item.key() + "\" is not one of the rig's agents or targets");
+        const Object f(item.value(), p, {"path", "format", "time_offset"});
+        PoseFileSpec spec;
+        spec.body = item.key();
+        const std::string path = f.string("path", "");
+        if (path.empty()) throw Error(p, "missing required key \"path\" (a TUM file)");
+        if (f.string("format", "tum") != "tum") throw Error(f.path("format"), "the only pose file format is \"tum\"");
+        spec.path = base / path;
+        spec.time_offset = f.number_in("time_offset", 0.0, -1e9, 1e9);
+        r.files.push_back(std::move(spec));
+      }
+    }
+    r.range_sigma = o.number_in("range_sigma", 0.0, 0.0, 100.0);
+    r.seed = static_cast<std::uint64_t>(o.integer("seed", 1, 0, std::numeric_limits<std::int64_t>::max()));
+    if (o.has("agents_start")) {
+      const json& a = json_read::array(o.at("agents_start"), "agents_start", 2, 2);
+      r.agents_start = {json_read::vec3(a[0], "agents_start[0]"), json_read::vec3(a[1], "agents_start[1]")};
+    }
+    r.center_estimate = o.has("center_estimate") ? o.vec3("center_estimate") : Vec3::Zero();
+    if (o.has("gains")) r.gains = parse_gains(o.at("gains"), "gains", r.gains);
+    for (const auto& p : validate(r.gains))
+      if (p.severity == GainProblem::Severity::error) throw Error(json_read::child("gains", p.field), p.message);
+    if (r.type == Rig::Type::camera) {
+      r.camera = parse_camera(o.at("camera"), "camera", base, r.target_bodies.size());
+    } else if (o.has("camera")) {
+      throw Error("camera", "belongs to a rig of \"type\": \"camera\"");
+    }
+    if (o.has("commands")) r.commands = o.at("commands");
+    const bool needs_poses = r.type == Rig::Type::pose_stream || r.camera.displacements == "pose_stream";
+    if (needs_poses && !r.listen && !o.has("files"))
+      throw Error("", "poses come from \"listen\" (live UDP), \"files\" (TUM) or both; this rig has neither");
+    if (!needs_poses && (r.listen || o.has("files")))
+      throw Error("", "\"listen\" and \"files\" feed pose streams; this camera rig takes displacements from commands");
+    return r;
+  } catch (const Error& e) {
+    throw Error(at(e.path()), std::string(e.what()).substr(e.path().empty() ? 0 : e.path().size() + 2));
+  }
+}
+
+Rig load_rig(const std::filesystem::path& file) {
+  const std::string name = file.string();
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(file, ec);
+  if (ec) throw Error(name, "cannot read the rig file (" + ec.message() + ")");
+  if (size > kMaxRigBytes)
+    throw Error(name, "rig file is " + std::to_string(size) + " bytes; the limit is " + std::to_string(kMaxRigBytes));
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw Error(name, "cannot open the rig file");
+  std::stringstream buf;
+  buf << in.rdbuf();
+  Rig r = parse_rig(json_read::parse(buf.str(), name), name, file.parent_path());
+  r.file = file;
+  if (r.name.empty()) r.name = file.stem().string();
+  return r;
+}
+
+}  // namespace encircle
