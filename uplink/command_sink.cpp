@@ -47,7 +47,7 @@ sockaddr_in to_sockaddr(const UdpAddress& a) {
 
 std::string number(double v) {
   char buf[32];
-  std::snprintf(buf, sizeof buf, "%.9g", v);
+  std::snprintf(buf, sizeof buf, "%.17g", v);  // round-trips: the flight stack gets the loop's numbers
   return buf;
 }
 

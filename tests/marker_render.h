@@ -1,0 +1,77 @@
+#pragma once
+// Synthetic camera images of ArUco markers at known poses, for the camera tests and the detection benchmark:
+// the marker is drawn with cv::aruco::drawMarker on a white card and warped into the image through the pinhole
+// model, then blurred and given sensor noise.
+#include "core/types.h"
+
+#include <opencv2/aruco.hpp>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <Eigen/Geometry>
+
+#include <random>
+#include <vector>
+
+namespace encircle::test {
+
+struct MarkerPlacement {
+  int id = 0;
+  Vec3 position = Vec3(0, 0, 2);        ///< marker centre in the camera frame [m] (z forward)
+  double yaw = 0.0, pitch = 0.0;        ///< card tilt about the camera's y and x axes [rad]
+};
+
+inline cv::Mat pinhole(double f = 600.0, int width = 640, int height = 480) {
+  return (cv::Mat_<double>(3, 3) << f, 0, (width - 1) / 2.0, 0, f, (height - 1) / 2.0, 0, 0, 1);
+}
+
+/// A width x height 8-bit grey image with each marker (black square of side `size` metres, on a white card
+/// 1.5 times as wide) seen by a distortion-free camera `k`; Gaussian blur `blur_sigma` [px] and noise
+/// `noise_sigma` [grey levels] on top.
+inline cv::Mat render_markers(const std::vector<MarkerPlacement>& markers, double size, const cv::Mat& k,
+                              int width = 640, int height = 480, double blur_sigma = 0.8, double noise_sigma = 4.0,
+                              unsigned seed = 1) {
+  cv::Mat image(height, width, CV_8UC1, cv::Scalar(110));
+  // A little texture, so the background is not a perfect flat field.
+  cv::randu(image, cv::Scalar(95), cv::Scalar(125));
+  cv::GaussianBlur(image, image, cv::Size(0, 0), 3.0);
+  const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
+  for (const MarkerPlacement& m : markers) {
+    constexpr int kMarkerPx = 240, kCardPx = 360;  // the card is 1.5 markers wide: a white quiet zone around it
+    cv::Mat marker, card(kCardPx, kCardPx, CV_8UC1, cv::Scalar(255));
+    cv::aruco::drawMarker(dictionary, m.id, kMarkerPx, marker, 1);
+    marker.copyTo(card(cv::Rect((kCardPx - kMarkerPx) / 2, (kCardPx - kMarkerPx) / 2, kMarkerPx, kMarkerPx)));
+    const Eigen::Matrix3d r = (Eigen::AngleAxisd(m.yaw, Vec3::UnitY()) * Eigen::AngleAxisd(m.pitch, Vec3::UnitX())).toRotationMatrix();
+    const double half = 0.75 * size;  // half the card's side [m]
+    // Card corners in its own frame (x right, y up, as cv::aruco's marker frame) and in the card image.
+    const Vec3 corners[4] = {{-half, half, 0}, {half, half, 0}, {half, -half, 0}, {-half, -half, 0}};
+    const cv::Point2f texture[4] = {{-0.5f, -0.5f}, {kCardPx - 0.5f, -0.5f}, {kCardPx - 0.5f, kCardPx - 0.5f}, {-0.5f, kCardPx - 0.5f}};
+    cv::Point2f projected[4];
+    for (int c = 0; c < 4; ++c) {
+      const Vec3 p = m.position + r * corners[c];
+      projected[c] = cv::Point2f(static_cast<float>(k.at<double>(0, 0) * p.x() / p.z() + k.at<double>(0, 2)),
+                                 static_cast<float>(k.at<double>(1, 1) * p.y() / p.z() + k.at<double>(1, 2)));
+    }
+    // aruco's marker frame has y up while the image's rows go down: flip the card's y.
+    std::swap(projected[0], projected[3]);
+    std::swap(projected[1], projected[2]);
+    const cv::Mat h = cv::getPerspectiveTransform(texture, projected);
+    cv::Mat mask(kCardPx, kCardPx, CV_8UC1, cv::Scalar(255)), warped, warped_mask;
+    cv::warpPerspective(card, warped, h, image.size(), cv::INTER_LINEAR);
+    cv::warpPerspective(mask, warped_mask, h, image.size(), cv::INTER_LINEAR);
+    warped.copyTo(image, warped_mask > 127);
+  }
+  if (blur_sigma > 0) cv::GaussianBlur(image, image, cv::Size(0, 0), blur_sigma);
+  if (noise_sigma > 0) {
+    cv::Mat noise(image.size(), CV_16SC1);
+    cv::theRNG().state = seed;
+    cv::randn(noise, 0, noise_sigma);
+    cv::Mat sum;
+    image.convertTo(sum, CV_16SC1);
+    sum += noise;
+    sum.convertTo(image, CV_8UC1);
+  }
+  return image;
+}
+
+}  // namespace encircle::test

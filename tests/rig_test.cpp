@@ -1,0 +1,353 @@
+// Rigs (issue 4): ranges from recorded and live pose streams and from cameras, and the commands going out.
+#include "marker_render.h"
+#include "sensors/json_read.h"
+#include "sensors/tum.h"
+#include "server/rig_source.h"
+#include "test_support.h"
+
+#include <opencv2/videoio.hpp>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <fstream>
+#include <thread>
+
+namespace encircle {
+namespace {
+
+using nlohmann::json;
+
+Rig rig_from(const json& doc, const std::filesystem::path& base = ".") { return parse_rig(doc, "test rig", base); }
+
+TEST(RecordedPoses, TwoRatesOntoASevenHertzLoopGiveTheInterpolatedDistancesExactly) {
+  // The shipped rig: agent 1 on TUM fr1/xyz (100 Hz), agent 2 and the target on EuRoC V1_02 (200 Hz).
+  const Rig rig = load_rig(test::source_dir() + "/rigs/recorded-poses.json");
+  RigSource source(rig);
+  const std::string data = test::source_dir() + "/scenarios/data/trajectories/";
+  const Trajectory fr1 = load_tum(data + "freiburg1_xyz-groundtruth.txt");
+  const Trajectory v102 = load_tum(data + "V102_groundtruth_tum.txt");
+  // The shortest stream (fr1, 30 s) ends the run; step 0 is at sender time 0, where every file has a pose.
+  EXPECT_EQ(source.length(), static_cast<std::int64_t>(std::floor(fr1.duration() / rig.dt + 1e-9)) + 1);
+  double worst = 0.0;
+  int measured = 0;
+  for (std::int64_t k = 0; k < source.length(); ++k) {
+    const Frame& f = source.frame();
+    ASSERT_EQ(f.k, k);
+    const double t = k * rig.dt;
+    const auto a1 = fr1.at(t, rig.max_gap), a2 = v102.at(t + 20.0, rig.max_gap), s = v102.at(t, rig.max_gap);
+    ASSERT_TRUE(a1 && a2 && s) << "k " << k;
+    ASSERT_TRUE(f.range_valid[0] && f.range_valid[1]) << "k " << k;
+    worst = std::max({worst, std::fabs(f.ranges[0] - (*a1 - *s).norm()), std::fabs(f.ranges[1] - (*a2 - *s).norm())});
+    EXPECT_TRUE(f.has_truth);
+    EXPECT_EIGEN_NEAR(f.center_true, *s, 1e-12);
+    if (k > 0) {
+      EXPECT_EIGEN_NEAR(f.displacements[0], *a1 - *fr1.at(t - rig.dt, rig.max_gap), 1e-9);  // w_1 (7)
+    }
+    measured += 2;
+    source.apply({Vec3::Zero(), Vec3::Zero()});
+  }
+  std::printf("recorded poses: %lld steps at 7 Hz from 100 Hz and 200 Hz files, %d ranges, worst error %.2e m\n",
+              static_cast<long long>(source.length()), measured, worst);
+  EXPECT_GT(measured, 400);
+  EXPECT_LT(worst, 1e-9);
+}
+
+TEST(RecordedPoses, RangeNoiseIsSeededAndTheSameOnEachLook) {
+  json doc = load_rig(test::source_dir() + "/rigs/recorded-poses.json").document;
+  doc["range_sigma"] = 0.05;
+  const Rig noisy = rig_from(doc, test::source_dir() + "/rigs");
+  RigSource a(noisy), b(noisy), clean(load_rig(test::source_dir() + "/rigs/recorded-poses.json"));
+  double sum2 = 0.0;
+  int n = 0;
+  for (int k = 0; k < 200; ++k) {
+    const double first = a.frame().ranges[0];
+    EXPECT_EQ(a.frame().ranges[0], first);   // looked at twice in one step: the same draw
+    EXPECT_EQ(b.frame().ranges[0], first);   // same seed: the same run
+    const double e = first - clean.frame().ranges[0];
+    sum2 += e * e;
+    ++n;
+    for (RigSource* s : {&a, &b, &clean}) s->apply({Vec3::Zero(), Vec3::Zero()});
+  }
+  EXPECT_NEAR(std::sqrt(sum2 / n), 0.05, 0.01);
+}
+
+TEST(Rigs, EachMistakeInARigFileIsNamed) {
+  const json good = {{"type", "pose_stream"}, {"targets", {"target1"}}, {"listen", "127.0.0.1:0"}};
+  const std::vector<std::pair<std::function<void(json&)>, std::string>> cases = {
+      {[](json& j) { j["type"] = "radar"; }, "type: \"radar\" is not a rig type"},
+      {[](json& j) { j["colour"] = 1; }, "colour: unknown key"},
+      {[](json& j) { j.erase("targets"); }, "missing required key \"targets\""},
+      {[](json& j) { j["targets"] = {"a b"}; }, "targets[0]: a body name is 1-64"},
+      {[](json& j) { j["targets"] = {"agent1"}; }, "targets[0]: body \"agent1\" is named twice"},
+      {[](json& j) { j["listen"] = "localhost:9870"; }, "listen: \"localhost\" is not an IPv4 address"},
+      {[](json& j) { j["listen"] = "127.0.0.1:70000"; }, "is not a port"},
+      {[](json& j) { j.erase("listen"); }, "this rig has neither"},
+      {[](json& j) { j["files"] = {{"drone9", {{"path", "x.tum"}}}}; }, "files.drone9: \"drone9\" is not one of"},
+      {[](json& j) { j["files"] = {{"agent1", {{"path", "x.tum"}, {"format", "csv"}}}}; }, "only pose file format"},
+      {[](json& j) { j["dt"] = 0; }, "dt: "},
+      {[](json& j) { j["gains"] = {{"beta", "x"}}; }, "gains.beta: expected a number"},
+      {[](json& j) { j["camera"] = json::object(); }, "camera: belongs to a rig of \"type\": \"camera\""},
+  };
+  for (const auto& [mutate, expected] : cases) {
+    json doc = good;
+    mutate(doc);
+    try {
+      rig_from(doc);
+      ADD_FAILURE() << doc.dump() << " was accepted";
+    } catch (const json_read::Error& e) {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << doc.dump() << "\ngot: " << e.what();
+    }
+  }
+  // Problems that show only when the rig starts: a missing pose file, a port in use, a bad command output.
+  auto start_error = [](const json& doc) {
+    try {
+      RigSource s(rig_from(doc));
+      return std::string("started");
+    } catch (const RigError& e) {
+      return std::string(e.what());
+    }
+  };
+  json missing = {{"type", "pose_stream"}, {"targets", {"t"}}, {"files", {{"t", {{"path", "/nonexistent/t.tum"}}}}}};
+  EXPECT_NE(start_error(missing).find("files.t: "), std::string::npos) << start_error(missing);
+  RigSource first(rig_from(good));
+  json taken = good;
+  taken["listen"] = "127.0.0.1:" + std::to_string(first.listen_port());
+  EXPECT_NE(start_error(taken).find("listen: cannot listen for poses on udp 127.0.0.1:"), std::string::npos);
+  json bad_out = good;
+  bad_out["commands"] = {{"format", "mavlink"}};
+  EXPECT_NE(start_error(bad_out).find("commands.format: \"mavlink\" is not a command format"), std::string::npos)
+      << start_error(bad_out);
+  bad_out["commands"] = {{"format", "tello"}, {"tellos", {"127.0.0.1:8889"}}};
+  EXPECT_NE(start_error(bad_out).find("commands.tellos: expected 2..2 entries"), std::string::npos) << start_error(bad_out);
+}
+
+/// A UDP socket on a free loopback port that collects what arrives.
+class UdpListener {
+ public:
+  UdpListener() : fd_(::socket(AF_INET, SOCK_DGRAM, 0)) {
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    ::inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+    ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    socklen_t len = sizeof a;
+    ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
+    port_ = ntohs(a.sin_port);
+    timeval tv{2, 0};
+    ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  }
+  ~UdpListener() { ::close(fd_); }
+  unsigned short port() const { return port_; }
+  /// The next datagram, or "" after 2 s of nothing.
+  std::string receive() {
+    char buf[2048];
+    const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
+    return n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : std::string();
+  }
+
+ private:
+  int fd_;
+  unsigned short port_ = 0;
+};
+
+TEST(CommandOutput, JsonLinesCarryStepTimeAndBothCommands) {
+  UdpListener flight_stack;
+  CommandSink sink(parse_command_output({{"format", "json"}, {"to", "127.0.0.1:" + std::to_string(flight_stack.port())}}, "commands"));
+  sink.send({12, 1.2, 0.1, {Vec3(0.01, -0.02, 0), Vec3(0.5, 0.25, -0.125)}});
+  sink.send({13, 1.3, 0.1, {Vec3(NAN, 0, 0), Vec3::Zero()}});
+  const json first = json::parse(flight_stack.receive());
+  EXPECT_EQ(first["k"], 12);
+  EXPECT_DOUBLE_EQ(first["t"].get<double>(), 1.2);
+  EXPECT_DOUBLE_EQ(first["dt"].get<double>(), 0.1);
+  EXPECT_EQ(first["u1"], json({0.01, -0.02, 0}));
+  EXPECT_EQ(first["u2"], json({0.5, 0.25, -0.125}));
+  const json second = json::parse(flight_stack.receive());
+  EXPECT_EQ(second["u1"], json({0, 0, 0}));  // a command that is not finite goes out as "stay"
+  EXPECT_EQ(sink.counts().sent, 2u);
+  EXPECT_EQ(sink.counts().not_finite, 1u);
+}
+
+TEST(CommandOutput, TelloGetsSdkModeThenScaledClampedRcCommands) {
+  // Two fake Tellos on loopback, each answering nothing (the sink must not wait for "ok").
+  UdpListener tello1, tello2;
+  json config = {{"format", "tello"},
+                 {"tellos", {"127.0.0.1:" + std::to_string(tello1.port()), "127.0.0.1:" + std::to_string(tello2.port())}},
+                 {"rc_per_mps", 100},
+                 {"max_rc", 40}};
+  CommandSink sink(parse_command_output(config, "commands"));
+  EXPECT_EQ(tello1.receive(), "command");
+  EXPECT_EQ(tello2.receive(), "command");
+  // dt 0.1 s: u_1 = (0.02, 0.01, -0.005) m is 0.2 m/s forward, 0.1 m/s left, 0.05 m/s down.
+  sink.send({0, 0.0, 0.1, {Vec3(0.02, 0.01, -0.005), Vec3(1.0, -1.0, 0.5)}});
+  EXPECT_EQ(tello1.receive(), "rc -10 20 -5 0");
+  EXPECT_EQ(tello2.receive(), "rc 40 40 40 0");  // 10 m/s asked: clamped to max_rc
+  sink.send({1, 0.1, 0.1, {Vec3(INFINITY, 0, 0), Vec3::Zero()}});
+  EXPECT_EQ(tello1.receive(), "rc 0 0 0 0");
+  EXPECT_EQ(tello2.receive(), "rc 0 0 0 0");
+  EXPECT_EQ(tello_rc(Vec3(-0.004, 0.006, 0), 100, 50), "rc -1 0 0 0");  // rounding: -0.6 -> -1, 0.4 -> 0, never "-0"
+}
+
+TEST(CommandOutput, ARigSendsEachStepsCommandsOut) {
+  UdpListener flight_stack;
+  json doc = load_rig(test::source_dir() + "/rigs/recorded-poses.json").document;
+  doc["commands"] = {{"format", "json"}, {"to", "127.0.0.1:" + std::to_string(flight_stack.port())}};
+  RigSource source(rig_from(doc, test::source_dir() + "/rigs"));
+  EncirclementLoop loop(Gains{}, {Vec3(0.5, 1.5, 1.0), {1.0}});
+  for (int k = 0; k < 5; ++k) {
+    const StepResult r = loop.step(source.frame());
+    source.apply(r.commands);
+    const json line = json::parse(flight_stack.receive());
+    EXPECT_EQ(line["k"], k);
+    EXPECT_NEAR(line["u1"][0].get<double>(), r.commands[0].x(), 1e-9);
+    EXPECT_NEAR(line["u2"][2].get<double>(), r.commands[1].z(), 1e-9);
+  }
+  EXPECT_EQ(source.status()["commands"]["sent"], 5);
+}
+
+
+// ---- cameras ----
+
+void write_intrinsics(const std::filesystem::path& file, const cv::Mat& k) {
+  cv::FileStorage fs(file.string(), cv::FileStorage::WRITE);
+  fs << "image_width" << 640 << "image_height" << 480 << "camera_matrix" << k
+     << "distortion_coefficients" << cv::Mat::zeros(1, 5, CV_64F);
+}
+
+TEST(MarkerRanger, RangesFromRenderedImagesAreWithinTwoPercentFromOneToFiveMetres) {
+  const cv::Mat k = test::pinhole();
+  // A 0.3 m card (A3 paper) and a 56 degree camera: at 5 m the marker is 36 px wide. With 0.2 m (24 px) single-marker
+  // poses are off by up to 4 % at 4-5 m: corner noise of a third of a pixel is 1.5 % of the marker's side.
+  constexpr double kSide = 0.3;
+  MarkerRanger ranger(cv::aruco::DICT_4X4_50, kSide, {k, cv::Mat::zeros(1, 5, CV_64F)});
+  double worst = 0.0;
+  int seen = 0, shown = 0;
+  for (double d = 1.0; d <= 5.0 + 1e-9; d += 0.25) {
+    for (int variant = 0; variant < 4; ++variant, ++shown) {
+      // Off-centre, tilted up to 35 degrees, blurred and noisy: what a drone's camera sees of a card.
+      const Vec3 direction = Vec3(0.12 * (variant - 1.5), 0.08 * ((variant % 2) ? 1 : -1), 1.0).normalized();
+      const test::MarkerPlacement m{5, d * direction, 0.3 * (variant - 1.5) / 1.5, 0.2 * ((variant % 3) - 1)};
+      const cv::Mat image = test::render_markers({m}, kSide, k, 640, 480, 0.8, 4.0, static_cast<unsigned>(shown + 1));
+      const auto sightings = ranger.measure(image);
+      ASSERT_EQ(sightings.size(), 1u) << "not seen at " << d << " m, variant " << variant;
+      EXPECT_EQ(sightings[0].id, 5);
+      const double relative = std::fabs(sightings[0].range - d) / d;
+      worst = std::max(worst, relative);
+      EXPECT_LT(relative, 0.02) << d << " m, variant " << variant << ": " << sightings[0].range;
+      ++seen;
+    }
+  }
+  std::printf("camera: %d rendered views from 1 to 5 m, all seen, worst range error %.2f %%\n", seen, 100 * worst);
+  // An image without markers gives none.
+  EXPECT_TRUE(ranger.measure(test::render_markers({}, kSide, k)).empty());
+}
+
+TEST(CameraSource, VideoFilesGiveRangesPerStepAndMissingWhereAMarkerIsNotSeen) {
+  const auto dir = test::temp_dir("camera_rig");
+  const cv::Mat k = test::pinhole();
+  write_intrinsics(dir / "cam.yaml", k);
+  // Agent 1 sees targets 1 (id 3) and 2 (id 7) throughout; agent 2 sees target 1 for the first half second only,
+  // and marker 9, which is nobody's.
+  auto d1 = [](int f) { return 2.0 + 0.05 * f; };
+  auto d2 = [](int f) { return 3.0 - 0.03 * f; };
+  for (int agent = 0; agent < 2; ++agent) {
+    cv::VideoWriter video((dir / ("agent" + std::to_string(agent + 1) + ".avi")).string(),
+                          cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30.0, cv::Size(640, 480), false);
+    ASSERT_TRUE(video.isOpened());
+    for (int f = 0; f < 30; ++f) {
+      std::vector<test::MarkerPlacement> markers;
+      if (agent == 0) {
+        markers = {{3, Vec3(-0.4, 0, d1(f)), 0.2, 0}, {7, Vec3(0.5, 0.1, d2(f)), -0.2, 0}};
+      } else {
+        markers = {{9, Vec3(0.6, 0, 2.5), 0, 0}};
+        if (f < 15) markers.push_back({3, Vec3(-0.3, 0, d2(f)), 0, 0.2});
+      }
+      video.write(test::render_markers(markers, 0.2, k, 640, 480, 0.8, 3.0, static_cast<unsigned>(f + 1)));
+    }
+  }
+  json doc = {{"type", "camera"},
+              {"dt", 0.1},
+              {"targets", {"card3", "card7"}},
+              {"agents_start", {{0, 3, 1}, {0, -3, 1}}},
+              {"camera", {{"agents", {{{"video", "agent1.avi"}, {"intrinsics", "cam.yaml"}},
+                                      {{"video", "agent2.avi"}, {"intrinsics", "cam.yaml"}}}},
+                          {"marker_size", 0.2},
+                          {"marker_ids", {3, 7}}}}};
+  RigSource source(parse_rig(doc, "camera rig", dir));
+  ASSERT_EQ(source.length(), 10);  // 30 frames at 30 fps, one per 0.1 s step
+  double worst = 0.0;
+  for (int step = 0; step < 10; ++step) {
+    const Frame& f = source.frame();
+    const int image = 3 * step;  // the frame shown at t = 0.1 step
+    ASSERT_TRUE(f.range_valid[0] && f.range_valid[1]) << "step " << step;
+    worst = std::max(worst, std::fabs(f.ranges[0] - Vec3(-0.4, 0, d1(image)).norm()) / d1(image));
+    worst = std::max(worst, std::fabs(f.ranges[1] - Vec3(0.5, 0.1, d2(image)).norm()) / d2(image));
+    EXPECT_EQ(f.range_valid[2], image < 15) << "step " << step;
+    EXPECT_EQ(f.range_valid[3], 0);  // agent 2 never sees card 7: missing, not zero
+    EXPECT_TRUE(std::isnan(f.ranges[3]));
+    // Agents dead-reckoned from the commands: x_i(k) = x_i(0) + sum of u_i.
+    EXPECT_EIGEN_NEAR(f.agents[0], Vec3(0.01 * step, 3, 1), 1e-12);
+    source.apply({Vec3(0.01, 0, 0), Vec3::Zero()});
+  }
+  const json status = source.status()["cameras"];
+  std::printf("camera rig: %s, worst range error %.2f %%\n", status.dump().c_str(), 100 * worst);
+  EXPECT_LT(worst, 0.02);
+  EXPECT_EQ(status["frames"], 20);
+  EXPECT_EQ(status["unknown_markers"], 10);  // marker 9 in each of agent 2's images
+  EXPECT_EQ(status["sightings"], 25);
+  // Past the end of the videos: no images, missing ranges, counted and shown.
+  const Frame& after = source.frame();
+  EXPECT_EQ(after.range_valid[0], 0);
+  EXPECT_EQ(source.status()["cameras"]["frames_missing"], 2);
+  EXPECT_NE(source.status()["cameras"].value("warning", "").find("delivered no image"), std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(CameraSource, EachCameraProblemIsNamed) {
+  const auto dir = test::temp_dir("camera_bad");
+  write_intrinsics(dir / "cam.yaml", test::pinhole());
+  {
+    cv::VideoWriter video((dir / "v.avi").string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30.0, cv::Size(64, 48), false);
+    video.write(cv::Mat(48, 64, CV_8UC1, cv::Scalar(0)));
+  }
+  std::ofstream(dir / "broken.yaml") << "%YAML:1.0\ncamera_matrix: [1, 2\n";
+  std::ofstream(dir / "nomatrix.yaml") << "%YAML:1.0\nfoo: 1\n";
+  {
+    cv::FileStorage fs((dir / "shape.yaml").string(), cv::FileStorage::WRITE);
+    fs << "camera_matrix" << cv::Mat::eye(2, 3, CV_64F);
+  }
+  auto error_for = [&](const std::function<void(json&)>& mutate) {
+    json doc = {{"type", "camera"},
+                {"targets", {"t1"}},
+                {"camera", {{"agents", {{{"video", "v.avi"}, {"intrinsics", "cam.yaml"}}, {{"video", "v.avi"}, {"intrinsics", "cam.yaml"}}}},
+                            {"marker_ids", {1}}}}};
+    mutate(doc);
+    try {
+      RigSource s(parse_rig(doc, "rig", dir));
+      return std::string("started");
+    } catch (const std::exception& e) {
+      return std::string(e.what());
+    }
+  };
+  EXPECT_EQ(error_for([](json&) {}), "started");
+  const std::vector<std::pair<std::function<void(json&)>, std::string>> cases = {
+      {[](json& j) { j["camera"]["agents"][1]["intrinsics"] = "none.yaml"; }, "none.yaml: cannot read the intrinsics file"},
+      {[](json& j) { j["camera"]["agents"][1]["intrinsics"] = "broken.yaml"; }, "broken.yaml: not a readable OpenCV YAML file"},
+      {[](json& j) { j["camera"]["agents"][1]["intrinsics"] = "nomatrix.yaml"; }, "nomatrix.yaml: missing camera_matrix"},
+      {[](json& j) { j["camera"]["agents"][1]["intrinsics"] = "shape.yaml"; }, "camera_matrix is 2 x 3, not 3 x 3"},
+      {[](json& j) { j["camera"]["agents"][0]["video"] = "gone.avi"; }, "agent 1's camera ("},
+      {[](json& j) { j["camera"]["agents"][0] = {{"device", 63}, {"intrinsics", "cam.yaml"}}; }, "device 63) cannot be opened"},
+      {[](json& j) { j["camera"]["dictionary"] = "DICT_9X9"; }, "\"DICT_9X9\" is not an OpenCV ArUco dictionary"},
+      {[](json& j) { j["camera"]["marker_ids"] = {60}; }, "60 is not in DICT_4X4_50"},
+      {[](json& j) { j["camera"]["marker_ids"] = {1, 2}; }, "camera.marker_ids: expected 1..1 entries"},
+      {[](json& j) { j["camera"]["agents"][0].erase("intrinsics"); }, "missing required key \"intrinsics\""},
+  };
+  for (const auto& [mutate, expected] : cases) {
+    const std::string got = error_for(mutate);
+    EXPECT_NE(got.find(expected), std::string::npos) << "expected: " << expected << "\ngot: " << got;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace encircle
