@@ -202,6 +202,16 @@ void CameraSource::apply(const std::array<Vec3, 2>& commands) {
   capture();
 }
 
+void CameraSource::restart() {
+  for (Eye& eye : eyes_)
+    if (eye.is_file && eye.capture.set(cv::CAP_PROP_POS_FRAMES, 0)) eye.next_index = 0;
+  frame_.k = 0;
+  frame_.t = 0.0;
+  frame_.agents = rig_.agents_start;
+  frame_.displacements = {Vec3::Zero(), Vec3::Zero()};
+  capture();
+}
+
 std::string CameraSource::describe() const {
   return "cameras: " + eyes_[0].name + ", " + eyes_[1].name + "; " + std::to_string(rig_.target_bodies.size()) +
          " markers of " + rig_.camera.dictionary;

@@ -72,6 +72,8 @@ class CameraSource final : public RangeSource {
   std::string describe() const override;
   nlohmann::json status() const override;
   CameraCounts counts() const { return counts_; }
+  /// Starts again at step 0: video files from their first image, agents at agents_start.
+  void restart();
 
  private:
   void capture();  // the images of step frame_.k, into frame_.ranges

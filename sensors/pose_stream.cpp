@@ -105,6 +105,7 @@ PoseStreamSource::PoseStreamSource(PoseStreamConfig config) : config_(std::move(
   names_ = {config_.agents[0], config_.agents[1]};
   names_.insert(names_.end(), config_.targets.begin(), config_.targets.end());
   tracks_.assign(names_.size(), PoseTrack(10.0, 100'000));
+  preloaded_.assign(names_.size(), false);
   const std::size_t m = config_.targets.size();
   frame_.ranges.assign(2 * m, std::numeric_limits<double>::quiet_NaN());
   frame_.range_valid.assign(2 * m, 0);
@@ -119,6 +120,17 @@ void PoseStreamSource::preload(const std::string& body, const std::vector<double
   PoseTrack track(std::numeric_limits<double>::infinity(), t.size() + 1);
   for (std::size_t i = 0; i < t.size() && i < p.size(); ++i) track.add(time_offset + t[i], p[i]);
   tracks_[it - names_.begin()] = std::move(track);
+  preloaded_[it - names_.begin()] = true;
+}
+
+void PoseStreamSource::restart() {
+  std::lock_guard lock(mutex_);
+  for (std::size_t b = 0; b < tracks_.size(); ++b)
+    if (!preloaded_[b]) tracks_[b] = PoseTrack(10.0, 100'000);
+  start_.reset();
+  k_ = 0;
+  sampled_until_ = -1.0;
+  previous_agents_ = {};
 }
 
 bool PoseStreamSource::ready() const {

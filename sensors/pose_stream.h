@@ -91,6 +91,8 @@ class PoseStreamSource final : public RangeSource {
   /// True when every body has a pose at or after this step's time, or is silent (see silence_timeout): the
   /// step can be sampled without waiting longer.
   bool ready() const override;
+  /// Starts again at step 0: recorded poses from their beginning, live ones from the next that arrive.
+  void restart();
   /// Steps whose time every body's poses already reach (0 before step 0 is known).
   std::int64_t steps_covered() const;
   void apply(const std::array<Vec3, 2>& commands) override;
@@ -106,6 +108,7 @@ class PoseStreamSource final : public RangeSource {
   mutable std::mutex mutex_;
   std::vector<std::string> names_;       ///< agent1, agent2, then the targets
   std::vector<PoseTrack> tracks_;
+  std::vector<bool> preloaded_;          ///< per body: its track is a whole file, kept on restart
   mutable std::optional<double> start_;
   std::int64_t k_ = 0;
   mutable double sampled_until_ = -1.0;  ///< the latest time a frame was sampled at

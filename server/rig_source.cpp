@@ -113,6 +113,11 @@ nlohmann::json RigSource::status() const {
   return j;
 }
 
+void RigSource::restart() {
+  if (poses_) poses_->restart();
+  if (cameras_) cameras_->restart();
+}
+
 unsigned short RigSource::listen_port() const { return receiver_ ? receiver_->port() : 0; }
 
 }  // namespace encircle

@@ -34,6 +34,8 @@ class RigSource final : public RangeSource {
 
   /// The UDP port poses are received on (0 when the rig has no live input); useful when the rig asked for port 0.
   unsigned short listen_port() const;
+  /// Step 0 again on the same sockets and cameras (a reset in the dashboard).
+  void restart();
   const Rig& rig() const { return rig_; }
 
  private:

@@ -29,6 +29,7 @@ struct Session::Run {
   // live and recorded input
   std::optional<Scenario> scenario;
   std::optional<Rig> rig;
+  RigSource* rig_source = nullptr;    ///< source, when the run is on a rig
   std::unique_ptr<RangeSource> source;
   RecordedSource* recorded_source = nullptr;  ///< source, when it plays a log
   std::unique_ptr<EncirclementLoop> loop;
@@ -229,9 +230,11 @@ void Session::begin_run(const Scenario& scenario, const Gains& gains) {
   finish_begin();
 }
 
-void Session::begin_rig_run(const Rig& rig, const Gains& gains) {
+void Session::begin_rig_run(const Rig& rig, const Gains& gains, std::unique_ptr<RigSource> reuse) {
   // Open the inputs first: a port in use or a missing camera leaves the current run as it was.
-  auto source = std::make_unique<RigSource>(rig);
+  std::unique_ptr<RigSource> source = std::move(reuse);
+  if (source) source->restart();
+  else source = std::make_unique<RigSource>(rig);
   if (run_) run_->recorder.close();
   auto run = std::make_unique<Run>();
   run->mode = Run::Mode::live;
@@ -247,6 +250,7 @@ void Session::begin_rig_run(const Rig& rig, const Gains& gains) {
                       {"type", h.source["type"]}, {"targets", rig.target_bodies.size()}, {"dt", rig.dt},
                       {"steps", run->length}, {"detail", source->describe()}};
   if (source->listen_port()) run->source_json["listen_port"] = source->listen_port();
+  run->rig_source = source.get();
   run->source = std::move(source);
   run_ = std::move(run);
   finish_begin();
@@ -491,6 +495,11 @@ void Session::handle_control(ClientId from, const protocol::Command& c) {
       if (r.scenario) {
         const Scenario s = *r.scenario;
         begin_run(s, g);
+      } else if (r.rig) {
+        const Rig rig = *r.rig;
+        std::unique_ptr<RigSource> same(r.rig_source);
+        r.source.release();
+        begin_rig_run(rig, g, std::move(same));
       } else {
         begin_log_run(r.log, true, g);
       }

@@ -24,6 +24,7 @@
 
 namespace encircle {
 
+class RigSource;
 using ClientId = std::uint64_t;
 
 /// A file name a client may name: letters, digits, '.', '_', '-', at most 200 characters, no "..", no folder.
@@ -88,7 +89,8 @@ class Session {
   /// Starts a live run of `scenario` with `gains`; computes its step 0.
   void begin_run(const Scenario& scenario, const Gains& gains);
   /// Starts a run on a rig; throws RigError (and changes nothing) when its inputs or outputs cannot open.
-  void begin_rig_run(const Rig& rig, const Gains& gains);
+  /// `reuse`: the source of the run being reset, restarted instead of opened again (its ports stay bound).
+  void begin_rig_run(const Rig& rig, const Gains& gains, std::unique_ptr<RigSource> reuse = nullptr);
   /// Starts a replay of `log` (recorded_input false) or a recomputation on its measurements with `gains`.
   void begin_log_run(std::shared_ptr<const LogReader> log, bool recorded_input, const Gains& gains);
   void finish_begin();

@@ -11,6 +11,8 @@
 #include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <sys/socket.h>
 #include <thread>
 
@@ -768,6 +770,100 @@ TEST(Recording, AKilledServerLeavesALogThatReadsUpToItsLastFlush) {
   std::printf("server killed after 2 s: %zu frames read back%s%s\n", reader.frame_count(),
               reader.warning().empty() ? "" : "; ", reader.warning().c_str());
   std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace encircle
+
+namespace encircle {
+namespace {
+
+/// Sends pose datagrams to a loopback port.
+class PoseSender {
+ public:
+  explicit PoseSender(unsigned short port) : fd_(::socket(AF_INET, SOCK_DGRAM, 0)) {
+    to_.sin_family = AF_INET;
+    to_.sin_port = htons(port);
+    ::inet_pton(AF_INET, "127.0.0.1", &to_.sin_addr);
+  }
+  ~PoseSender() { ::close(fd_); }
+  void pose(const std::string& body, double t, const Vec3& p) {
+    const std::string line = json{{"body", body}, {"t", t}, {"p", {p.x(), p.y(), p.z()}}}.dump();
+    ::sendto(fd_, line.data(), line.size(), 0, reinterpret_cast<const sockaddr*>(&to_), sizeof to_);
+  }
+
+ private:
+  int fd_;
+  sockaddr_in to_{};
+};
+
+TEST_F(ServerTest, ALiveUdpRigRunsFromTheDashboardAndASilentTargetGoesMissingNotFrozen) {
+  const auto rigs = test::temp_dir("live_rigs");
+  std::ofstream(rigs / "live.json") << json{{"type", "pose_stream"},
+                                            {"description", "test"},
+                                            {"dt", 0.05},
+                                            {"targets", {"target1"}},
+                                            {"listen", "127.0.0.1:0"},
+                                            {"silence_timeout", 0.3},
+                                            {"center_estimate", {0, 0, 0.5}}}.dump();
+  std::ofstream(rigs / "broken.json") << R"({"type": "pose_stream", "targets": []})";
+  ServerOptions o = options();
+  o.session.rigs_dir = rigs;
+  o.session.speed = 1.0;
+  const auto port = start(o);
+  Client c(port);
+  const json hello = c.read();
+  bool listed = false, broken_named = false;
+  for (const json& s : hello["sources"]) {
+    listed = listed || (s["kind"] == "rig" && s["name"] == "live" && s["type"] == "pose_stream");
+    broken_named = broken_named || (s["name"] == "broken" && s.value("error", "").find("targets") != std::string::npos);
+  }
+  EXPECT_TRUE(listed) << hello["sources"].dump();
+  EXPECT_TRUE(broken_named);
+  c.send({{"type", "select_source"}, {"id", 1}, {"source", {{"kind", "rig"}, {"name", "live"}}}});
+  const json ack = c.reply_to(1);
+  ASSERT_EQ(ack["type"], "ack") << ack.dump();
+  const int udp = ack["source"]["listen_port"];
+  ASSERT_GT(udp, 0);
+  // A rig whose file is bad is refused with its reason, and the live run goes on.
+  c.send({{"type", "select_source"}, {"id", 2}, {"source", {{"kind", "rig"}, {"name", "broken"}}}});
+  EXPECT_EQ(c.reply_to(2)["type"], "error");
+
+  // An external mocap at 100 Hz: both agents still, a target walking; after 1 s the target goes silent.
+  PoseSender mocap(static_cast<unsigned short>(udp));
+  std::atomic<bool> stop{false};
+  std::thread sender([&] {
+    for (int n = 0; n < 250 && !stop; ++n) {
+      const double t = 100.0 + 0.01 * n;
+      mocap.pose("agent1", t, Vec3(0, 3, 0.5));
+      mocap.pose("agent2", t, Vec3(0, -3, 0.5));
+      if (n < 100) mocap.pose("target1", t, Vec3(0.2 * (t - 100.0), 0, 0.5));
+      std::this_thread::sleep_for(10ms);
+    }
+  });
+  int measured = 0, unmeasured_late = 0, latest_k = -1;
+  json last;
+  const auto until = std::chrono::steady_clock::now() + 2.6s;
+  while (std::chrono::steady_clock::now() < until) {
+    const json m = c.next_state();
+    if (m.is_null()) break;
+    if (m["run"] != ack["run"]) continue;
+    last = m;
+    latest_k = m["k"];
+    const bool used = std::find(m["flags"].begin(), m["flags"].end(), "measurement_used") != m["flags"].end();
+    measured += used;
+    if (m["k"].get<int>() > 30 && !used) ++unmeasured_late;  // after 1.5 s of sender time the target is gone
+  }
+  stop = true;
+  sender.join();
+  ASSERT_TRUE(last.is_object());
+  std::printf("live rig: last step %d, %d states with every range, %d later ones with target 1 missing; %s\n",
+              latest_k, measured, unmeasured_late, last["source_status"]["poses"].dump().c_str());
+  EXPECT_GT(measured, 3);
+  EXPECT_GT(latest_k, 30);       // the loop kept stepping through the silence
+  EXPECT_GT(unmeasured_late, 0); // ... on missing ranges, not frozen ones
+  EXPECT_GT(last["source_status"]["poses"]["used"].get<int>(), 400);
+  std::filesystem::remove_all(rigs);
 }
 
 }  // namespace

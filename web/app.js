@@ -112,8 +112,8 @@
     if (m.run !== runId) clearRun(m.run);
   }
 
-  // A source is one option of the picker: "scenario:NAME", "log:replay:NAME" or "log:recorded_input:NAME".
-  function sourceValue(src) { return src.kind === 'log' ? `log:${src.mode}:${src.name}` : `scenario:${src.name}`; }
+  // A source is one option of the picker: "scenario:NAME", "rig:NAME", "log:replay:NAME" or "log:recorded_input:NAME".
+  function sourceValue(src) { return src.kind === 'log' ? `log:${src.mode}:${src.name}` : `${src.kind}:${src.name}`; }
   function sourceCommand(value) {
     const [kind, a, b] = value.split(':');
     return kind === 'log' ? { kind, mode: a, name: value.slice(kind.length + a.length + 2) } : { kind, name: a };
@@ -122,6 +122,7 @@
     const select = $('source');
     select.innerHTML = '';
     const groups = [['Scenarios (simulated)', (s) => s.kind === 'scenario', (s) => [[`scenario:${s.name}`, s.error ? `${s.name} (unreadable)` : `${s.name} (M = ${s.targets})`]]],
+                    ['Rigs (pose streams, cameras)', (s) => s.kind === 'rig', (s) => [[`rig:${s.name}`, s.error ? `${s.name} (unreadable)` : `${s.name} (${s.type === 'camera' ? 'cameras' : 'poses'}, M = ${s.targets})`]]],
                     ['Logs: replay', (s) => s.kind === 'log', (s) => [[`log:replay:${s.name}`, s.name]]],
                     ['Logs: recorded range input', (s) => s.kind === 'log', (s) => [[`log:recorded_input:${s.name}`, s.name]]]];
     for (const [label, keep, options] of groups) {
@@ -447,6 +448,8 @@
     plots['plot-center'].setData([k, series.es.toArray(), series.diff.toArray()]);
   }
 
+  // Text from the network (a refused pose's reason, a camera's name) goes into markup escaped.
+  const esc = (s) => String(s).replace(/[&<>"']/g, (ch) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' }[ch]));
   function drawReadout() {
     const m = latest;
     const el = $('readout');
@@ -466,6 +469,17 @@
       const now = m.flags.includes(flag);
       if (now || count) el.innerHTML += `<span class="${now ? 'bad' : ''}" data-fault="${flag}">${label}${now ? ' now' : ''}` +
         `${count ? ` · ${count} step${count === 1 ? '' : 's'}` : ''}</span>`;
+    }
+    // A rig's inputs and outputs: what arrived, what was refused, and any warning (a stalled camera).
+    const st = m.source_status;
+    if (st) {
+      const p = st.poses, cam = st.cameras, out = st.commands;
+      const refused = p ? p.malformed + p.unknown_body + p.duplicate + p.out_of_order : 0;
+      if (p) el.innerHTML += `<span data-status="poses" title="${p.last_error ? esc(p.last_error) : ''}">poses <b>${p.used}</b>` +
+        `${refused ? ` · <span class="bad">${refused} refused</span>` : ''}${p.late ? ` · ${p.late} late` : ''}</span>`;
+      if (cam) el.innerHTML += `<span data-status="cameras" class="${cam.warning ? 'bad' : ''}" title="${cam.warning ? esc(cam.warning) : ''}">` +
+        `images <b>${cam.frames}</b> · markers ${cam.sightings}${cam.frames_missing ? ` · ${cam.frames_missing} missing` : ''}</span>`;
+      if (out) el.innerHTML += `<span data-status="commands">commands sent <b>${out.sent}</b>${out.failed ? ` · <span class="bad">${out.failed} failed</span>` : ''}</span>`;
     }
     renderReplayBar(m);
     const rec = $('record');
