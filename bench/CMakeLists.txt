@@ -9,3 +9,6 @@ target_link_libraries(encircle_log_bench PRIVATE encircle_replay encircle_sensor
 
 add_executable(encircle_pose_bench pose_bench.cpp)
 target_link_libraries(encircle_pose_bench PRIVATE encircle_sensors benchmark::benchmark)
+
+add_executable(encircle_camera_bench camera_bench.cpp)
+target_link_libraries(encircle_camera_bench PRIVATE encircle_sensors benchmark::benchmark)

@@ -1,0 +1,73 @@
+// Marker detection and ranging (issue 4's target: at least 60 frames per second at 640x480 on one core), from a
+// video file: each iteration decodes the next image and ranges the markers in it. Baseline in the same run:
+// decoding alone, so that the detector's own share is the difference.
+#include "../tests/marker_render.h"
+#include "sensors/camera_source.h"
+
+#include <benchmark/benchmark.h>
+#include <opencv2/core/utility.hpp>
+#include <opencv2/videoio.hpp>
+
+#include <filesystem>
+#include <unistd.h>
+
+namespace {
+
+const cv::Mat kCamera = encircle::test::pinhole();
+
+/// 120 frames of two markers moving between 1 and 5 m, MJPG, written once per process.
+const std::string& video() {
+  static const std::string path = [] {
+    const auto p = std::filesystem::temp_directory_path() / ("encircle_camera_bench_" + std::to_string(::getpid()) + ".avi");
+    cv::VideoWriter w(p.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30.0, cv::Size(640, 480), false);
+    for (int f = 0; f < 120; ++f) {
+      const double d = 1.0 + 4.0 * f / 119.0;
+      w.write(encircle::test::render_markers({{3, encircle::Vec3(-0.3, 0, d), 0.2, 0}, {7, encircle::Vec3(0.4, 0.1, 6.0 - d), -0.2, 0.1}},
+                                             0.3, kCamera, 640, 480, 0.8, 4.0, static_cast<unsigned>(f + 1)));
+    }
+    return p.string();
+  }();
+  return path;
+}
+
+void DecodeOnly(benchmark::State& state) {
+  cv::setNumThreads(1);
+  cv::VideoCapture capture(video());
+  cv::Mat image;
+  for (auto _ : state) {
+    if (!capture.read(image)) {
+      capture.set(cv::CAP_PROP_POS_FRAMES, 0);
+      capture.read(image);
+    }
+    benchmark::DoNotOptimize(image.data);
+  }
+  state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(DecodeOnly)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void DecodeDetectAndRange(benchmark::State& state) {
+  cv::setNumThreads(1);  // "on one core"
+  cv::VideoCapture capture(video());
+  encircle::MarkerRanger ranger(cv::aruco::DICT_4X4_50, 0.3, {kCamera, cv::Mat::zeros(1, 5, CV_64F)});
+  cv::Mat image;
+  std::size_t seen = 0;
+  for (auto _ : state) {
+    if (!capture.read(image)) {
+      capture.set(cv::CAP_PROP_POS_FRAMES, 0);
+      capture.read(image);
+    }
+    seen += ranger.measure(image).size();
+  }
+  state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["markers_per_frame"] = static_cast<double>(seen) / static_cast<double>(state.iterations());
+}
+BENCHMARK(DecodeDetectAndRange)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  std::filesystem::remove(video());
+  return 0;
+}
