@@ -84,7 +84,11 @@ TEST(Cli, NeverOverwritesAnExistingLog) {
 }
 
 TEST(Cli, BadArgumentsAreNamed) {
-  EXPECT_NE(run("run").err.find("--scenario FILE is required"), std::string::npos);
+  EXPECT_NE(run("run").err.find("give --scenario FILE or --rig FILE"), std::string::npos);
+  EXPECT_NE(run("run --rig " + test::source_dir() + "/rigs/udp-poses.json").err.find("a live rig has no end of its own; give --steps N"),
+            std::string::npos);
+  EXPECT_NE(run("run --rig /nonexistent/rig.json").err.find("/nonexistent/rig.json: cannot read the rig file"), std::string::npos);
+  EXPECT_NE(run("run --scenario a.json --rig b.json").err.find("one of them"), std::string::npos);
   EXPECT_NE(run("run --scenario " + paper() + " --steps x").err.find("--steps 'x' is not an integer"), std::string::npos);
   EXPECT_NE(run("run --scenario " + paper() + " --estimator nope").err.find("unknown estimator 'nope'"), std::string::npos);
   EXPECT_NE(run("run --scenario " + paper() + " --bogus").err.find("unknown option '--bogus'"), std::string::npos);

@@ -1,5 +1,6 @@
 // Rigs (issue 4): ranges from recorded and live pose streams and from cameras, and the commands going out.
 #include "marker_render.h"
+#include "replay/log_reader.h"
 #include "sensors/json_read.h"
 #include "sensors/tum.h"
 #include "server/rig_source.h"
@@ -205,6 +206,22 @@ TEST(CommandOutput, ARigSendsEachStepsCommandsOut) {
   EXPECT_EQ(source.status()["commands"]["sent"], 5);
 }
 
+
+TEST(RecordedPoses, RunOnARigWritesALogThatReadsBackWithItsRig) {
+  const auto dir = test::temp_dir("rig_log");
+  const auto log = (dir / "flight.jsonl").string();
+  const auto r = test::run("run --rig " + test::source_dir() + "/rigs/recorded-poses.json --out " + log + " --summary");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const json summary = json::parse(r.out);
+  EXPECT_EQ(summary["steps"], 211);
+  EXPECT_TRUE(summary["errors_from_truth"]);
+  const LogReader reader(log);
+  EXPECT_EQ(reader.frame_count(), 211u);
+  EXPECT_EQ(reader.header().source["kind"], "rig");
+  EXPECT_EQ(reader.header().source["type"], "pose_stream");
+  EXPECT_EQ(reader.header().targets, 1u);
+  std::filesystem::remove_all(dir);
+}
 
 // ---- cameras ----
 
