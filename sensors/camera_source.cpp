@@ -123,9 +123,11 @@ CameraSource::CameraSource(const Rig& rig) : rig_(rig) {
     eye.name = "agent " + std::to_string(i + 1) + "'s camera (" + (eye.is_file ? e.video : "device " + std::to_string(e.device)) + ")";
     if (eye.is_file) {
       if (!std::filesystem::is_regular_file(e.video)) throw std::runtime_error(eye.name + ": no such file");
-      eye.capture.open(e.video, cv::CAP_ANY);
+      // Named backends: "any" would also probe GStreamer and USB camera SDKs, slow and leaky for a plain file.
+      eye.capture.open(e.video, cv::CAP_FFMPEG);
+      if (!eye.capture.isOpened()) eye.capture.open(e.video, cv::CAP_OPENCV_MJPEG);
     } else {
-      eye.capture.open(e.device, cv::CAP_ANY);
+      eye.capture.open(e.device, cv::CAP_V4L2);
     }
     if (!eye.capture.isOpened()) throw std::runtime_error(eye.name + " cannot be opened");
     if (eye.is_file) {
