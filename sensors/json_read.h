@@ -56,6 +56,9 @@ double number(const json& j, const std::string& path);
 Vec3 vec3(const json& j, const std::string& path);
 const json& array(const json& j, const std::string& path, std::size_t min_size, std::size_t max_size);
 
+/// "host:port" with an IPv4 host; ports from `lowest_port` (0: any free one may be asked for) to 65535.
+std::pair<std::string, unsigned short> host_port(const json& j, const std::string& path, int lowest_port);
+
 /// Parses text, turning nlohmann's byte offset into "line L, column C".
 json parse(const std::string& text, const std::string& origin);
 

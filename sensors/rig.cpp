@@ -3,8 +3,6 @@
 #include "sensors/json_read.h"
 #include "sensors/scenario.h"
 
-#include <arpa/inet.h>
-
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -25,20 +23,6 @@ std::string body_name(const json& j, const std::string& path) {
   if (!j.is_string() || !std::regex_match(j.get<std::string>(), ok))
     throw Error(path, "a body name is 1-64 letters, digits, '_', '.' or '-'");
   return j;
-}
-
-std::pair<std::string, unsigned short> host_port(const json& j, const std::string& path) {
-  if (!j.is_string()) throw Error(path, "expected \"host:port\", got " + json_read::type_name(j));
-  const std::string s = j;
-  const auto colon = s.rfind(':');
-  if (colon == std::string::npos) throw Error(path, "\"" + s + "\" is not host:port");
-  const std::string host = s.substr(0, colon), port = s.substr(colon + 1);
-  in_addr probe{};
-  if (::inet_pton(AF_INET, host.c_str(), &probe) != 1) throw Error(path, "\"" + host + "\" is not an IPv4 address");
-  char* end = nullptr;
-  const long p = std::strtol(port.c_str(), &end, 10);
-  if (port.empty() || *end != '\0' || p < 0 || p > 65535) throw Error(path, "\"" + port + "\" is not a port 0..65535");
-  return {host, static_cast<unsigned short>(p)};
 }
 
 CameraSpec parse_camera(const json& j, const std::string& path, const std::filesystem::path& base, std::size_t targets) {
@@ -110,7 +94,7 @@ Rig parse_rig(const json& doc, const std::string& origin, const std::filesystem:
     }
     r.max_gap = o.number_in("max_gap", r.max_gap, 1e-3, 60.0);
     r.silence_timeout = o.number_in("silence_timeout", r.silence_timeout, 0.01, 60.0);
-    if (o.has("listen")) r.listen = host_port(o.at("listen"), "listen");
+    if (o.has("listen")) r.listen = json_read::host_port(o.at("listen"), "listen", 0);
     if (o.has("files")) {
       const json& files = o.at("files");
       if (!files.is_object() || files.empty())

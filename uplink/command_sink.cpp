@@ -21,20 +21,8 @@ using json_read::Object;
 namespace {
 
 UdpAddress parse_address(const nlohmann::json& j, const std::string& path) {
-  if (!j.is_string()) throw Error(path, "expected \"host:port\", got " + json_read::type_name(j));
-  const std::string s = j;
-  const auto colon = s.rfind(':');
-  UdpAddress a;
-  if (colon == std::string::npos) throw Error(path, "\"" + s + "\" is not host:port");
-  a.host = s.substr(0, colon);
-  in_addr probe{};
-  if (::inet_pton(AF_INET, a.host.c_str(), &probe) != 1) throw Error(path, "\"" + a.host + "\" is not an IPv4 address");
-  const std::string port = s.substr(colon + 1);
-  char* end = nullptr;
-  const long p = std::strtol(port.c_str(), &end, 10);
-  if (port.empty() || *end != '\0' || p < 1 || p > 65535) throw Error(path, "\"" + port + "\" is not a port 1..65535");
-  a.port = static_cast<unsigned short>(p);
-  return a;
+  const auto [host, port] = json_read::host_port(j, path, 1);
+  return {host, port};
 }
 
 sockaddr_in to_sockaddr(const UdpAddress& a) {
