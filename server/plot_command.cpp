@@ -2,11 +2,13 @@
 
 #include "plot/figures.h"
 #include "replay/log_reader.h"
+#include "server/cli_args.h"
 
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <sstream>
 
@@ -48,12 +50,10 @@ std::optional<PlotOptions> parse(const std::vector<std::string>& args) {
       o.steps.clear();
       std::stringstream ss(v);
       for (std::string s; std::getline(ss, s, ',');) {
-        try {
-          std::size_t used = 0;
-          const long long k = std::stoll(s, &used);
-          if (used != s.size() || k < 0) throw std::invalid_argument(s);
+        std::int64_t k = 0;
+        if (parse_integer(s, 0, std::numeric_limits<std::int64_t>::max(), k)) {
           o.steps.push_back(k);
-        } catch (...) {
+        } else {
           std::fprintf(stderr, "encircle plot: --steps '%s': '%s' is not a step (a non-negative integer)\n", v.c_str(), s.c_str());
           return std::nullopt;
         }

@@ -8,6 +8,7 @@
 #include "sensors/scenario.h"
 #include "sensors/rig.h"
 #include "sensors/simulator.h"
+#include "server/cli_args.h"
 #include "server/rig_source.h"
 
 #include <nlohmann/json.hpp>
@@ -32,18 +33,6 @@ struct RunOptions {
   std::int64_t settle = 50;
   bool summary = false;
 };
-
-bool parse_integer(const std::string& text, std::int64_t low, std::int64_t high, std::int64_t& out) {
-  try {
-    std::size_t used = 0;
-    const long long v = std::stoll(text, &used);
-    if (used != text.size() || v < low || v > high) return false;
-    out = v;
-    return true;
-  } catch (...) {
-    return false;
-  }
-}
 
 std::optional<RunOptions> parse(const std::vector<std::string>& args) {
   RunOptions o;

@@ -5,6 +5,7 @@
 #include "sensors/json_read.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
+#include "server/cli_args.h"
 
 #include <algorithm>
 #include <atomic>
@@ -603,16 +604,6 @@ struct SuiteOptions {
   std::vector<EstimatorKind> estimators{EstimatorKind::paper, EstimatorKind::kalman};
 };
 
-bool parse_int(const std::string& text, long long low, long long high, long long& out) {
-  try {
-    std::size_t used = 0;
-    out = std::stoll(text, &used);
-    return used == text.size() && out >= low && out <= high;
-  } catch (...) {
-    return false;
-  }
-}
-
 std::optional<SuiteOptions> parse(const std::vector<std::string>& args) {
   SuiteOptions o;
   for (std::size_t i = 0; i < args.size(); ++i) {
@@ -623,25 +614,25 @@ std::optional<SuiteOptions> parse(const std::vector<std::string>& args) {
       return std::nullopt;
     }
     const std::string v = args[++i];
-    long long n = 0;
+    std::int64_t n = 0;
     if (a == "--scenarios") {
       o.scenarios = v;
     } else if (a == "--out") {
       o.out = v;
     } else if (a == "--seeds") {
-      if (!parse_int(v, 1, kMaxSeeds, n)) {
+      if (!parse_integer(v, 1, kMaxSeeds, n)) {
         std::fprintf(stderr, "encircle suite: --seeds '%s' is not an integer in 1..%d\n", v.c_str(), kMaxSeeds);
         return std::nullopt;
       }
       o.seeds = static_cast<int>(n);
     } else if (a == "--threads") {
-      if (!parse_int(v, 1, 1024, n)) {
+      if (!parse_integer(v, 1, 1024, n)) {
         std::fprintf(stderr, "encircle suite: --threads '%s' is not an integer in 1..1024\n", v.c_str());
         return std::nullopt;
       }
       o.threads = static_cast<int>(n);
     } else if (a == "--settle") {
-      if (!parse_int(v, 0, kMaxSteps, n)) {
+      if (!parse_integer(v, 0, kMaxSteps, n)) {
         std::fprintf(stderr, "encircle suite: --settle '%s' is not a non-negative integer\n", v.c_str());
         return std::nullopt;
       }
