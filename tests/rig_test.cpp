@@ -320,6 +320,44 @@ TEST(CameraSource, VideoFilesGiveRangesPerStepAndMissingWhereAMarkerIsNotSeen) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(CameraSource, AgentPositionsCanComeFromTheirOwnPoseStream) {
+  const auto dir = test::temp_dir("camera_poses");
+  const cv::Mat k = test::pinhole();
+  write_intrinsics(dir / "cam.yaml", k);
+  {
+    cv::VideoWriter video((dir / "v.avi").string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10.0, cv::Size(640, 480), false);
+    for (int f = 0; f < 20; ++f) video.write(test::render_markers({{3, Vec3(0.2, 0, 2.5), 0.2, 0}}, 0.2, k));
+  }
+  const std::string data = test::source_dir() + "/scenarios/data/trajectories/";
+  json doc = {{"type", "camera"},
+              {"dt", 0.1},
+              {"targets", {"card3"}},
+              {"files", {{"agent1", {{"path", data + "V102_groundtruth_tum.txt"}}},
+                         {"agent2", {{"path", data + "freiburg1_xyz-groundtruth.txt"}}}}},
+              {"camera", {{"agents", {{{"video", "v.avi"}, {"intrinsics", "cam.yaml"}}, {{"video", "v.avi"}, {"intrinsics", "cam.yaml"}}}},
+                          {"marker_size", 0.2},
+                          {"marker_ids", {3}},
+                          {"displacements", "pose_stream"}}}};
+  RigSource source(parse_rig(doc, "rig", dir));
+  const Trajectory v102 = load_tum(data + "V102_groundtruth_tum.txt");
+  for (int step = 0; step < 10; ++step) {
+    const Frame& f = source.frame();
+    EXPECT_EIGEN_NEAR(f.agents[0], *v102.at(0.1 * step, 0.5), 1e-9);  // where the agent's own poses put it
+    ASSERT_TRUE(f.range_valid[0]);
+    EXPECT_NEAR(f.ranges[0], Vec3(0.2, 0, 2.5).norm(), 0.02 * 2.5);  // what its camera saw
+    source.apply({Vec3(5, 5, 5), Vec3(5, 5, 5)});  // commands do not move pose-stream agents
+  }
+  json bad = doc;
+  bad["files"]["card3"] = {{"path", data + "V102_groundtruth_tum.txt"}};
+  try {
+    RigSource s(parse_rig(bad, "rig", dir));
+    ADD_FAILURE() << "a camera rig took a target's pose file";
+  } catch (const RigError& e) {
+    EXPECT_NE(std::string(e.what()).find("files.card3: a camera rig's pose files are the agents' own"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
 TEST(CameraSource, EachCameraProblemIsNamed) {
   const auto dir = test::temp_dir("camera_bad");
   write_intrinsics(dir / "cam.yaml", test::pinhole());
