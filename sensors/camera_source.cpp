@@ -138,6 +138,20 @@ CameraSource::CameraSource(const Rig& rig) : rig_(rig) {
     } else {
       all_files = false;
       eye.capture.set(cv::CAP_PROP_BUFFERSIZE, 1);  // the newest image, not a queue of old ones
+      eye.reader = std::make_unique<DeviceReader>();
+      eye.reader->thread = std::thread([reader = eye.reader.get(), capture = &eye.capture] {
+        cv::Mat image;
+        while (!reader->stop) {
+          if (!capture->read(image) || image.empty()) {
+            std::this_thread::sleep_for(std::chrono::milliseconds(20));  // unplugged: try again, gently
+            continue;
+          }
+          std::lock_guard lock(reader->mutex);
+          image.copyTo(reader->newest);
+          reader->newest_at = std::chrono::steady_clock::now();
+          ++reader->serial;
+        }
+      });
     }
   }
   if (all_files && shortest != std::numeric_limits<std::int64_t>::max()) length_ = shortest;
@@ -165,7 +179,22 @@ void CameraSource::capture() {
       got = eye.next_index == wanted && eye.capture.read(image_);
       if (got) ++eye.next_index;
     } else {
-      got = eye.capture.read(image_);
+      // The newest image, if younger than frame_timeout. Only the first step waits (up to frame_timeout: a device
+      // may need a moment after opening); later ones never do, so a stalled camera cannot slow the loop.
+      const auto timeout = std::chrono::duration<double>(rig_.camera.frame_timeout);
+      const auto deadline = std::chrono::steady_clock::now() + (eye.used_serial == 0 ? timeout : std::chrono::duration<double>::zero());
+      for (;;) {
+        {
+          std::lock_guard lock(eye.reader->mutex);
+          if (eye.reader->serial > 0 && std::chrono::steady_clock::now() - eye.reader->newest_at < timeout) {
+            eye.reader->newest.copyTo(image_);
+            eye.used_serial = eye.reader->serial;
+            got = true;
+          }
+        }
+        if (got || std::chrono::steady_clock::now() >= deadline) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
     }
     if (!got || image_.empty()) {
       ++counts_.frames_missing;
@@ -190,6 +219,14 @@ void CameraSource::capture() {
       ++counts_.sightings;
     }
   }
+}
+
+CameraSource::~CameraSource() {
+  for (Eye& eye : eyes_)
+    if (eye.reader) {
+      eye.reader->stop = true;
+      eye.reader->thread.join();  // a read blocked in the driver returns within the V4L2 backend's own timeout
+    }
 }
 
 void CameraSource::apply(const std::array<Vec3, 2>& commands) {

@@ -11,6 +11,11 @@
 #include <opencv2/videoio.hpp>
 
 #include <array>
+#include <atomic>
+#include <chrono>
+#include <memory>
+#include <mutex>
+#include <thread>
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -65,6 +70,7 @@ class CameraSource final : public RangeSource {
  public:
   /// Opens both cameras and reads both intrinsics; throws std::runtime_error naming the camera or file.
   explicit CameraSource(const Rig& rig);
+  ~CameraSource() override;
 
   const Frame& frame() const override { return frame_; }
   void apply(const std::array<Vec3, 2>& commands) override;
@@ -77,8 +83,20 @@ class CameraSource final : public RangeSource {
 
  private:
   void capture();  // the images of step frame_.k, into frame_.ranges
+  /// A device is read on its own thread, which keeps only the newest image: a camera that stalls (a read that
+  /// blocks) must never hold the loop up, it only makes that agent's ranges missing after frame_timeout.
+  struct DeviceReader {
+    std::thread thread;
+    std::mutex mutex;
+    cv::Mat newest;
+    std::chrono::steady_clock::time_point newest_at{};
+    std::uint64_t serial = 0;  ///< images read so far
+    std::atomic<bool> stop{false};
+  };
   struct Eye {
     cv::VideoCapture capture;
+    std::unique_ptr<DeviceReader> reader;  ///< devices only
+    std::uint64_t used_serial = 0;         ///< the reader's image last ranged (0: none yet)
     bool is_file = false;
     double fps = 0.0;
     std::int64_t next_index = 0;  ///< video files: the index of the next image read() returns
