@@ -118,7 +118,7 @@ void PoseStreamSource::preload(const std::string& body, const std::vector<double
   const auto it = std::find(names_.begin(), names_.end(), body);
   if (it == names_.end()) throw std::invalid_argument("no body \"" + body + "\" in this pose stream");
   PoseTrack track(std::numeric_limits<double>::infinity(), t.size() + 1);
-  for (std::size_t i = 0; i < t.size() && i < p.size(); ++i) track.add(time_offset + t[i], p[i]);
+  for (std::size_t i = 0; i < t.size() && i < p.size(); ++i) counts_.used += track.add(time_offset + t[i], p[i]) == PoseTrack::Added::used;
   tracks_[it - names_.begin()] = std::move(track);
   preloaded_[it - names_.begin()] = true;
 }

@@ -64,7 +64,7 @@ struct PoseStreamConfig {
 
 struct PoseStreamCounts {
   std::uint64_t received = 0;      ///< lines that arrived
-  std::uint64_t used = 0;          ///< poses stored
+  std::uint64_t used = 0;          ///< poses stored (preloaded ones from files included)
   std::uint64_t malformed = 0;     ///< lines refused by the parser (or datagrams over the size limit)
   std::uint64_t unknown_body = 0;  ///< well-formed poses of a body not in the configuration
   std::uint64_t duplicate = 0;     ///< a time already seen for that body

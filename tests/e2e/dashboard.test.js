@@ -162,3 +162,20 @@ test('the same flight as recorded range input recomputes beside the recording', 
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-recorded-input.png') });
   assert.deepStrictEqual(pageErrors, []);
 });
+
+test('a rig of recorded poses runs from the picker and shows its pose counts', async () => {
+  const option = await page.$('#source optgroup[label^="Rigs"] option[value="rig:recorded-poses"]');
+  assert.ok(option, 'the shipped rig is listed under Rigs');
+  await page.selectOption('#source', 'rig:recorded-poses');
+  await until('rig source', () => page.evaluate(() => window.encircle.hello().source.kind === 'rig'));
+  if (!(await page.evaluate(() => window.encircle.latest().playing))) await page.click('#play');
+  await until('the rig run plays', () => page.evaluate(() => {
+    const s = window.encircle.latest();
+    return s.source_status && s.source_status.poses && s.k >= 5;
+  }));
+  const status = await page.evaluate(() => window.encircle.latest().source_status.poses);
+  assert.ok(status.used > 20000, `files preloaded: ${status.used} poses`);
+  assert.match(await page.textContent('#readout'), /poses \d+/);
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-rig.png') });
+  assert.deepStrictEqual(pageErrors, []);
+});
