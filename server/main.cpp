@@ -4,6 +4,7 @@
 #include "server/plot_command.h"
 #include "server/run_command.h"
 #include "server/serve_command.h"
+#include "server/stand_in_command.h"
 #include "server/suite_command.h"
 
 #include <csignal>
@@ -23,6 +24,7 @@ void usage(std::FILE* to) {
                "  export  write a log as CSV (encircle export --help)\n"
                "  import  turn recorded trajectories (TUM) into a log of ranges (encircle import --help)\n"
                "  plot    draw the paper's figures from a log as PNG (encircle plot --help)\n"
+               "  stand-in  a simulated world over UDP for a pose-stream rig (encircle stand-in --help)\n"
                "  suite   compare the estimators over a suite of scenarios and seeds (encircle suite --help)\n",
                ENCIRCLE_VERSION);
 }
@@ -45,6 +47,7 @@ int main(int argc, char** argv) {
   if (cmd == "import") return encircle::import_command(args);
   if (cmd == "plot") return encircle::plot_command(args);
   if (cmd == "suite") return encircle::suite_command(args);
+  if (cmd == "stand-in") return encircle::stand_in_command(args);
   if (cmd == "--help" || cmd == "-h" || cmd == "help") {
     usage(stdout);
     return 0;

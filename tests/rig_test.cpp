@@ -223,6 +223,52 @@ TEST(RecordedPoses, RunOnARigWritesALogThatReadsBackWithItsRig) {
   std::filesystem::remove_all(dir);
 }
 
+/// A UDP port that was free a moment ago (bound to port 0, then closed): for two programs that must agree on one.
+unsigned short free_udp_port() {
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  ::inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t len = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  ::close(fd);
+  return ntohs(a.sin_port);
+}
+
+TEST(LiveRig, ClosedLoopOverUdpEncirclesExactlyAsTheSimulatorDoes) {
+  // encircle stand-in plays motion capture and flight stack for the paper's scenario; encircle run flies it
+  // through a live pose-stream rig: poses in, commands out, one UDP round trip per step.
+  const auto dir = test::temp_dir("live_loop");
+  const std::string scenario = test::source_dir() + "/scenarios/paper.json";
+  const Scenario s = load_scenario(scenario);
+  const unsigned short poses = free_udp_port(), commands = free_udp_port();
+  json rig = {{"type", "pose_stream"}, {"dt", s.dt}, {"targets", {"target1", "target2", "target3"}},
+              {"listen", "127.0.0.1:" + std::to_string(poses)},
+              {"commands", {{"format", "json"}, {"to", "127.0.0.1:" + std::to_string(commands)}}},
+              {"center_estimate", {0, 0, 0.5}}, {"gains", s.document["gains"]}, {"silence_timeout", 5.0}};
+  std::ofstream(dir / "rig.json") << rig.dump();
+  const std::string bin = ENCIRCLE_BINARY;
+  const auto r = test::shell(bin + " stand-in --scenario " + scenario + " --poses 127.0.0.1:" + std::to_string(poses) +
+                             " --commands 127.0.0.1:" + std::to_string(commands) + " --steps 300 --timeout 60 > " +
+                             (dir / "world.json").string() + " & " + bin + " run --rig " + (dir / "rig.json").string() +
+                             " --steps 300 --summary; wait");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const json live = json::parse(r.out);
+  const json direct = json::parse(test::run("run --scenario " + scenario + " --steps 300 --summary").out);
+  std::ifstream world_file(dir / "world.json");
+  const json world = json::parse(world_file);
+  std::printf("closed loop over udp: mean AS error %.6f m (simulator %.6f m), least clearance %.3f m, %d poses resent\n",
+              live["as_error_mean"].get<double>(), direct["as_error_mean"].get<double>(),
+              world["clearance_min"].get<double>(), world["poses_resent"].get<int>());
+  EXPECT_EQ(world["steps"], 300);
+  EXPECT_EQ(live["measured_steps"], 300);  // every step had every range
+  EXPECT_NEAR(live["as_error_mean"].get<double>(), direct["as_error_mean"].get<double>(), 1e-9);
+  EXPECT_NEAR(world["clearance_min"].get<double>(), direct["clearance_min"].get<double>(), 1e-9);
+  EXPECT_GT(world["clearance_min"].get<double>(), s.gains.b);
+  std::filesystem::remove_all(dir);
+}
+
 // ---- cameras ----
 
 void write_intrinsics(const std::filesystem::path& file, const cv::Mat& k) {
