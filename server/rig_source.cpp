@@ -73,8 +73,9 @@ const Frame& RigSource::frame() const {
 
 void RigSource::apply(const std::array<Vec3, 2>& commands) {
   if (commands_) {
+    // Before every body's first pose there is no step yet (agents unknown): nothing to fly.
     const Frame& f = frame();
-    commands_->send({f.k, f.t, rig_.dt, commands});
+    if (f.agents[0].allFinite() && f.agents[1].allFinite()) commands_->send({f.k, f.t, rig_.dt, commands});
   }
   if (poses_) poses_->apply(commands);
   if (cameras_) cameras_->apply(commands);
