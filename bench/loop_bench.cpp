@@ -77,7 +77,10 @@ void BM_WorldOnly(benchmark::State& state) {  // baseline: the simulator with th
 BENCHMARK(BM_WorldOnly)->Arg(3)->Arg(10)->Arg(100)->Arg(1000);
 
 void BM_LoopOnly(benchmark::State& state) {  // the estimate-control step alone, on a fixed recorded frame
-  const Scenario s = scenario_with(static_cast<int>(state.range(0)));
+  Scenario s = scenario_with(static_cast<int>(state.range(0)));
+  // One frame over and over is what a frozen sensor looks like: with the freeze screen on, every range would be
+  // missing after 3 repeats and this would time the cheaper predict-only step.
+  s.gains.frozen_range_steps = 0;
   Simulator sim(s);
   EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
   for (int k = 0; k < 200; ++k) sim.apply(loop.step(sim.frame()).commands);
