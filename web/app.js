@@ -477,6 +477,8 @@
       const refused = p ? p.malformed + p.unknown_body + p.duplicate + p.out_of_order : 0;
       if (p) el.innerHTML += `<span data-status="poses" title="${p.last_error ? esc(p.last_error) : ''}">poses <b>${p.used}</b>` +
         `${refused ? ` · <span class="bad">${refused} refused</span>` : ''}${p.late ? ` · ${p.late} late` : ''}</span>`;
+      if (m.flags.includes('input_rejected'))
+        el.innerHTML += `<span class="bad" data-status="waiting">${p && !p.received && !p.used ? 'waiting for poses' : 'agent position unknown'}</span>`;
       if (cam) el.innerHTML += `<span data-status="cameras" class="${cam.warning ? 'bad' : ''}" title="${cam.warning ? esc(cam.warning) : ''}">` +
         `images <b>${cam.frames}</b> · markers ${cam.sightings}${cam.frames_missing ? ` · ${cam.frames_missing} missing` : ''}</span>`;
       if (out) el.innerHTML += `<span data-status="commands">commands sent <b>${out.sent}</b>${out.failed ? ` · <span class="bad">${out.failed} failed</span>` : ''}</span>`;

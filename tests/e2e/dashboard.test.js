@@ -16,12 +16,22 @@ const os = require('node:os');
 const { execFileSync } = require('node:child_process');
 const logsDir = fs.mkdtempSync(path.join(os.tmpdir(), 'encircle-e2e-logs-'));
 const scenario = path.join(__dirname, '..', '..', 'scenarios', 'paper.json');
+// Rigs for the picker: the shipped recorded-poses rig with its files made absolute, and a live one on a free port.
+const rigsDir = fs.mkdtempSync(path.join(os.tmpdir(), 'encircle-e2e-rigs-'));
+{
+  const shipped = path.join(__dirname, '..', '..', 'rigs');
+  const recorded = JSON.parse(fs.readFileSync(path.join(shipped, 'recorded-poses.json'), 'utf8'));
+  for (const f of Object.values(recorded.files)) f.path = path.resolve(shipped, f.path);
+  fs.writeFileSync(path.join(rigsDir, 'recorded-poses.json'), JSON.stringify(recorded));
+  fs.writeFileSync(path.join(rigsDir, 'live.json'), JSON.stringify({
+    type: 'pose_stream', targets: ['target1'], listen: '127.0.0.1:0', silence_timeout: 0.2 }));
+}
 
 function startServer() {
   // A recorded flight for the replay tests, written by the headless run.
   execFileSync(binary, ['run', '--scenario', scenario, '--steps', '400', '--out', path.join(logsDir, 'flight.jsonl')]);
   return new Promise((resolve, reject) => {
-    server = spawn(binary, ['serve', '--port', '0', '--speed', '3', '--repeat', '--logs', logsDir],
+    server = spawn(binary, ['serve', '--port', '0', '--speed', '3', '--repeat', '--logs', logsDir, '--rigs', rigsDir],
                    { stdio: ['ignore', 'pipe', 'inherit'] });
     let out = '';
     const timer = setTimeout(() => reject(new Error('server did not start: ' + out)), 15000);
@@ -61,6 +71,7 @@ after(async () => {
   if (browser) await browser.close();
   if (server) server.kill('SIGTERM');
   fs.rmSync(logsDir, { recursive: true, force: true });
+  fs.rmSync(rigsDir, { recursive: true, force: true });
 });
 
 test('the page loads, connects and draws without errors', async () => {
@@ -177,5 +188,16 @@ test('a rig of recorded poses runs from the picker and shows its pose counts', a
   assert.ok(status.used > 20000, `files preloaded: ${status.used} poses`);
   assert.match(await page.textContent('#readout'), /poses \d+/);
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-rig.png') });
+  assert.deepStrictEqual(pageErrors, []);
+});
+
+test('a live rig with nobody sending poses waits without errors and says so', async () => {
+  await page.selectOption('#source', 'rig:live');
+  await until('live rig', () => page.evaluate(() => window.encircle.hello().source.name === 'live'));
+  await page.waitForTimeout(1500);  // several silence timeouts: steps on nothing
+  const s = await page.evaluate(() => window.encircle.latest());
+  assert.ok(s.flags.includes('input_rejected'), 'no agent positions yet: the step is rejected, not invented');
+  assert.strictEqual(s.source_status.poses.received, 0);
+  assert.match(await page.textContent('#readout'), /poses 0.*waiting for poses/);
   assert.deepStrictEqual(pageErrors, []);
 });
