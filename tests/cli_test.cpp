@@ -89,6 +89,11 @@ TEST(Cli, BadArgumentsAreNamed) {
             std::string::npos);
   EXPECT_NE(run("run --rig /nonexistent/rig.json").err.find("/nonexistent/rig.json: cannot read the rig file"), std::string::npos);
   EXPECT_NE(run("run --scenario a.json --rig b.json").err.find("one of them"), std::string::npos);
+  EXPECT_EQ(run("stand-in").code, 2);
+  EXPECT_NE(run("stand-in --scenario x.json --poses localhost:1 --commands 127.0.0.1:2").err.find("(IPv4)"), std::string::npos);
+  const auto missing = run("stand-in --scenario /nonexistent.json --poses 127.0.0.1:1 --commands 127.0.0.1:2");
+  EXPECT_EQ(missing.code, 1);
+  EXPECT_NE(missing.err.find("/nonexistent.json"), std::string::npos) << missing.err;
   EXPECT_NE(run("run --scenario " + paper() + " --steps x").err.find("--steps 'x' is not an integer"), std::string::npos);
   EXPECT_NE(run("run --scenario " + paper() + " --estimator nope").err.find("unknown estimator 'nope'"), std::string::npos);
   EXPECT_NE(run("run --scenario " + paper() + " --bogus").err.find("unknown option '--bogus'"), std::string::npos);
