@@ -36,16 +36,18 @@ void help(std::FILE* to) {
                "  --timeout S   give up when no command has come for S seconds (default 30)\n");
 }
 
+/// "host:port" (IPv4) as a socket address, read by the same rule as a rig's addresses.
 std::optional<sockaddr_in> address(const std::string& text) {
-  const auto colon = text.rfind(':');
-  if (colon == std::string::npos) return std::nullopt;
-  std::int64_t port = 0;
-  if (!parse_integer(text.substr(colon + 1), 1, 65535, port)) return std::nullopt;
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(static_cast<unsigned short>(port));
-  if (::inet_pton(AF_INET, text.substr(0, colon).c_str(), &a.sin_addr) != 1) return std::nullopt;
-  return a;
+  try {
+    const auto [host, port] = json_read::host_port(text, "", 1);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(port);
+    ::inet_pton(AF_INET, host.c_str(), &a.sin_addr);
+    return a;
+  } catch (const json_read::Error&) {
+    return std::nullopt;
+  }
 }
 
 /// The step's command line, if it is one: {"k": K, "u1": [3], "u2": [3]} with finite numbers.
