@@ -142,7 +142,8 @@ test('a logged flight replays, and a seek makes the plots jump to that step', as
     const s = window.encircle.latest();
     return s.replay && s.replay.mode === 'replay' && s.replay.frames === 400;
   }));
-  assert.strictEqual(await page.isVisible('#replay-bar'), true);
+  // The bar is drawn on the next animation frame after the state: wait for it (under ASan a frame can lag).
+  await until('replay bar shown', () => page.isVisible('#replay-bar'));
   await page.click('#pause');
   await page.locator('#scrub').evaluate((el) => { el.value = '250'; el.dispatchEvent(new Event('change', { bubbles: true })); });
   await until('k = 250', () => page.evaluate(() => window.encircle.latest().k === 250));
