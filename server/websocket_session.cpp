@@ -42,7 +42,7 @@ void WebSocketSession::on_accept(beast::error_code ec) {
   ws_.text(true);
   const bool needs_token = !context_.options.control_token.empty();
   enqueue(std::make_shared<const std::string>(context_.session->hello(can_control_, needs_token)));
-  if (auto s = context_.session->latest_state()) pending_state_ = s;
+  if (auto s = context_.session->latest_state()) pending_state_ = last_state_ = s;
   write_next();
   do_read();
 }
@@ -107,7 +107,8 @@ void WebSocketSession::send_state(SharedText state) {
 }
 
 void WebSocketSession::deliver_state(SharedText state) {
-  if (!open_) return;
+  if (!open_ || state == last_state_) return;
+  last_state_ = state;
   if (writing_ && Clock::now() - write_started_ > context_.options.write_stall_limit)
     return drop("a write made no progress within the stall limit");
   pending_state_ = std::move(state);

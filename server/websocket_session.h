@@ -47,6 +47,9 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   std::deque<SharedText> queue_;
   std::size_t queued_bytes_ = 0;
   SharedText pending_state_;
+  // The last state taken for this client: a client that joins while a state is being published gets it both as
+  // its first state and from the broadcast; held (not just its address) so a new state cannot reuse the address.
+  SharedText last_state_;
   SharedText in_flight_;
   bool writing_ = false;
   bool open_ = false;
