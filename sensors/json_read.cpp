@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
+#include <sstream>
 
 namespace encircle::json_read {
 
@@ -146,6 +148,21 @@ json parse(const std::string& text, const std::string& origin) {
     const auto cut = what.find("] ");
     throw Error(origin, "not valid JSON (" + (cut == std::string::npos ? what : what.substr(cut + 2)) + ")");
   }
+}
+
+json read_document(const std::filesystem::path& file, const std::string& noun, std::uintmax_t limit) {
+  const std::string name = file.string();
+  std::error_code ec;
+  // Checked before reading, so that a huge or endless file (a device, a FIFO) is refused without being read.
+  const auto size = std::filesystem::file_size(file, ec);
+  if (ec) throw Error(name, "cannot read the " + noun + " (" + ec.message() + ")");
+  if (size > limit)
+    throw Error(name, "the " + noun + " is " + std::to_string(size) + " bytes; the limit is " + std::to_string(limit));
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw Error(name, "cannot open the " + noun);
+  std::stringstream text;
+  text << in.rdbuf();
+  return parse(text.str(), name);
 }
 
 }  // namespace encircle::json_read

@@ -6,6 +6,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cstdint>
+#include <filesystem>
 #include <initializer_list>
 #include <stdexcept>
 #include <string>
@@ -61,5 +63,8 @@ std::pair<std::string, unsigned short> host_port(const json& j, const std::strin
 
 /// Parses text, turning nlohmann's byte offset into "line L, column C".
 json parse(const std::string& text, const std::string& origin);
+
+/// Reads and parses a JSON file of at most `limit` bytes; `noun` names it in errors ("the rig file is ... bytes").
+json read_document(const std::filesystem::path& file, const std::string& noun, std::uintmax_t limit);
 
 }  // namespace encircle::json_read

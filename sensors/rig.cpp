@@ -143,16 +143,7 @@ Rig parse_rig(const json& doc, const std::string& origin, const std::filesystem:
 
 Rig load_rig(const std::filesystem::path& file) {
   const std::string name = file.string();
-  std::error_code ec;
-  const auto size = std::filesystem::file_size(file, ec);
-  if (ec) throw Error(name, "cannot read the rig file (" + ec.message() + ")");
-  if (size > kMaxRigBytes)
-    throw Error(name, "rig file is " + std::to_string(size) + " bytes; the limit is " + std::to_string(kMaxRigBytes));
-  std::ifstream in(file, std::ios::binary);
-  if (!in) throw Error(name, "cannot open the rig file");
-  std::stringstream buf;
-  buf << in.rdbuf();
-  Rig r = parse_rig(json_read::parse(buf.str(), name), name, file.parent_path());
+  Rig r = parse_rig(json_read::read_document(file, "rig file", kMaxRigBytes), name, file.parent_path());
   r.file = file;
   if (r.name.empty()) r.name = file.stem().string();
   return r;

@@ -278,18 +278,8 @@ Scenario parse_scenario(const json& doc, const std::string& origin, const std::f
 }
 
 Scenario load_scenario(const std::filesystem::path& file) {
-  const std::string name = file.string();
-  std::error_code ec;
-  const auto size = std::filesystem::file_size(file, ec);
-  if (ec) throw Error(name, "cannot read the scenario file (" + ec.message() + ")");
-  if (size > kMaxScenarioBytes)
-    throw Error(name, "scenario file is " + std::to_string(size) + " bytes; the limit is " +
-                          std::to_string(kMaxScenarioBytes));
-  std::ifstream in(file, std::ios::binary);
-  if (!in) throw Error(name, "cannot open the scenario file");
-  std::stringstream buf;
-  buf << in.rdbuf();
-  Scenario s = parse_scenario(json_read::parse(buf.str(), name), name, file.parent_path());
+  Scenario s = parse_scenario(json_read::read_document(file, "scenario file", kMaxScenarioBytes), file.string(),
+                              file.parent_path());
   s.file = file;
   return s;
 }

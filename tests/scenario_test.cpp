@@ -188,6 +188,18 @@ TEST(Scenario, FileProblemsNameTheFile) {
   EXPECT_THROW(load_scenario(dir / "empty.json"), json_read::Error);
   std::ofstream(dir / "binary.json") << std::string("\x00\xff\xfe garbage", 12);
   EXPECT_THROW(load_scenario(dir / "binary.json"), json_read::Error);
+  {
+    std::ofstream big(dir / "big.json");
+    big << "{\"pad\": \"" << std::string(kMaxScenarioBytes, ' ') << "\"}";
+  }
+  try {
+    load_scenario(dir / "big.json");
+    FAIL();
+  } catch (const json_read::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("big.json: the scenario file is 16777227 bytes; the limit is 16777216"),
+              std::string::npos) << e.what();
+  }
+  std::filesystem::remove(dir / "big.json");
 }
 
 TEST(Scenario, GainsOutsideProofsAreAcceptedButFlagged) {
