@@ -12,9 +12,11 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <optional>
 
@@ -109,7 +111,8 @@ int stand_in_command(const std::vector<std::string>& args) {
   }
   const int fd = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
   if (fd < 0 || ::bind(fd, reinterpret_cast<const sockaddr*>(&*commands_at), sizeof *commands_at) != 0) {
-    std::fprintf(stderr, "encircle stand-in: cannot listen for commands on udp %s\n", commands_text.c_str());
+    std::fprintf(stderr, "encircle stand-in: cannot listen for commands on udp %s (%s)\n", commands_text.c_str(),
+                 std::strerror(errno));
     if (fd >= 0) ::close(fd);
     return 1;
   }

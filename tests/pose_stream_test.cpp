@@ -2,10 +2,8 @@
 #include "sensors/pose_stream.h"
 #include "sensors/tum.h"
 #include "test_support.h"
+#include "udp_support.h"
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 #include <thread>
 
 namespace encircle {
@@ -75,23 +73,6 @@ TEST(PoseTrack, ResamplesARealFlightOntoASlowerLoopExactly) {
 }
 
 /// Sends datagrams to 127.0.0.1:port.
-class UdpSender {
- public:
-  explicit UdpSender(unsigned short port) : fd_(::socket(AF_INET, SOCK_DGRAM, 0)) {
-    to_.sin_family = AF_INET;
-    to_.sin_port = htons(port);
-    ::inet_pton(AF_INET, "127.0.0.1", &to_.sin_addr);
-  }
-  ~UdpSender() { ::close(fd_); }
-  void send(const std::string& datagram) {
-    ::sendto(fd_, datagram.data(), datagram.size(), 0, reinterpret_cast<const sockaddr*>(&to_), sizeof to_);
-  }
-
- private:
-  int fd_;
-  sockaddr_in to_{};
-};
-
 std::string pose_line(const std::string& body, double t, const Vec3& p) {
   char buf[160];
   std::snprintf(buf, sizeof buf, R"({"body": "%s", "t": %.6f, "p": [%.17g, %.17g, %.17g]})", body.c_str(), t, p.x(),
@@ -109,7 +90,7 @@ TEST(PoseStreamSource, ALiveUdpStreamWithDropsReorderingAndJunkGivesExactRanges)
   config.max_gap = 0.05;  // two missing poses in a row (30 ms) are bridged, not more
   PoseStreamSource source(config);
   UdpPoseReceiver receiver(source, "127.0.0.1", 0);
-  UdpSender udp(receiver.port());
+  test::LoopbackUdp udp;
   std::vector<std::string> datagrams;
   for (int n = 0; n <= 300; ++n) {
     const double t = 10.0 + 0.01 * n;
@@ -125,7 +106,7 @@ TEST(PoseStreamSource, ALiveUdpStreamWithDropsReorderingAndJunkGivesExactRanges)
   datagrams.insert(datagrams.begin() + 60, pose_line("drone7", 10.5, Vec3::Zero()));   // unknown body
   datagrams.insert(datagrams.begin() + 70, std::string(3000, 'x'));                       // oversize datagram
   for (std::size_t i = 0; i < datagrams.size(); ++i) {
-    udp.send(datagrams[i]);
+    udp.send_to(receiver.port(), datagrams[i]);
     if (i % 50 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));  // loopback buffers are finite
   }
   for (int i = 0; i < 200 && source.counts().received < datagrams.size(); ++i)

@@ -5,12 +5,10 @@
 #include "sensors/tum.h"
 #include "server/rig_source.h"
 #include "test_support.h"
+#include "udp_support.h"
 
 #include <opencv2/videoio.hpp>
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 
 #include <fstream>
 #include <thread>
@@ -124,36 +122,8 @@ TEST(Rigs, EachMistakeInARigFileIsNamed) {
   EXPECT_NE(start_error(bad_out).find("commands.tellos: expected 2..2 entries"), std::string::npos) << start_error(bad_out);
 }
 
-/// A UDP socket on a free loopback port that collects what arrives.
-class UdpListener {
- public:
-  UdpListener() : fd_(::socket(AF_INET, SOCK_DGRAM, 0)) {
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    ::inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
-    ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a);
-    socklen_t len = sizeof a;
-    ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
-    port_ = ntohs(a.sin_port);
-    timeval tv{2, 0};
-    ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  }
-  ~UdpListener() { ::close(fd_); }
-  unsigned short port() const { return port_; }
-  /// The next datagram, or "" after 2 s of nothing.
-  std::string receive() {
-    char buf[2048];
-    const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
-    return n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : std::string();
-  }
-
- private:
-  int fd_;
-  unsigned short port_ = 0;
-};
-
 TEST(CommandOutput, JsonLinesCarryStepTimeAndBothCommands) {
-  UdpListener flight_stack;
+  test::LoopbackUdp flight_stack;
   CommandSink sink(parse_command_output({{"format", "json"}, {"to", "127.0.0.1:" + std::to_string(flight_stack.port())}}, "commands"));
   sink.send({12, 1.2, 0.1, {Vec3(0.01, -0.02, 0), Vec3(0.5, 0.25, -0.125)}});
   sink.send({13, 1.3, 0.1, {Vec3(NAN, 0, 0), Vec3::Zero()}});
@@ -171,7 +141,7 @@ TEST(CommandOutput, JsonLinesCarryStepTimeAndBothCommands) {
 
 TEST(CommandOutput, TelloGetsSdkModeThenScaledClampedRcCommands) {
   // Two fake Tellos on loopback, each answering nothing (the sink must not wait for "ok").
-  UdpListener tello1, tello2;
+  test::LoopbackUdp tello1, tello2;
   json config = {{"format", "tello"},
                  {"tellos", {"127.0.0.1:" + std::to_string(tello1.port()), "127.0.0.1:" + std::to_string(tello2.port())}},
                  {"rc_per_mps", 100},
@@ -190,7 +160,7 @@ TEST(CommandOutput, TelloGetsSdkModeThenScaledClampedRcCommands) {
 }
 
 TEST(CommandOutput, ARigSendsEachStepsCommandsOut) {
-  UdpListener flight_stack;
+  test::LoopbackUdp flight_stack;
   json doc = load_rig(test::source_dir() + "/rigs/recorded-poses.json").document;
   doc["commands"] = {{"format", "json"}, {"to", "127.0.0.1:" + std::to_string(flight_stack.port())}};
   RigSource source(rig_from(doc, test::source_dir() + "/rigs"));
@@ -223,17 +193,11 @@ TEST(RecordedPoses, RunOnARigWritesALogThatReadsBackWithItsRig) {
   std::filesystem::remove_all(dir);
 }
 
-/// A UDP port that was free a moment ago (bound to port 0, then closed): for two programs that must agree on one.
-unsigned short free_udp_port() {
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  ::inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t len = sizeof a;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  ::close(fd);
-  return ntohs(a.sin_port);
+/// Two different UDP ports that were free a moment ago (bound to port 0 together, then closed): for two programs
+/// that must agree on ports before either opens them. Another program may take one in between; the caller retries.
+std::pair<unsigned short, unsigned short> free_udp_ports() {
+  const test::LoopbackUdp a, b;
+  return {a.port(), b.port()};
 }
 
 TEST(LiveRig, ClosedLoopOverUdpEncirclesExactlyAsTheSimulatorDoes) {
@@ -242,17 +206,21 @@ TEST(LiveRig, ClosedLoopOverUdpEncirclesExactlyAsTheSimulatorDoes) {
   const auto dir = test::temp_dir("live_loop");
   const std::string scenario = test::source_dir() + "/scenarios/paper.json";
   const Scenario s = load_scenario(scenario);
-  const unsigned short poses = free_udp_port(), commands = free_udp_port();
-  json rig = {{"type", "pose_stream"}, {"dt", s.dt}, {"targets", {"target1", "target2", "target3"}},
-              {"listen", "127.0.0.1:" + std::to_string(poses)},
-              {"commands", {{"format", "json"}, {"to", "127.0.0.1:" + std::to_string(commands)}}},
-              {"center_estimate", {0, 0, 0.5}}, {"gains", s.document["gains"]}, {"silence_timeout", 5.0}};
-  std::ofstream(dir / "rig.json") << rig.dump();
   const std::string bin = ENCIRCLE_BINARY;
-  const auto r = test::shell(bin + " stand-in --scenario " + scenario + " --poses 127.0.0.1:" + std::to_string(poses) +
-                             " --commands 127.0.0.1:" + std::to_string(commands) + " --steps 300 --timeout 60 > " +
-                             (dir / "world.json").string() + " & " + bin + " run --rig " + (dir / "rig.json").string() +
-                             " --steps 300 --summary; wait");
+  test::Result r;
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    const auto [poses, commands] = free_udp_ports();
+    json rig = {{"type", "pose_stream"}, {"dt", s.dt}, {"targets", {"target1", "target2", "target3"}},
+                {"listen", "127.0.0.1:" + std::to_string(poses)},
+                {"commands", {{"format", "json"}, {"to", "127.0.0.1:" + std::to_string(commands)}}},
+                {"center_estimate", {0, 0, 0.5}}, {"gains", s.document["gains"]}, {"silence_timeout", 5.0}};
+    std::ofstream(dir / "rig.json") << rig.dump();
+    r = test::shell(bin + " stand-in --scenario " + scenario + " --poses 127.0.0.1:" + std::to_string(poses) +
+                    " --commands 127.0.0.1:" + std::to_string(commands) + " --steps 300 --timeout 60 > " +
+                    (dir / "world.json").string() + " & " + bin + " run --rig " + (dir / "rig.json").string() +
+                    " --steps 300 --summary; wait");
+    if (r.err.find("cannot listen") == std::string::npos) break;  // a port was taken in between: new ones
+  }
   ASSERT_EQ(r.code, 0) << r.err;
   const json live = json::parse(r.out);
   const json direct = json::parse(test::run("run --scenario " + scenario + " --steps 300 --summary").out);

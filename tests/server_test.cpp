@@ -2,6 +2,7 @@
 #include "replay/log_reader.h"
 #include "server/server.h"
 #include "test_support.h"
+#include "udp_support.h"
 
 #include <boost/asio.hpp>
 #include <boost/beast/core.hpp>
@@ -11,9 +12,6 @@
 #include <atomic>
 #include <filesystem>
 #include <fstream>
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 #include <thread>
 
 namespace encircle {
@@ -779,24 +777,6 @@ namespace encircle {
 namespace {
 
 /// Sends pose datagrams to a loopback port.
-class PoseSender {
- public:
-  explicit PoseSender(unsigned short port) : fd_(::socket(AF_INET, SOCK_DGRAM, 0)) {
-    to_.sin_family = AF_INET;
-    to_.sin_port = htons(port);
-    ::inet_pton(AF_INET, "127.0.0.1", &to_.sin_addr);
-  }
-  ~PoseSender() { ::close(fd_); }
-  void pose(const std::string& body, double t, const Vec3& p) {
-    const std::string line = json{{"body", body}, {"t", t}, {"p", {p.x(), p.y(), p.z()}}}.dump();
-    ::sendto(fd_, line.data(), line.size(), 0, reinterpret_cast<const sockaddr*>(&to_), sizeof to_);
-  }
-
- private:
-  int fd_;
-  sockaddr_in to_{};
-};
-
 TEST_F(ServerTest, ALiveUdpRigRunsFromTheDashboardAndASilentTargetGoesMissingNotFrozen) {
   const auto rigs = test::temp_dir("live_rigs");
   std::ofstream(rigs / "live.json") << json{{"type", "pose_stream"},
@@ -830,14 +810,17 @@ TEST_F(ServerTest, ALiveUdpRigRunsFromTheDashboardAndASilentTargetGoesMissingNot
   EXPECT_EQ(c.reply_to(2)["type"], "error");
 
   // An external mocap at 100 Hz: both agents still, a target walking; after 1 s the target goes silent.
-  PoseSender mocap(static_cast<unsigned short>(udp));
+  test::LoopbackUdp mocap;
+  auto pose = [&](const char* body, double t, const Vec3& p) {
+    mocap.send_to(static_cast<unsigned short>(udp), json{{"body", body}, {"t", t}, {"p", {p.x(), p.y(), p.z()}}}.dump());
+  };
   std::atomic<bool> stop{false};
   std::thread sender([&] {
     for (int n = 0; n < 250 && !stop; ++n) {
       const double t = 100.0 + 0.01 * n;
-      mocap.pose("agent1", t, Vec3(0, 3, 0.5));
-      mocap.pose("agent2", t, Vec3(0, -3, 0.5));
-      if (n < 100) mocap.pose("target1", t, Vec3(0.2 * (t - 100.0), 0, 0.5));
+      pose("agent1", t, Vec3(0, 3, 0.5));
+      pose("agent2", t, Vec3(0, -3, 0.5));
+      if (n < 100) pose("target1", t, Vec3(0.2 * (t - 100.0), 0, 0.5));
       std::this_thread::sleep_for(10ms);
     }
   });
