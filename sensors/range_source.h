@@ -20,6 +20,9 @@ class RangeSource {
   /// Live sources: false while the current step's measurements are still on their way (the session waits, up
   /// to the source's own timeout). Simulated and recorded sources are always ready.
   virtual bool ready() const { return true; }
+  /// Live sources: false until there is a step 0 to compute (a pose from every body). Unlike a late step, which
+  /// goes ahead with missing ranges after the source's timeout, step 0 is waited for however long it takes.
+  virtual bool started() const { return true; }
   /// Steps this source can give; -1 when it has no end.
   virtual std::int64_t length() const { return -1; }
   /// Counts and warnings a person should see while it runs (received, malformed, stalled ...); null: none.

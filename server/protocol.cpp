@@ -154,6 +154,13 @@ std::string state(const StateView& v) {
   json j = {{"type", "state"},     {"playing", v.playing}, {"finished", v.finished},
             {"speed", v.speed},    {"length", v.length},   {"server_time_us", v.server_time_us},
             {"recording", v.recording}, {"replay", v.replay}};
+  j["gains"] = gains_to_json(*v.gains);
+  j["gains_outside_proof"] = *v.gains_outside_proof;
+  if (!v.source_status.is_null()) j["source_status"] = v.source_status;
+  if (!v.frame) {
+    j["k"] = nullptr;
+    return dump(j);
+  }
   const Frame& f = *v.frame;
   const StepResult& r = *v.result;
   auto norm_or_null = [](double x) { return std::isfinite(x) ? json(x) : json(nullptr); };
@@ -171,8 +178,6 @@ std::string state(const StateView& v) {
   j["agent_error_norms"] = {r.agent_errors[0].norm(), r.agent_errors[1].norm()};
   j["clearance"] = norm_or_null(r.clearance);
   j["flags"] = log_format::flag_names(r.flags);
-  j["gains"] = gains_to_json(*v.gains);
-  j["gains_outside_proof"] = *v.gains_outside_proof;
   if (f.has_truth) {
     json targets = json::array();
     for (const Vec3& s : f.targets_true) targets.push_back(vec(s));
@@ -185,7 +190,6 @@ std::string state(const StateView& v) {
   }
   if (!v.recorded.is_null()) j["recorded"] = v.recorded;
   if (!v.sensor_faults.is_null()) j["sensor_faults"] = v.sensor_faults;
-  if (!v.source_status.is_null()) j["source_status"] = v.source_status;
   return dump(j);
 }
 

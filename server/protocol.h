@@ -51,7 +51,7 @@ nlohmann::json gain_catalogue(const Gains& g);
 
 /// One state: the latest step as the dashboard draws it.
 struct StateView {
-  const Frame* frame = nullptr;
+  const Frame* frame = nullptr;  ///< null: no step yet (a live rig waiting for step 0); "k" is then null
   const StepResult* result = nullptr;
   const Gains* gains = nullptr;
   const std::vector<std::string>* gains_outside_proof = nullptr;

@@ -82,6 +82,7 @@ void RigSource::apply(const std::array<Vec3, 2>& commands) {
 }
 
 bool RigSource::ready() const { return !poses_ || poses_->ready(); }
+bool RigSource::started() const { return !poses_ || poses_->start().has_value(); }
 
 std::string RigSource::describe() const {
   std::string s = "rig " + rig_.name + ": ";
@@ -98,6 +99,7 @@ std::string RigSource::describe() const {
 
 nlohmann::json RigSource::status() const {
   nlohmann::json j = nlohmann::json::object();
+  j["started"] = started();
   if (poses_) {
     const PoseStreamCounts c = poses_->counts();
     j["poses"] = {{"received", c.received}, {"used", c.used}, {"malformed", c.malformed},

@@ -28,6 +28,7 @@ class RigSource final : public RangeSource {
   /// Sends the commands out (when the rig has an output), then advances its inputs.
   void apply(const std::array<Vec3, 2>& commands) override;
   bool ready() const override;
+  bool started() const override;
   std::int64_t length() const override { return length_; }
   std::string describe() const override;
   nlohmann::json status() const override;

@@ -295,7 +295,8 @@ void Session::finish_begin() {
     show_replay_frame(0);
     r.last_tick = Clock::now();
   } else {
-    step_once();  // every run shows its step 0 at once, playing or not
+    // Every run shows its step 0 at once, playing or not; a live rig once every body has been heard from.
+    if (r.source->started()) step_once();
   }
   if (!r.source_json.value("warning", "").empty())
     emit_event({{"event", "warning"}, {"k", r.result.k}, {"message", r.source_json["warning"]}});
@@ -398,7 +399,8 @@ void Session::show_replay_frame(std::size_t index) {
 void Session::publish_state() {
   const Run& r = *run_;
   protocol::StateView v;
-  v.frame = &r.frame;
+  const bool computed = r.replaying() || r.steps > 0;
+  v.frame = computed ? &r.frame : nullptr;
   v.result = &r.result;
   v.gains = &r.gains;
   v.gains_outside_proof = &r.outside_proof;
@@ -484,6 +486,10 @@ void Session::handle_control(ClientId from, const protocol::Command& c) {
       action = "step";
       if (r.finished) {
         reply(from, protocol::error(c.id, "the run has finished; reset to run again"));
+        return;
+      }
+      if (!r.source->started()) {
+        reply(from, protocol::error(c.id, "no step 0 yet: the rig is waiting for a pose from every body"));
         return;
       }
       playing_ = false;
@@ -718,6 +724,15 @@ void Session::thread_main() {
         refresh_hello();
         dirty_ = true;
       }
+    } else if (r.steps == 0) {
+      // Only a live rig gets here (every other run computed step 0 as it began): it waits for a pose from every
+      // body, showing the counts so far, and computes step 0 as soon as there is one.
+      if (r.source->started()) {
+        step_once();
+        next_step = Clock::now();
+      } else {
+        dirty_ = true;
+      }
     } else {
       const bool running = playing_ && !r.finished;
       const bool ready = r.source->ready();
@@ -727,9 +742,10 @@ void Session::thread_main() {
         while (playing_ && !run_->finished && !run_->replaying() && Clock::now() < until && run_->source->ready())
           step_once();
         next_step = Clock::now();
-      } else if (running && now >= next_step && (ready || now >= next_step + wait)) {
+      } else if (running && now >= next_step && (ready || (r.source->started() && now >= next_step + wait))) {
         // A live rig's step waits for its poses, up to the rig's silence timeout; then it goes ahead with
-        // what it has (missing ranges), so a silent body never freezes the loop.
+        // what it has (missing ranges), so a silent body never freezes the loop. Step 0 has no such timeout:
+        // before every body has been heard from there is nothing to compute.
         step_once();
         const auto interval = std::chrono::duration_cast<Clock::duration>(
             std::chrono::duration<double>(speed_ > 0 ? run_->dt / speed_ : 0.0));

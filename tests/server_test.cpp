@@ -809,6 +809,22 @@ TEST_F(ServerTest, ALiveUdpRigRunsFromTheDashboardAndASilentTargetGoesMissingNot
   c.send({{"type", "select_source"}, {"id", 2}, {"source", {{"kind", "rig"}, {"name", "broken"}}}});
   EXPECT_EQ(c.reply_to(2)["type"], "error");
 
+  // Nobody sends yet: after several silence timeouts there is still no step, and nothing is invented.
+  const auto quiet_until = std::chrono::steady_clock::now() + 1s;
+  int waiting_states = 0;
+  while (std::chrono::steady_clock::now() < quiet_until) {
+    const json m = c.next_state();
+    if (m.is_null()) break;
+    if (m["run"] != ack["run"]) continue;
+    ++waiting_states;
+    EXPECT_TRUE(m["k"].is_null()) << m.dump();
+    EXPECT_FALSE(m.contains("agents"));
+    EXPECT_EQ(m["source_status"]["started"], false);
+  }
+  EXPECT_GT(waiting_states, 5);  // the counts are published while it waits
+  c.send({{"type", "control"}, {"id", 3}, {"action", "step"}});
+  EXPECT_NE(c.reply_to(3).value("reason", "").find("waiting for a pose from every body"), std::string::npos);
+
   // An external mocap at 100 Hz: both agents still, a target walking; after 1 s the target goes silent.
   test::LoopbackUdp mocap;
   auto pose = [&](const char* body, double t, const Vec3& p) {
@@ -830,7 +846,7 @@ TEST_F(ServerTest, ALiveUdpRigRunsFromTheDashboardAndASilentTargetGoesMissingNot
   while (std::chrono::steady_clock::now() < until) {
     const json m = c.next_state();
     if (m.is_null()) break;
-    if (m["run"] != ack["run"]) continue;
+    if (m["run"] != ack["run"] || m["k"].is_null()) continue;
     last = m;
     latest_k = m["k"];
     const bool used = std::find(m["flags"].begin(), m["flags"].end(), "measurement_used") != m["flags"].end();

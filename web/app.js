@@ -450,10 +450,23 @@
 
   // Text from the network (a refused pose's reason, a camera's name) goes into markup escaped.
   const esc = (s) => String(s).replace(/[&<>"']/g, (ch) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' }[ch]));
+  // What a rig's pose streams delivered and refused; the latest refusal in the tooltip.
+  function posesSpan(p) {
+    const refused = p.malformed + p.unknown_body + p.duplicate + p.out_of_order;
+    return `<span data-status="poses" title="${p.last_error ? esc(p.last_error) : ''}">poses <b>${p.used}</b>` +
+      `${refused ? ` · <span class="bad">${refused} refused</span>` : ''}${p.late ? ` · ${p.late} late` : ''}</span>`;
+  }
+
   function drawReadout() {
     const m = latest;
     const el = $('readout');
-    if (!m || m.k === null) { el.textContent = 'waiting for the first step…'; return; }
+    if (!m || m.k === null) {
+      // A live rig before step 0: nothing computed yet, only what has arrived.
+      const p = m && m.source_status && m.source_status.poses;
+      if (p) el.innerHTML = `<span class="bad" data-status="waiting">waiting for poses from every body</span>${posesSpan(p)}`;
+      else el.textContent = 'waiting for the first step…';
+      return;
+    }
     const f = (v, d = 3) => (v === null || v === undefined || !Number.isFinite(v) ? '–' : v.toFixed(d));
     const est = m.errors_from_truth ? '' : ' (est.)';
     const under = m.clearance !== null && m.clearance < m.gains.b;
@@ -474,11 +487,8 @@
     const st = m.source_status;
     if (st) {
       const p = st.poses, cam = st.cameras, out = st.commands;
-      const refused = p ? p.malformed + p.unknown_body + p.duplicate + p.out_of_order : 0;
-      if (p) el.innerHTML += `<span data-status="poses" title="${p.last_error ? esc(p.last_error) : ''}">poses <b>${p.used}</b>` +
-        `${refused ? ` · <span class="bad">${refused} refused</span>` : ''}${p.late ? ` · ${p.late} late` : ''}</span>`;
-      if (m.flags.includes('input_rejected'))
-        el.innerHTML += `<span class="bad" data-status="waiting">${p && !p.received && !p.used ? 'waiting for poses' : 'agent position unknown'}</span>`;
+      if (p) el.innerHTML += posesSpan(p);
+      if (m.flags.includes('input_rejected')) el.innerHTML += '<span class="bad" data-status="waiting">agent position unknown</span>';
       if (cam) el.innerHTML += `<span data-status="cameras" class="${cam.warning ? 'bad' : ''}" title="${cam.warning ? esc(cam.warning) : ''}">` +
         `images <b>${cam.frames}</b> · markers ${cam.sightings}${cam.frames_missing ? ` · ${cam.frames_missing} missing` : ''}</span>`;
       if (out) el.innerHTML += `<span data-status="commands">commands sent <b>${out.sent}</b>${out.failed ? ` · <span class="bad">${out.failed} failed</span>` : ''}</span>`;

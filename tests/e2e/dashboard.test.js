@@ -5,6 +5,7 @@ const assert = require('node:assert');
 const { spawn } = require('node:child_process');
 const path = require('node:path');
 const fs = require('node:fs');
+const dgram = require('node:dgram');
 const { chromium } = require('playwright-core');
 
 const binary = process.env.ENCIRCLE_BINARY;
@@ -192,13 +193,25 @@ test('a rig of recorded poses runs from the picker and shows its pose counts', a
   assert.deepStrictEqual(pageErrors, []);
 });
 
-test('a live rig with nobody sending poses waits without errors and says so', async () => {
+test('a live rig waits for a pose from every body, then steps on what arrives', async () => {
   await page.selectOption('#source', 'rig:live');
   await until('live rig', () => page.evaluate(() => window.encircle.hello().source.name === 'live'));
-  await page.waitForTimeout(1500);  // several silence timeouts: steps on nothing
+  await page.waitForTimeout(1000);  // five silence timeouts: still no step 0, since there is nothing to compute it on
   const s = await page.evaluate(() => window.encircle.latest());
-  assert.ok(s.flags.includes('input_rejected'), 'no agent positions yet: the step is rejected, not invented');
+  assert.strictEqual(s.k, null, 'no step computed (and so none invented) before every body has sent a pose');
+  assert.strictEqual(s.source_status.started, false);
   assert.strictEqual(s.source_status.poses.received, 0);
-  assert.match(await page.textContent('#readout'), /poses 0.*waiting for poses/);
+  assert.match(await page.textContent('#readout'), /waiting for poses from every body.*poses 0/);
+  // A motion-capture stand-in on loopback: both agents and the target, half a second at 50 Hz.
+  const udpPort = await page.evaluate(() => window.encircle.hello().source.listen_port);
+  const sock = dgram.createSocket('udp4');
+  for (let n = 0; n < 25; ++n) {
+    const t = 5 + 0.02 * n;
+    for (const [body, p] of [['agent1', [0, 3, 0.5]], ['agent2', [0, -3, 0.5]], ['target1', [0.1 * n, 0, 0.5]]])
+      await new Promise((r) => sock.send(JSON.stringify({ body, t, p }), udpPort, '127.0.0.1', r));
+  }
+  sock.close();
+  await until('step 0 on the poses', () => page.evaluate(() => { const m = window.encircle.latest(); return m.k !== null && m.source_status.started; }));
+  await until('the readout shows the step', async () => /k \d+.*poses 75/.test(await page.textContent('#readout')));
   assert.deepStrictEqual(pageErrors, []);
 });
