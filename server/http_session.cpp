@@ -57,7 +57,11 @@ std::filesystem::path resolve_static(const std::filesystem::path& web_root, std:
 }
 
 HttpSession::HttpSession(net::ip::tcp::socket&& socket, Server::Context& context)
-    : stream_(std::move(socket)), context_(context) {}
+    : stream_(std::move(socket)), context_(context) {
+  context_.http_connections.fetch_add(1);
+}
+
+HttpSession::~HttpSession() { context_.http_connections.fetch_sub(1); }
 
 void HttpSession::run() {
   net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));

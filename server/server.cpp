@@ -64,6 +64,10 @@ class Listener : public std::enable_shared_from_this<Listener> {
         auto timer = std::make_shared<net::steady_timer>(self->context_.ioc, std::chrono::milliseconds(50));
         return timer->async_wait([self, timer](boost::system::error_code) { self->accept(); });
       }
+      if (self->context_.http_connections.load() >= self->context_.options.max_http_connections) {
+        self->refuse(socket);
+        return self->accept();
+      }
       if (self->context_.options.send_buffer_bytes > 0) {
         boost::system::error_code ignored;
         socket.set_option(net::socket_base::send_buffer_size(self->context_.options.send_buffer_bytes), ignored);
@@ -73,8 +77,22 @@ class Listener : public std::enable_shared_from_this<Listener> {
     });
   }
 
+  void refuse(tcp::socket& socket) {
+    boost::system::error_code ignored;
+    socket.close(ignored);
+    ++refused_;
+    // Said at most once a second: a flood must not also flood the terminal.
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_refusal_report_ < std::chrono::seconds(1)) return;
+    last_refusal_report_ = now;
+    std::fprintf(stderr, "encircle: %zu HTTP connections are open (the limit); %llu new ones refused so far\n",
+                 context_.options.max_http_connections, static_cast<unsigned long long>(refused_));
+  }
+
   Server::Context& context_;
   tcp::acceptor acceptor_;
+  std::uint64_t refused_ = 0;  // touched by the accept handler only, which never runs twice at once
+  std::chrono::steady_clock::time_point last_refusal_report_{};
 };
 
 }  // namespace

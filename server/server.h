@@ -20,6 +20,9 @@ struct ServerOptions {
   std::vector<std::string> allowed_origins; ///< besides the server's own origin
   int threads = 1;
   std::size_t max_clients = 2000;
+  /// Connections still in HTTP (reading a request, serving a file, receiving an upload): beyond this a new one
+  /// is closed at once, so a flood of stalled requests cannot take every descriptor (log files need some too).
+  std::size_t max_http_connections = 512;
   std::size_t max_queued_messages = 512;    ///< acks, errors and events waiting for one client
   std::size_t max_queued_bytes = 4u << 20;
   std::chrono::milliseconds write_stall_limit{10000};  ///< a write pending this long closes the client

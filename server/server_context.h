@@ -23,6 +23,7 @@ struct Server::Context {
   std::unordered_map<ClientId, std::weak_ptr<WebSocketSession>> clients;
   std::atomic<ClientId> next_client{1};
   std::atomic<int> uploads_in_progress{0};
+  std::atomic<std::size_t> http_connections{0};  ///< HttpSessions alive (ServerOptions::max_http_connections)
   boost::asio::io_context ioc;
   std::unique_ptr<Session> session;
 

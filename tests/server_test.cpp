@@ -751,6 +751,46 @@ TEST_F(ServerTest, SlowlorisHalfRequestsAreClosedAndDoNotBlockOthers) {
   EXPECT_EQ(closed, 100);
 }
 
+TEST_F(ServerTest, StalledRequestsBeyondTheLimitAreRefusedAndWatchersKeepTheirStates) {
+  ServerOptions o = options();
+  o.request_timeout = 1500ms;
+  o.max_http_connections = 20;
+  const auto port = start(o);
+  Client watcher(port);  // connected before the flood: a WebSocket no longer counts as an HTTP connection
+  EXPECT_EQ(watcher.read()["type"], "hello");
+  net::io_context ioc;
+  auto half_request = [&] {
+    tcp::socket s(ioc);
+    s.connect({net::ip::make_address("127.0.0.1"), port});
+    net::write(s, net::buffer(std::string("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nAccept: te")));
+    set_timeouts(s, 3s);
+    return s;
+  };
+  auto closed_by_server = [](tcp::socket& s) {
+    char byte;
+    beast::error_code ec;
+    s.read_some(net::buffer(&byte, 1), ec);
+    return ec == net::error::eof || ec == net::error::connection_reset;
+  };
+  std::vector<tcp::socket> stalled;
+  for (int i = 0; i < 20; ++i) stalled.push_back(half_request());
+  std::this_thread::sleep_for(200ms);  // the server has accepted all twenty
+  // The limit is reached: a new connection is closed at once, well before the request timeout.
+  const auto t0 = std::chrono::steady_clock::now();
+  tcp::socket extra = half_request();
+  EXPECT_TRUE(closed_by_server(extra));
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 1000ms);
+  EXPECT_GE(states_within(watcher, 500ms), test::kSanitized ? 1 : 8);
+  // After the timeout the stalled ones are closed, and new connections are served again.
+  int closed = 0;
+  for (auto& s : stalled) closed += closed_by_server(s);
+  EXPECT_EQ(closed, 20);
+  std::this_thread::sleep_for(100ms);
+  EXPECT_EQ(http_get(port, "/").status, 200);
+  Client late(port);
+  EXPECT_EQ(late.read()["type"], "hello");
+}
+
 TEST(Recording, AKilledServerLeavesALogThatReadsUpToItsLastFlush) {
   // kill -9 in the middle of a recording: what was flushed (every 200 ms) reads back; a cut last line is reported.
   const auto dir = test::temp_dir("kill9");
