@@ -6,6 +6,7 @@
 
 #include <benchmark/benchmark.h>
 #include <opencv2/core/utility.hpp>
+#include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
 #include <filesystem>
@@ -62,6 +63,35 @@ void DecodeDetectAndRange(benchmark::State& state) {
   state.counters["markers_per_frame"] = static_cast<double>(seen) / static_cast<double>(state.iterations());
 }
 BENCHMARK(DecodeDetectAndRange)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// What MarkerRanger did before its corners came from the edges: cv::aruco's own sub-pixel corner step.
+void DecodeDetectAndRangeWithArucoSubpix(benchmark::State& state) {
+  cv::setNumThreads(1);
+  cv::VideoCapture capture(video());
+  const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
+  auto parameters = cv::aruco::DetectorParameters::create();
+  parameters->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
+  const cv::Mat no_distortion = cv::Mat::zeros(1, 5, CV_64F);
+  cv::Mat image, gray;
+  std::size_t seen = 0;
+  for (auto _ : state) {
+    if (!capture.read(image)) {
+      capture.set(cv::CAP_PROP_POS_FRAMES, 0);
+      capture.read(image);
+    }
+    if (image.channels() == 1) gray = image;
+    else cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+    std::vector<std::vector<cv::Point2f>> corners;
+    std::vector<int> ids;
+    std::vector<cv::Vec3d> rvecs, tvecs;
+    cv::aruco::detectMarkers(gray, dictionary, corners, ids, parameters);
+    if (!ids.empty()) cv::aruco::estimatePoseSingleMarkers(corners, 0.3f, kCamera, no_distortion, rvecs, tvecs);
+    seen += ids.size();
+  }
+  state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["markers_per_frame"] = static_cast<double>(seen) / static_cast<double>(state.iterations());
+}
+BENCHMARK(DecodeDetectAndRangeWithArucoSubpix)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 

@@ -1,5 +1,7 @@
 #include "sensors/camera_source.h"
 
+#include "sensors/marker_edges.h"
+
 #include <opencv2/core/persistence.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -81,8 +83,9 @@ MarkerRanger::MarkerRanger(cv::aruco::PREDEFINED_DICTIONARY_NAME dictionary, dou
       parameters_(cv::aruco::DetectorParameters::create()),
       marker_size_(marker_size),
       intrinsics_(std::move(intrinsics)) {
-  // Sub-pixel corners: at 5 m a marker is ~20 px wide and a whole-pixel corner error is ~5 % of range.
-  parameters_->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
+  // Corners are refined here, from the marker's edges (sensors/marker_edges.h): at 5 m a marker may be 25 px
+  // wide, and a pixel of corner error is then 4 % of the range.
+  parameters_->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
 }
 
 std::vector<MarkerSighting> MarkerRanger::measure(const cv::Mat& image) {
@@ -93,6 +96,11 @@ std::vector<MarkerSighting> MarkerRanger::measure(const cv::Mat& image) {
   cv::aruco::detectMarkers(gray_, dictionary_, corners, ids, parameters_);
   std::vector<MarkerSighting> out;
   if (ids.empty()) return out;
+  const int cells = dictionary_->markerSize + 2;
+  for (std::vector<cv::Point2f>& c : corners)
+    if (!refine_corners_by_edges(gray_, c, cells))  // then the corner detector's sub-pixel step (aruco's own)
+      cv::cornerSubPix(gray_, c, cv::Size(5, 5), cv::Size(-1, -1),
+                       cv::TermCriteria(cv::TermCriteria::MAX_ITER | cv::TermCriteria::EPS, 30, 0.1));
   std::vector<cv::Vec3d> rvecs, tvecs;
   cv::aruco::estimatePoseSingleMarkers(corners, static_cast<float>(marker_size_), intrinsics_.camera_matrix,
                                        intrinsics_.distortion, rvecs, tvecs);

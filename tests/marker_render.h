@@ -10,6 +10,8 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
+#include <cmath>
 #include <random>
 #include <vector>
 
@@ -36,6 +38,10 @@ inline cv::Mat render_markers(const std::vector<MarkerPlacement>& markers, doubl
   cv::randu(image, cv::Scalar(95), cv::Scalar(125));
   cv::GaussianBlur(image, image, cv::Size(0, 0), 3.0);
   const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
+  // Each card is drawn kSuper times finer and averaged down, as a sensor integrates the light over each pixel.
+  // Warped straight into the image, every edge would land on whole pixels: an error of up to half a pixel that
+  // a real camera does not make, and that would hide how well corners can be found.
+  constexpr int kSuper = 8;
   for (const MarkerPlacement& m : markers) {
     constexpr int kMarkerPx = 240, kCardPx = 360;  // the card is 1.5 markers wide: a white quiet zone around it
     cv::Mat marker, card(kCardPx, kCardPx, CV_8UC1, cv::Scalar(255));
@@ -46,20 +52,35 @@ inline cv::Mat render_markers(const std::vector<MarkerPlacement>& markers, doubl
     // Card corners in its own frame (x right, y up, as cv::aruco's marker frame) and in the card image.
     const Vec3 corners[4] = {{-half, half, 0}, {half, half, 0}, {half, -half, 0}, {-half, -half, 0}};
     const cv::Point2f texture[4] = {{-0.5f, -0.5f}, {kCardPx - 0.5f, -0.5f}, {kCardPx - 0.5f, kCardPx - 0.5f}, {-0.5f, kCardPx - 0.5f}};
-    cv::Point2f projected[4];
+    cv::Point2d projected[4];
+    double x0 = width, y0 = height, x1 = -1, y1 = -1;
     for (int c = 0; c < 4; ++c) {
       const Vec3 p = m.position + r * corners[c];
-      projected[c] = cv::Point2f(static_cast<float>(k.at<double>(0, 0) * p.x() / p.z() + k.at<double>(0, 2)),
-                                 static_cast<float>(k.at<double>(1, 1) * p.y() / p.z() + k.at<double>(1, 2)));
+      projected[c] = {k.at<double>(0, 0) * p.x() / p.z() + k.at<double>(0, 2), k.at<double>(1, 1) * p.y() / p.z() + k.at<double>(1, 2)};
+      x0 = std::min(x0, projected[c].x), x1 = std::max(x1, projected[c].x);
+      y0 = std::min(y0, projected[c].y), y1 = std::max(y1, projected[c].y);
     }
+    // Only the pixels the card covers are drawn finely.
+    const cv::Rect region = cv::Rect(cv::Point(static_cast<int>(std::floor(x0)) - 1, static_cast<int>(std::floor(y0)) - 1),
+                                     cv::Point(static_cast<int>(std::ceil(x1)) + 2, static_cast<int>(std::ceil(y1)) + 2)) &
+                            cv::Rect(0, 0, width, height);
+    if (region.empty()) continue;
+    cv::Mat fine;
+    cv::resize(image(region), fine, region.size() * kSuper, 0, 0, cv::INTER_NEAREST);
+    // Pixel (u, v) covers fine pixels kSuper u .. kSuper u + kSuper - 1, so its centre is at kSuper u + (kSuper - 1) / 2.
+    cv::Point2f fine_corners[4];
+    for (int c = 0; c < 4; ++c)
+      fine_corners[c] = cv::Point2f(static_cast<float>(kSuper * (projected[c].x - region.x) + (kSuper - 1) / 2.0),
+                                    static_cast<float>(kSuper * (projected[c].y - region.y) + (kSuper - 1) / 2.0));
     // aruco's marker frame has y up while the image's rows go down: flip the card's y.
-    std::swap(projected[0], projected[3]);
-    std::swap(projected[1], projected[2]);
-    const cv::Mat h = cv::getPerspectiveTransform(texture, projected);
+    std::swap(fine_corners[0], fine_corners[3]);
+    std::swap(fine_corners[1], fine_corners[2]);
+    const cv::Mat h = cv::getPerspectiveTransform(texture, fine_corners);
     cv::Mat mask(kCardPx, kCardPx, CV_8UC1, cv::Scalar(255)), warped, warped_mask;
-    cv::warpPerspective(card, warped, h, image.size(), cv::INTER_LINEAR);
-    cv::warpPerspective(mask, warped_mask, h, image.size(), cv::INTER_LINEAR);
-    warped.copyTo(image, warped_mask > 127);
+    cv::warpPerspective(card, warped, h, fine.size(), cv::INTER_LINEAR);
+    cv::warpPerspective(mask, warped_mask, h, fine.size(), cv::INTER_LINEAR);
+    warped.copyTo(fine, warped_mask > 127);
+    cv::resize(fine, image(region), region.size(), 0, 0, cv::INTER_AREA);
   }
   if (blur_sigma > 0) cv::GaussianBlur(image, image, cv::Size(0, 0), blur_sigma);
   if (noise_sigma > 0) {

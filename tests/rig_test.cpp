@@ -2,6 +2,7 @@
 #include "marker_render.h"
 #include "replay/log_reader.h"
 #include "sensors/json_read.h"
+#include "sensors/marker_edges.h"
 #include "sensors/tum.h"
 #include "server/rig_source.h"
 #include "test_support.h"
@@ -245,32 +246,87 @@ void write_intrinsics(const std::filesystem::path& file, const cv::Mat& k) {
      << "distortion_coefficients" << cv::Mat::zeros(1, 5, CV_64F);
 }
 
-TEST(MarkerRanger, RangesFromRenderedImagesAreWithinTwoPercentFromOneToFiveMetres) {
+TEST(MarkerRanger, CornersFromTheEdgesAreWithinATenthOfAPixel) {
+  // A 0.2 m marker, tilted, at 2 and 4.5 m (about 60 and 27 px wide), blurred like a camera's image, no noise: the
+  // refined corners against the projection of the true ones.
   const cv::Mat k = test::pinhole();
-  // A 0.3 m card (A3 paper) and a 56 degree camera: at 5 m the marker is 36 px wide. With 0.2 m (24 px) single-marker
-  // poses are off by up to 4 % at 4-5 m: corner noise of a third of a pixel is 1.5 % of the marker's side.
-  constexpr double kSide = 0.3;
-  MarkerRanger ranger(cv::aruco::DICT_4X4_50, kSide, {k, cv::Mat::zeros(1, 5, CV_64F)});
-  double worst = 0.0;
-  int seen = 0, shown = 0;
-  for (double d = 1.0; d <= 5.0 + 1e-9; d += 0.25) {
-    for (int variant = 0; variant < 4; ++variant, ++shown) {
-      // Off-centre, tilted up to 35 degrees, blurred and noisy: what a drone's camera sees of a card.
-      const Vec3 direction = Vec3(0.12 * (variant - 1.5), 0.08 * ((variant % 2) ? 1 : -1), 1.0).normalized();
-      const test::MarkerPlacement m{5, d * direction, 0.3 * (variant - 1.5) / 1.5, 0.2 * ((variant % 3) - 1)};
-      const cv::Mat image = test::render_markers({m}, kSide, k, 640, 480, 0.8, 4.0, static_cast<unsigned>(shown + 1));
-      const auto sightings = ranger.measure(image);
-      ASSERT_EQ(sightings.size(), 1u) << "not seen at " << d << " m, variant " << variant;
-      EXPECT_EQ(sightings[0].id, 5);
-      const double relative = std::fabs(sightings[0].range - d) / d;
-      worst = std::max(worst, relative);
-      EXPECT_LT(relative, 0.02) << d << " m, variant " << variant << ": " << sightings[0].range;
-      ++seen;
+  const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
+  auto parameters = cv::aruco::DetectorParameters::create();
+  parameters->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
+  for (const double d : {2.0, 4.5}) {
+    const test::MarkerPlacement m{5, Vec3(0.1 * d, -0.05 * d, d), 0.25, -0.15};
+    const cv::Mat image = test::render_markers({m}, 0.2, k, 640, 480, 0.8, 0.0);
+    std::vector<std::vector<cv::Point2f>> corners;
+    std::vector<int> ids;
+    cv::aruco::detectMarkers(image, dictionary, corners, ids, parameters);
+    ASSERT_EQ(ids.size(), 1u);
+    std::vector<cv::Point2f> refined = corners[0];
+    ASSERT_TRUE(refine_corners_by_edges(image, refined, 6));
+    const Eigen::Matrix3d r = (Eigen::AngleAxisd(m.yaw, Vec3::UnitY()) * Eigen::AngleAxisd(m.pitch, Vec3::UnitX())).toRotationMatrix();
+    double worst_before = 0, worst_after = 0;
+    for (int c = 0; c < 4; ++c) {
+      // cv::aruco's corner order: top left, top right, bottom right, bottom left, with the marker's y up.
+      const Vec3 local(c == 0 || c == 3 ? -0.1 : 0.1, c < 2 ? 0.1 : -0.1, 0);
+      const Vec3 p = m.position + r * Vec3(local.x(), -local.y(), 0);
+      const cv::Point2d truth(k.at<double>(0, 0) * p.x() / p.z() + k.at<double>(0, 2), k.at<double>(1, 1) * p.y() / p.z() + k.at<double>(1, 2));
+      worst_before = std::max(worst_before, cv::norm(cv::Point2d(corners[0][c]) - truth));
+      worst_after = std::max(worst_after, cv::norm(cv::Point2d(refined[c]) - truth));
     }
+    std::printf("marker at %.1f m: worst corner %.3f px as detected, %.3f px from the edges\n", d, worst_before, worst_after);
+    EXPECT_LT(worst_after, 0.1) << d << " m";
   }
-  std::printf("camera: %d rendered views from 1 to 5 m, all seen, worst range error %.2f %%\n", seen, 100 * worst);
-  // An image without markers gives none.
-  EXPECT_TRUE(ranger.measure(test::render_markers({}, kSide, k)).empty());
+  // A marker cut by the image border cannot be refined; the corners are left as they were.
+  std::vector<cv::Point2f> cut = {{-5, 10}, {30, 10}, {30, 45}, {-5, 45}};
+  const std::vector<cv::Point2f> before = cut;
+  EXPECT_FALSE(refine_corners_by_edges(cv::Mat(480, 640, CV_8UC1, cv::Scalar(200)), cut, 6));
+  EXPECT_EQ(cut, before);
+}
+
+TEST(MarkerRanger, RangesFromRenderedImagesAreWithinOnePercentFromOneToFiveMetres) {
+  const cv::Mat k = test::pinhole();
+  // A 56 degree camera and a 0.3 m card (A3 paper) or a 0.2 m one: at 5 m the marker is 36 or 24 px wide.
+  // Beside it, on the same views, cv::aruco's own sub-pixel corners, which MarkerRanger used before.
+  const cv::Mat no_distortion = cv::Mat::zeros(1, 5, CV_64F);
+  const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
+  auto subpix = cv::aruco::DetectorParameters::create();
+  subpix->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
+  for (const double side : {0.3, 0.2}) {
+    MarkerRanger ranger(cv::aruco::DICT_4X4_50, side, {k, no_distortion});
+    double worst = 0.0, sum = 0.0, aruco_worst = 0.0, aruco_sum = 0.0;
+    int seen = 0, shown = 0;
+    for (double d = 1.0; d <= 5.0 + 1e-9; d += 0.25) {
+      for (int variant = 0; variant < 4; ++variant, ++shown) {
+        // Off-centre, tilted up to 17 degrees, blurred and noisy: what a drone's camera sees of a card.
+        const Vec3 direction = Vec3(0.12 * (variant - 1.5), 0.08 * ((variant % 2) ? 1 : -1), 1.0).normalized();
+        const test::MarkerPlacement m{5, d * direction, 0.3 * (variant - 1.5) / 1.5, 0.2 * ((variant % 3) - 1)};
+        const cv::Mat image = test::render_markers({m}, side, k, 640, 480, 0.8, 4.0, static_cast<unsigned>(shown + 1));
+        const auto sightings = ranger.measure(image);
+        ASSERT_EQ(sightings.size(), 1u) << "not seen at " << d << " m, variant " << variant;
+        EXPECT_EQ(sightings[0].id, 5);
+        const double relative = std::fabs(sightings[0].range - d) / d;
+        worst = std::max(worst, relative);
+        sum += relative;
+        EXPECT_LT(relative, 0.01) << side << " m marker at " << d << " m, variant " << variant << ": " << sightings[0].range;
+        ++seen;
+        std::vector<std::vector<cv::Point2f>> corners;
+        std::vector<int> ids;
+        std::vector<cv::Vec3d> rvecs, tvecs;
+        cv::aruco::detectMarkers(image, dictionary, corners, ids, subpix);
+        ASSERT_EQ(ids.size(), 1u);
+        cv::aruco::estimatePoseSingleMarkers(corners, static_cast<float>(side), k, no_distortion, rvecs, tvecs);
+        const double aruco_relative = std::fabs(cv::norm(tvecs[0]) - d) / d;
+        aruco_worst = std::max(aruco_worst, aruco_relative);
+        aruco_sum += aruco_relative;
+      }
+    }
+    std::printf("camera, %.1f m marker: %d rendered views from 1 to 5 m, all seen, range error mean %.2f %%, worst %.2f %% "
+                "(cv::aruco's sub-pixel corners: %.2f %%, %.2f %%)\n",
+                side, seen, 100 * sum / seen, 100 * worst, 100 * aruco_sum / seen, 100 * aruco_worst);
+    EXPECT_LT(worst, aruco_worst);
+    EXPECT_LT(sum, aruco_sum);
+    // An image without markers gives none.
+    EXPECT_TRUE(ranger.measure(test::render_markers({}, side, k)).empty());
+  }
 }
 
 TEST(CameraSource, VideoFilesGiveRangesPerStepAndMissingWhereAMarkerIsNotSeen) {
