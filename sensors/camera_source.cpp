@@ -98,7 +98,8 @@ std::vector<MarkerSighting> MarkerRanger::measure(const cv::Mat& image) {
   if (ids.empty()) return out;
   const int cells = dictionary_->markerSize + 2;
   for (std::vector<cv::Point2f>& c : corners)
-    if (!refine_corners_by_edges(gray_, c, cells))  // then the corner detector's sub-pixel step (aruco's own)
+    // Failing that, the corner detector's sub-pixel step, as cv::aruco's own refinement does.
+    if (!refine_corners_by_edges(gray_, c, cells, intrinsics_.camera_matrix, intrinsics_.distortion))
       cv::cornerSubPix(gray_, c, cv::Size(5, 5), cv::Size(-1, -1),
                        cv::TermCriteria(cv::TermCriteria::MAX_ITER | cv::TermCriteria::EPS, 30, 0.1));
   std::vector<cv::Vec3d> rvecs, tvecs;

@@ -1,5 +1,6 @@
 #include "sensors/marker_edges.h"
 
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -25,8 +26,10 @@ constexpr double kMaxShift = 3.0;     // a refined corner further than this from
 
 }  // namespace
 
-bool refine_corners_by_edges(const cv::Mat& gray, std::vector<cv::Point2f>& corners, int cells) {
+bool refine_corners_by_edges(const cv::Mat& gray, std::vector<cv::Point2f>& corners, int cells,
+                             const cv::Mat& camera_matrix, const cv::Mat& distortion) {
   if (corners.size() != 4 || gray.type() != CV_8UC1 || cells < 3) return false;
+  const bool lens = !camera_matrix.empty() && !distortion.empty() && cv::countNonZero(distortion) > 0;
   cv::Point2d centre(0, 0);
   for (const cv::Point2f& c : corners) centre += 0.25 * cv::Point2d(c.x, c.y);
   std::array<cv::Vec4f, 4> sides;  // (direction, point) of each fitted edge line
@@ -69,6 +72,7 @@ bool refine_corners_by_edges(const cv::Mat& gray, std::vector<cv::Point2f>& corn
       }
     }
     if (edge.size() < 5) return false;
+    if (lens) cv::undistortPoints(edge, edge, camera_matrix, distortion, cv::noArray(), camera_matrix);
     // Huber: a few points thrown off by a speck of dirt or a reflection do not tilt the line.
     cv::fitLine(edge, sides[s], cv::DIST_HUBER, 0, 0.01, 0.01);
   }
@@ -81,8 +85,19 @@ bool refine_corners_by_edges(const cv::Mat& gray, std::vector<cv::Point2f>& corn
     const double rx = l2[2] - l1[2], ry = l2[3] - l1[3];
     const double t1 = (l2[0] * ry - l2[1] * rx) / det;
     refined[k] = cv::Point2f(static_cast<float>(l1[2] + t1 * l1[0]), static_cast<float>(l1[3] + t1 * l1[1]));
-    if (!(std::hypot(refined[k].x - corners[k].x, refined[k].y - corners[k].y) <= kMaxShift)) return false;
   }
+  if (lens) {
+    // Ideal pixels to rays (K^-1), then through the lens model back into the image.
+    const cv::Matx33d k_inverse = cv::Matx33d(camera_matrix).inv();
+    std::vector<cv::Point3f> rays;
+    for (const cv::Point2f& p : refined) {
+      const cv::Vec3d ray = k_inverse * cv::Vec3d(p.x, p.y, 1.0);
+      rays.emplace_back(static_cast<float>(ray[0] / ray[2]), static_cast<float>(ray[1] / ray[2]), 1.0f);
+    }
+    cv::projectPoints(rays, cv::Vec3d::zeros(), cv::Vec3d::zeros(), camera_matrix, distortion, refined);
+  }
+  for (int k = 0; k < 4; ++k)
+    if (!(std::hypot(refined[k].x - corners[k].x, refined[k].y - corners[k].y) <= kMaxShift)) return false;
   corners = refined;
   return true;
 }

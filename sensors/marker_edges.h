@@ -15,10 +15,13 @@
 namespace encircle {
 
 /// Refines the four corners of a marker detected in an 8-bit grey image. `cells` is the marker's width in cells,
-/// its black border included (6 for a 4x4 dictionary), which bounds how far inwards an edge is looked for. Lines
-/// are fitted in the image as recorded: lens distortion bends a marker's edge by well under a pixel across its
-/// width. Returns false, leaving `corners` as they were, when a side shows too few clear edge points (a marker
-/// cut by the image border, low contrast, a corner that would move by more than 3 px).
-bool refine_corners_by_edges(const cv::Mat& gray, std::vector<cv::Point2f>& corners, int cells);
+/// its black border included (6 for a 4x4 dictionary), which bounds how far inwards an edge is looked for.
+/// With a lens (camera matrix and distortion coefficients, as OpenCV's calibration gives them; an empty or zero
+/// `distortion` is none) the edge points are undistorted before the lines are fitted, since the lens bends
+/// straight edges, and the corners are distorted back: they stay in image coordinates. Returns false, leaving
+/// `corners` as they were, when a side shows too few clear edge points (a marker cut by the image border, low
+/// contrast) or a corner would move by more than 3 px.
+bool refine_corners_by_edges(const cv::Mat& gray, std::vector<cv::Point2f>& corners, int cells,
+                             const cv::Mat& camera_matrix = {}, const cv::Mat& distortion = {});
 
 }  // namespace encircle

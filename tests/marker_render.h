@@ -95,4 +95,19 @@ inline cv::Mat render_markers(const std::vector<MarkerPlacement>& markers, doubl
   return image;
 }
 
+/// The image a lens with these distortion coefficients would record of `ideal` (a distortion-free view through
+/// the same camera matrix): each recorded pixel shows the ideal image where its ray points.
+inline cv::Mat distort(const cv::Mat& ideal, const cv::Mat& k, const cv::Mat& distortion) {
+  std::vector<cv::Point2f> recorded;
+  recorded.reserve(static_cast<std::size_t>(ideal.rows) * ideal.cols);
+  for (int v = 0; v < ideal.rows; ++v)
+    for (int u = 0; u < ideal.cols; ++u) recorded.emplace_back(static_cast<float>(u), static_cast<float>(v));
+  std::vector<cv::Point2f> source;
+  cv::undistortPoints(recorded, source, k, distortion, cv::noArray(), k);
+  cv::Mat map(ideal.size(), CV_32FC2, source.data());
+  cv::Mat out;
+  cv::remap(ideal, out, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(110));
+  return out;
+}
+
 }  // namespace encircle::test

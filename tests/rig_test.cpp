@@ -282,6 +282,47 @@ TEST(MarkerRanger, CornersFromTheEdgesAreWithinATenthOfAPixel) {
   EXPECT_EQ(cut, before);
 }
 
+TEST(MarkerRanger, ALensThatBendsTheEdgesIsUndoneBeforeTheLinesAreFitted) {
+  // A wide-angle lens's barrel distortion (k1 = -0.3, k2 = 0.1) and a 0.2 m marker near the image's corner, where
+  // it bends the edges most.
+  const cv::Mat k = test::pinhole();
+  const cv::Mat lens = (cv::Mat_<double>(1, 5) << -0.3, 0.1, 0, 0, 0);
+  const test::MarkerPlacement m{5, Vec3(-1.0, -0.7, 2.5), 0.2, 0.1};
+  const cv::Mat image = test::distort(test::render_markers({m}, 0.2, k, 640, 480, 0.8, 0.0), k, lens);
+  const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
+  auto parameters = cv::aruco::DetectorParameters::create();
+  parameters->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
+  std::vector<std::vector<cv::Point2f>> corners;
+  std::vector<int> ids;
+  cv::aruco::detectMarkers(image, dictionary, corners, ids, parameters);
+  ASSERT_EQ(ids.size(), 1u);
+  const Eigen::Matrix3d r = (Eigen::AngleAxisd(m.yaw, Vec3::UnitY()) * Eigen::AngleAxisd(m.pitch, Vec3::UnitX())).toRotationMatrix();
+  std::vector<cv::Point3d> true_corners;
+  for (int c = 0; c < 4; ++c) {
+    const Vec3 p = m.position + r * Vec3(c == 0 || c == 3 ? -0.1 : 0.1, c < 2 ? -0.1 : 0.1, 0);
+    true_corners.emplace_back(p.x(), p.y(), p.z());
+  }
+  std::vector<cv::Point2d> truth;
+  cv::projectPoints(true_corners, cv::Vec3d::zeros(), cv::Vec3d::zeros(), k, lens, truth);
+  auto worst = [&](const std::vector<cv::Point2f>& c) {
+    double w = 0;
+    for (int i = 0; i < 4; ++i) w = std::max(w, cv::norm(cv::Point2d(c[i]) - truth[i]));
+    return w;
+  };
+  std::vector<cv::Point2f> with_lens = corners[0], as_if_none = corners[0];
+  ASSERT_TRUE(refine_corners_by_edges(image, with_lens, 6, k, lens));
+  ASSERT_TRUE(refine_corners_by_edges(image, as_if_none, 6));
+  MarkerRanger ranger(cv::aruco::DICT_4X4_50, 0.2, {k, lens});
+  const auto sightings = ranger.measure(image);
+  ASSERT_EQ(sightings.size(), 1u);
+  const double range_error = std::fabs(sightings[0].range - m.position.norm()) / m.position.norm();
+  std::printf("through a lens: worst corner %.3f px with the lens undone, %.3f px with straight lines in the image; "
+              "range error %.2f %%\n", worst(with_lens), worst(as_if_none), 100 * range_error);
+  EXPECT_LT(worst(with_lens), 0.1);
+  EXPECT_LT(worst(with_lens), worst(as_if_none));
+  EXPECT_LT(range_error, 0.005);
+}
+
 TEST(MarkerRanger, RangesFromRenderedImagesAreWithinOnePercentFromOneToFiveMetres) {
   const cv::Mat k = test::pinhole();
   // A 56 degree camera and a 0.3 m card (A3 paper) or a 0.2 m one: at 5 m the marker is 36 or 24 px wide.
