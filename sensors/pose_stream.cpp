@@ -272,6 +272,18 @@ std::string PoseStreamSource::last_error() const {
   std::lock_guard lock(mutex_);
   return last_error_;
 }
+std::vector<std::string> PoseStreamSource::silent() const {
+  std::lock_guard lock(mutex_);
+  double newest_any = -std::numeric_limits<double>::infinity();
+  for (const PoseTrack& track : tracks_) newest_any = std::max(newest_any, track.newest().value_or(newest_any));
+  std::vector<std::string> out;
+  for (std::size_t b = 0; b < tracks_.size(); ++b) {
+    const auto newest = tracks_[b].newest();
+    if (!newest || *newest < newest_any - config_.silence_timeout) out.push_back(names_[b]);
+  }
+  return out;
+}
+
 std::optional<double> PoseStreamSource::start() const {
   std::lock_guard lock(mutex_);
   if (!start_) sample();

@@ -100,6 +100,10 @@ class PoseStreamSource final : public RangeSource {
 
   PoseStreamCounts counts() const;
   std::string last_error() const;        ///< the latest refusal, for a person
+  /// Bodies the loop is going without, for a person setting a rig up: before step 0 those never heard from
+  /// (step 0 waits for them); after it those silent_timeout behind the newest pose of any body (their ranges
+  /// are missing, see ready()).
+  std::vector<std::string> silent() const;
   std::optional<double> start() const;   ///< sender time of step 0, once known
 
  private:

@@ -107,6 +107,7 @@ nlohmann::json RigSource::status() const {
                   {"late", c.late}};
     const std::string why = poses_->last_error();
     if (!why.empty()) j["poses"]["last_error"] = why;
+    j["poses"]["silent"] = poses_->silent();
   }
   if (cameras_) j["cameras"] = cameras_->status();
   if (commands_) {

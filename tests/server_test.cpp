@@ -860,6 +860,7 @@ TEST_F(ServerTest, ALiveUdpRigRunsFromTheDashboardAndASilentTargetGoesMissingNot
     EXPECT_TRUE(m["k"].is_null()) << m.dump();
     EXPECT_FALSE(m.contains("agents"));
     EXPECT_EQ(m["source_status"]["started"], false);
+    EXPECT_EQ(m["source_status"]["poses"]["silent"], json({"agent1", "agent2", "target1"}));
   }
   EXPECT_GT(waiting_states, 5);  // the counts are published while it waits
   c.send({{"type", "control"}, {"id", 3}, {"action", "step"}});
@@ -902,6 +903,7 @@ TEST_F(ServerTest, ALiveUdpRigRunsFromTheDashboardAndASilentTargetGoesMissingNot
   EXPECT_GT(latest_k, 30);       // the loop kept stepping through the silence
   EXPECT_GT(unmeasured_late, 0); // ... on missing ranges, not frozen ones
   EXPECT_GT(last["source_status"]["poses"]["used"].get<int>(), 400);
+  EXPECT_EQ(last["source_status"]["poses"]["silent"], json({"target1"}));  // named, for the person at the rig
   std::filesystem::remove_all(rigs);
 }
 

@@ -453,8 +453,9 @@
   // What a rig's pose streams delivered and refused; the latest refusal in the tooltip.
   function posesSpan(p) {
     const refused = p.malformed + p.unknown_body + p.duplicate + p.out_of_order;
+    const silent = p.silent && p.silent.length ? ` · <span class="bad">silent: ${p.silent.map(esc).join(', ')}</span>` : '';
     return `<span data-status="poses" title="${p.last_error ? esc(p.last_error) : ''}">poses <b>${p.used}</b>` +
-      `${refused ? ` · <span class="bad">${refused} refused</span>` : ''}${p.late ? ` · ${p.late} late` : ''}</span>`;
+      `${refused ? ` · <span class="bad">${refused} refused</span>` : ''}${p.late ? ` · ${p.late} late` : ''}${silent}</span>`;
   }
 
   function drawReadout() {
@@ -463,7 +464,8 @@
     if (!m || m.k === null) {
       // A live rig before step 0: nothing computed yet, only what has arrived.
       const p = m && m.source_status && m.source_status.poses;
-      if (p) el.innerHTML = `<span class="bad" data-status="waiting">waiting for poses from every body</span>${posesSpan(p)}`;
+      const who = p && p.silent && p.silent.length ? p.silent.map(esc).join(', ') : 'every body';
+      if (p) el.innerHTML = `<span class="bad" data-status="waiting">waiting for poses from ${who}</span>${posesSpan({ ...p, silent: [] })}`;
       else el.textContent = 'waiting for the first step…';
       return;
     }

@@ -201,7 +201,8 @@ test('a live rig waits for a pose from every body, then steps on what arrives', 
   assert.strictEqual(s.k, null, 'no step computed (and so none invented) before every body has sent a pose');
   assert.strictEqual(s.source_status.started, false);
   assert.strictEqual(s.source_status.poses.received, 0);
-  assert.match(await page.textContent('#readout'), /waiting for poses from every body.*poses 0/);
+  assert.deepStrictEqual(s.source_status.poses.silent, ['agent1', 'agent2', 'target1']);
+  assert.match(await page.textContent('#readout'), /waiting for poses from agent1, agent2, target1.*poses 0/);
   // A motion-capture stand-in on loopback: both agents and the target, half a second at 50 Hz.
   const udpPort = await page.evaluate(() => window.encircle.hello().source.listen_port);
   const sock = dgram.createSocket('udp4');
