@@ -155,6 +155,31 @@ TEST(PoseStreamSource, ALiveUdpStreamWithDropsReorderingAndJunkGivesExactRanges)
   EXPECT_EQ(after.range_valid[0], 0);
 }
 
+TEST(PoseStreamSource, NamesTheBodiesItIsGoingWithout) {
+  PoseStreamConfig config;
+  config.targets = {"target1", "target2"};
+  config.silence_timeout = 0.5;
+  PoseStreamSource source(config);
+  auto pose = [&](const char* body, double t) {
+    source.ingest(std::string("{\"body\": \"") + body + "\", \"t\": " + std::to_string(t) + ", \"p\": [0, 1, 0]}");
+  };
+  EXPECT_EQ(source.silent(), (std::vector<std::string>{"agent1", "agent2", "target1", "target2"}));
+  pose("agent1", 1.0);
+  pose("target2", 1.0);
+  EXPECT_EQ(source.silent(), (std::vector<std::string>{"agent2", "target1"}));  // never heard from: no step 0
+  EXPECT_FALSE(source.start());
+  pose("agent2", 1.0);
+  pose("target1", 1.0);
+  EXPECT_TRUE(source.silent().empty());
+  EXPECT_TRUE(source.start());
+  // target1 falls more than silence_timeout behind the others: named; a body only a little behind is not.
+  for (const char* body : {"agent1", "agent2", "target2"}) pose(body, 1.8);
+  pose("target1", 1.4);
+  EXPECT_EQ(source.silent(), (std::vector<std::string>{}));
+  pose("agent1", 2.0);
+  EXPECT_EQ(source.silent(), (std::vector<std::string>{"target1"}));
+}
+
 TEST(UdpPoseReceiver, AnAddressInUseIsNamed) {
   PoseStreamSource source(PoseStreamConfig{});
   UdpPoseReceiver first(source, "127.0.0.1", 0);
