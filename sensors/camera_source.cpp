@@ -269,6 +269,17 @@ nlohmann::json CameraSource::status() const {
   nlohmann::json j = {{"frames", counts_.frames}, {"frames_missing", counts_.frames_missing},
                       {"sightings", counts_.sightings}, {"unknown_markers", counts_.unknown_markers},
                       {"absurd_poses", counts_.absurd}};
+  // Per agent, the targets its camera had an image of but did not see this step, for the person aiming it.
+  const std::size_t m = rig_.target_bodies.size();
+  nlohmann::json not_seen = nlohmann::json::array();
+  for (std::size_t i = 0; i < 2; ++i) {
+    nlohmann::json names = nlohmann::json::array();
+    if (!eyes_[i].stalled && frame_.range_valid.size() == 2 * m)
+      for (std::size_t t = 0; t < m; ++t)
+        if (!frame_.range_valid[i * m + t]) names.push_back(rig_.target_bodies[t]);
+    not_seen.push_back(std::move(names));
+  }
+  j["not_seen"] = std::move(not_seen);
   for (const Eye& eye : eyes_)
     if (eye.stalled) j["warning"] = eye.name + " delivered no image for the last step";
   return j;

@@ -413,6 +413,8 @@ TEST(CameraSource, VideoFilesGiveRangesPerStepAndMissingWhereAMarkerIsNotSeen) {
     EXPECT_EQ(f.range_valid[2], image < 15) << "step " << step;
     EXPECT_EQ(f.range_valid[3], 0);  // agent 2 never sees card 7: missing, not zero
     EXPECT_TRUE(std::isnan(f.ranges[3]));
+    EXPECT_EQ(source.status()["cameras"]["not_seen"],
+              json({json::array(), image < 15 ? json({"card7"}) : json({"card3", "card7"})})) << "step " << step;
     // Agents dead-reckoned from the commands: x_i(k) = x_i(0) + sum of u_i.
     EXPECT_EIGEN_NEAR(f.agents[0], Vec3(0.01 * step, 3, 1), 1e-12);
     source.apply({Vec3(0.01, 0, 0), Vec3::Zero()});

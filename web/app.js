@@ -492,7 +492,9 @@
       if (p) el.innerHTML += posesSpan(p);
       if (m.flags.includes('input_rejected')) el.innerHTML += '<span class="bad" data-status="waiting">agent position unknown</span>';
       if (cam) el.innerHTML += `<span data-status="cameras" class="${cam.warning ? 'bad' : ''}" title="${cam.warning ? esc(cam.warning) : ''}">` +
-        `images <b>${cam.frames}</b> · markers ${cam.sightings}${cam.frames_missing ? ` · ${cam.frames_missing} missing` : ''}</span>`;
+        `images <b>${cam.frames}</b> · markers ${cam.sightings}${cam.frames_missing ? ` · ${cam.frames_missing} missing` : ''}` +
+        (cam.not_seen || []).map((names, i) => names.length ? ` · <span class="bad">agent ${i + 1} sees no ${names.map(esc).join(', ')}</span>` : '').join('') +
+        '</span>';
       if (out) el.innerHTML += `<span data-status="commands">commands sent <b>${out.sent}</b>${out.failed ? ` · <span class="bad">${out.failed} failed</span>` : ''}</span>`;
     }
     renderReplayBar(m);
