@@ -742,10 +742,9 @@ void Session::thread_main() {
         while (playing_ && !run_->finished && !run_->replaying() && Clock::now() < until && run_->source->ready())
           step_once();
         next_step = Clock::now();
-      } else if (running && now >= next_step && (ready || (r.source->started() && now >= next_step + wait))) {
+      } else if (running && now >= next_step && (ready || now >= next_step + wait)) {
         // A live rig's step waits for its poses, up to the rig's silence timeout; then it goes ahead with
-        // what it has (missing ranges), so a silent body never freezes the loop. Step 0 has no such timeout:
-        // before every body has been heard from there is nothing to compute.
+        // what it has (missing ranges), so a silent body never freezes the loop. (Step 0 waited above.)
         step_once();
         const auto interval = std::chrono::duration_cast<Clock::duration>(
             std::chrono::duration<double>(speed_ > 0 ? run_->dt / speed_ : 0.0));
