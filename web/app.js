@@ -461,14 +461,31 @@
   function drawReadout() {
     const m = latest;
     const el = $('readout');
-    if (!m || m.k === null) {
-      // A live rig before step 0: nothing computed yet, only what has arrived.
-      const p = m && m.source_status && m.source_status.poses;
-      const who = p && p.silent && p.silent.length ? p.silent.map(esc).join(', ') : 'every body';
-      if (p) el.innerHTML = `<span class="bad" data-status="waiting">waiting for poses from ${who}</span>${posesSpan({ ...p, silent: [] })}`;
-      else el.textContent = 'waiting for the first step…';
-      return;
-    }
+    if (!m) { el.textContent = 'waiting for the first step…'; return; }
+    if (m.k === null) waitingReadout(m, el);
+    else stepReadout(m, el);
+    renderReplayBar(m);
+    const rec = $('record');
+    rec.hidden = !!(m.replay && m.replay.mode === 'replay');
+    rec.classList.toggle('on', !!m.recording);
+    rec.textContent = m.recording ? '■ Stop recording' : '● Record';
+    const speedValue = m.speed === 0 ? 'max' : String(m.speed);
+    const speedSelect = $('speed');
+    if (document.activeElement !== speedSelect && [...speedSelect.options].some((o) => o.value === speedValue))
+      speedSelect.value = speedValue;
+    const play = m.finished ? 'finished' : m.playing ? `playing ${m.speed === 0 ? 'max' : m.speed + '×'}` : 'paused';
+    $('status').textContent = `${hello ? hello.source.name : ''} · ${play}` + (m.recording ? ` · recording ${m.recording.file}` : '');
+  }
+
+  // A live rig before step 0: nothing computed yet, only what has arrived.
+  function waitingReadout(m, el) {
+    const p = m.source_status && m.source_status.poses;
+    const who = p && p.silent && p.silent.length ? p.silent.map(esc).join(', ') : 'every body';
+    if (p) el.innerHTML = `<span class="bad" data-status="waiting">waiting for poses from ${who}</span>${posesSpan({ ...p, silent: [] })}`;
+    else el.textContent = 'waiting for the first step…';
+  }
+
+  function stepReadout(m, el) {
     const f = (v, d = 3) => (v === null || v === undefined || !Number.isFinite(v) ? '–' : v.toFixed(d));
     const est = m.errors_from_truth ? '' : ' (est.)';
     const under = m.clearance !== null && m.clearance < m.gains.b;
@@ -497,19 +514,8 @@
         '</span>';
       if (out) el.innerHTML += `<span data-status="commands">commands sent <b>${out.sent}</b>${out.failed ? ` · <span class="bad">${out.failed} failed</span>` : ''}</span>`;
     }
-    renderReplayBar(m);
-    const rec = $('record');
-    rec.hidden = !!(m.replay && m.replay.mode === 'replay');
-    rec.classList.toggle('on', !!m.recording);
-    rec.textContent = m.recording ? '■ Stop recording' : '● Record';
     if (m.recorded) el.innerHTML += `<span>recorded |e| <b>${f(m.recorded.as_error_norm)}</b> m</span>` +
       `<span>|C_hat now − recorded| <b>${f(m.recorded.estimate_difference)}</b> m</span>`;
-    const speedValue = m.speed === 0 ? 'max' : String(m.speed);
-    const speedSelect = $('speed');
-    if (document.activeElement !== speedSelect && [...speedSelect.options].some((o) => o.value === speedValue))
-      speedSelect.value = speedValue;
-    const play = m.finished ? 'finished' : m.playing ? `playing ${m.speed === 0 ? 'max' : m.speed + '×'}` : 'paused';
-    $('status').textContent = `${hello ? hello.source.name : ''} · ${play}` + (m.recording ? ` · recording ${m.recording.file}` : '');
   }
 
   let scrubbing = false;

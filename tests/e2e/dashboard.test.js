@@ -194,6 +194,9 @@ test('a rig of recorded poses runs from the picker and shows its pose counts', a
 });
 
 test('a live rig waits for a pose from every body, then steps on what arrives', async () => {
+  // From a replay, whose bar must go with it even though the rig has no step to show yet.
+  await page.selectOption('#source', 'log:replay:flight.jsonl');
+  await until('replay bar shown', () => page.isVisible('#replay-bar'));
   await page.selectOption('#source', 'rig:live');
   await until('live rig', () => page.evaluate(() => window.encircle.hello().source.name === 'live'));
   await page.waitForTimeout(1000);  // five silence timeouts: still no step 0, since there is nothing to compute it on
@@ -203,6 +206,8 @@ test('a live rig waits for a pose from every body, then steps on what arrives', 
   assert.strictEqual(s.source_status.poses.received, 0);
   assert.deepStrictEqual(s.source_status.poses.silent, ['agent1', 'agent2', 'target1']);
   assert.match(await page.textContent('#readout'), /waiting for poses from agent1, agent2, target1.*poses 0/);
+  assert.ok(await page.isHidden('#replay-bar'), 'the page follows the new run before its first step');
+  assert.match(await page.textContent('#status'), /^live · playing/);
   // A motion-capture stand-in on loopback: both agents and the target, half a second at 50 Hz.
   const udpPort = await page.evaluate(() => window.encircle.hello().source.listen_port);
   const sock = dgram.createSocket('udp4');
