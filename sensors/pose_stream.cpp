@@ -274,12 +274,18 @@ std::string PoseStreamSource::last_error() const {
 }
 std::vector<std::string> PoseStreamSource::silent() const {
   std::lock_guard lock(mutex_);
-  double newest_any = -std::numeric_limits<double>::infinity();
-  for (const PoseTrack& track : tracks_) newest_any = std::max(newest_any, track.newest().value_or(newest_any));
+  sample();
+  // Only live bodies fall silent: a pose file ends, and the run with it. The newest live pose is the clock.
+  double newest_live = -std::numeric_limits<double>::infinity();
+  for (std::size_t b = 0; b < tracks_.size(); ++b)
+    if (!preloaded_[b]) newest_live = std::max(newest_live, tracks_[b].newest().value_or(newest_live));
+  const std::optional<double> now = start_ ? std::optional(*start_ + static_cast<double>(k_) * config_.dt) : std::nullopt;
   std::vector<std::string> out;
   for (std::size_t b = 0; b < tracks_.size(); ++b) {
+    if (preloaded_[b]) continue;
     const auto newest = tracks_[b].newest();
-    if (!newest || *newest < newest_any - config_.silence_timeout) out.push_back(names_[b]);
+    // Never heard from, or missing from this step and well behind the others (not merely on its way).
+    if (!newest || (now && *newest < *now && *newest < newest_live - config_.silence_timeout)) out.push_back(names_[b]);
   }
   return out;
 }

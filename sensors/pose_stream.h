@@ -100,9 +100,9 @@ class PoseStreamSource final : public RangeSource {
 
   PoseStreamCounts counts() const;
   std::string last_error() const;        ///< the latest refusal, for a person
-  /// Bodies the loop is going without, for a person setting a rig up: before step 0 those never heard from
-  /// (step 0 waits for them); after it those silent_timeout behind the newest pose of any body (their ranges
-  /// are missing, see ready()).
+  /// Live bodies the loop is going without, for a person setting a rig up: those never heard from (step 0 waits
+  /// for them), and those the current step has no pose of that are silence_timeout behind the newest live pose
+  /// (their ranges are missing, see ready()). Bodies from files are never listed: a file ends, the run with it.
   std::vector<std::string> silent() const;
   std::optional<double> start() const;   ///< sender time of step 0, once known
 

@@ -158,26 +158,42 @@ TEST(PoseStreamSource, ALiveUdpStreamWithDropsReorderingAndJunkGivesExactRanges)
 TEST(PoseStreamSource, NamesTheBodiesItIsGoingWithout) {
   PoseStreamConfig config;
   config.targets = {"target1", "target2"};
+  config.dt = 0.1;
   config.silence_timeout = 0.5;
   PoseStreamSource source(config);
   auto pose = [&](const char* body, double t) {
     source.ingest(std::string("{\"body\": \"") + body + "\", \"t\": " + std::to_string(t) + ", \"p\": [0, 1, 0]}");
   };
-  EXPECT_EQ(source.silent(), (std::vector<std::string>{"agent1", "agent2", "target1", "target2"}));
+  using Names = std::vector<std::string>;
+  EXPECT_EQ(source.silent(), (Names{"agent1", "agent2", "target1", "target2"}));
   pose("agent1", 1.0);
   pose("target2", 1.0);
-  EXPECT_EQ(source.silent(), (std::vector<std::string>{"agent2", "target1"}));  // never heard from: no step 0
+  EXPECT_EQ(source.silent(), (Names{"agent2", "target1"}));  // never heard from: no step 0 yet
   EXPECT_FALSE(source.start());
   pose("agent2", 1.0);
   pose("target1", 1.0);
   EXPECT_TRUE(source.silent().empty());
-  EXPECT_TRUE(source.start());
-  // target1 falls more than silence_timeout behind the others: named; a body only a little behind is not.
-  for (const char* body : {"agent1", "agent2", "target2"}) pose(body, 1.8);
-  pose("target1", 1.4);
-  EXPECT_EQ(source.silent(), (std::vector<std::string>{}));
-  pose("agent1", 2.0);
-  EXPECT_EQ(source.silent(), (std::vector<std::string>{"target1"}));
+  ASSERT_TRUE(source.start());
+  // target1 stops at 1.2 while the others go on to 3.0; the loop steps along at 0.1 s.
+  for (int n = 1; n <= 20; ++n) {
+    const double t = 1.0 + 0.1 * n;
+    for (const char* body : {"agent1", "agent2", "target2"}) pose(body, t);
+    if (t <= 1.2 + 1e-9) pose("target1", t);
+  }
+  for (int k = 1; k <= 12; ++k) {
+    source.apply({Vec3::Zero(), Vec3::Zero()});
+    const double step_time = 1.0 + 0.1 * k;
+    // Listed once this step has no pose of it (after 1.2 s) and the others are 0.5 s ahead of it (always here).
+    EXPECT_EQ(source.silent(), step_time > 1.2 + 1e-9 ? Names{"target1"} : Names{}) << "step " << k;
+  }
+  // Bodies from files are never listed, however far apart their files end.
+  PoseStreamSource files(config);
+  files.preload("agent1", {0, 10}, {Vec3::Zero(), Vec3::Zero()}, 0);
+  files.preload("agent2", {0, 10}, {Vec3::Zero(), Vec3::Zero()}, 0);
+  files.preload("target1", {0, 2}, {Vec3::Zero(), Vec3::Zero()}, 0);
+  files.preload("target2", {0, 2}, {Vec3::Zero(), Vec3::Zero()}, 0);
+  for (int k = 0; k < 30; ++k) files.apply({Vec3::Zero(), Vec3::Zero()});
+  EXPECT_TRUE(files.silent().empty());
 }
 
 TEST(UdpPoseReceiver, AnAddressInUseIsNamed) {
