@@ -11,6 +11,7 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -22,6 +23,26 @@ struct MarkerPlacement {
   Vec3 position = Vec3(0, 0, 2);        ///< marker centre in the camera frame [m] (z forward)
   double yaw = 0.0, pitch = 0.0;        ///< card tilt about the camera's y and x axes [rad]
 };
+
+/// The corners of a square of side `side` centred where the marker is, as it is tilted, in the camera frame and
+/// in cv::aruco's order: top left, top right, bottom right, bottom left as the camera sees an untilted card.
+inline std::array<Vec3, 4> marker_corners(const MarkerPlacement& m, double side) {
+  const Eigen::Matrix3d r = (Eigen::AngleAxisd(m.yaw, Vec3::UnitY()) * Eigen::AngleAxisd(m.pitch, Vec3::UnitX())).toRotationMatrix();
+  const double h = side / 2;
+  const Vec3 local[4] = {{-h, -h, 0}, {h, -h, 0}, {h, h, 0}, {-h, h, 0}};
+  std::array<Vec3, 4> out;
+  for (int c = 0; c < 4; ++c) out[c] = m.position + r * local[c];
+  return out;
+}
+
+/// Where a lens (`distortion`, empty for none) puts those points in the image of camera `k`.
+inline std::vector<cv::Point2d> project(const std::array<Vec3, 4>& points, const cv::Mat& k, const cv::Mat& distortion = {}) {
+  std::vector<cv::Point3d> p;
+  for (const Vec3& v : points) p.emplace_back(v.x(), v.y(), v.z());
+  std::vector<cv::Point2d> out;
+  cv::projectPoints(p, cv::Vec3d::zeros(), cv::Vec3d::zeros(), k, distortion, out);
+  return out;
+}
 
 inline cv::Mat pinhole(double f = 600.0, int width = 640, int height = 480) {
   return (cv::Mat_<double>(3, 3) << f, 0, (width - 1) / 2.0, 0, f, (height - 1) / 2.0, 0, 0, 1);
@@ -47,15 +68,13 @@ inline cv::Mat render_markers(const std::vector<MarkerPlacement>& markers, doubl
     cv::Mat marker, card(kCardPx, kCardPx, CV_8UC1, cv::Scalar(255));
     cv::aruco::drawMarker(dictionary, m.id, kMarkerPx, marker, 1);
     marker.copyTo(card(cv::Rect((kCardPx - kMarkerPx) / 2, (kCardPx - kMarkerPx) / 2, kMarkerPx, kMarkerPx)));
-    const Eigen::Matrix3d r = (Eigen::AngleAxisd(m.yaw, Vec3::UnitY()) * Eigen::AngleAxisd(m.pitch, Vec3::UnitX())).toRotationMatrix();
-    const double half = 0.75 * size;  // half the card's side [m]
-    // Card corners in its own frame (x right, y up, as cv::aruco's marker frame) and in the card image.
-    const Vec3 corners[4] = {{-half, half, 0}, {half, half, 0}, {half, -half, 0}, {-half, -half, 0}};
+    // The card's corners in the camera frame, in the order of its image's corners.
+    const std::array<Vec3, 4> corners = marker_corners(m, 1.5 * size);
     const cv::Point2f texture[4] = {{-0.5f, -0.5f}, {kCardPx - 0.5f, -0.5f}, {kCardPx - 0.5f, kCardPx - 0.5f}, {-0.5f, kCardPx - 0.5f}};
     cv::Point2d projected[4];
     double x0 = width, y0 = height, x1 = -1, y1 = -1;
     for (int c = 0; c < 4; ++c) {
-      const Vec3 p = m.position + r * corners[c];
+      const Vec3& p = corners[c];
       projected[c] = {k.at<double>(0, 0) * p.x() / p.z() + k.at<double>(0, 2), k.at<double>(1, 1) * p.y() / p.z() + k.at<double>(1, 2)};
       x0 = std::min(x0, projected[c].x), x1 = std::max(x1, projected[c].x);
       y0 = std::min(y0, projected[c].y), y1 = std::max(y1, projected[c].y);
@@ -72,9 +91,6 @@ inline cv::Mat render_markers(const std::vector<MarkerPlacement>& markers, doubl
     for (int c = 0; c < 4; ++c)
       fine_corners[c] = cv::Point2f(static_cast<float>(kSuper * (projected[c].x - region.x) + (kSuper - 1) / 2.0),
                                     static_cast<float>(kSuper * (projected[c].y - region.y) + (kSuper - 1) / 2.0));
-    // aruco's marker frame has y up while the image's rows go down: flip the card's y.
-    std::swap(fine_corners[0], fine_corners[3]);
-    std::swap(fine_corners[1], fine_corners[2]);
     const cv::Mat h = cv::getPerspectiveTransform(texture, fine_corners);
     cv::Mat mask(kCardPx, kCardPx, CV_8UC1, cv::Scalar(255)), warped, warped_mask;
     cv::warpPerspective(card, warped, h, fine.size(), cv::INTER_LINEAR);

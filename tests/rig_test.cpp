@@ -246,32 +246,36 @@ void write_intrinsics(const std::filesystem::path& file, const cv::Mat& k) {
      << "distortion_coefficients" << cv::Mat::zeros(1, 5, CV_64F);
 }
 
+/// The corners cv::aruco finds of the one marker in `image`, unrefined; empty unless exactly one is found.
+std::vector<cv::Point2f> detected_corners(const cv::Mat& image) {
+  static const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
+  auto parameters = cv::aruco::DetectorParameters::create();
+  parameters->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
+  std::vector<std::vector<cv::Point2f>> corners;
+  std::vector<int> ids;
+  cv::aruco::detectMarkers(image, dictionary, corners, ids, parameters);
+  return ids.size() == 1 ? corners[0] : std::vector<cv::Point2f>{};
+}
+
+double worst_distance(const std::vector<cv::Point2f>& found, const std::vector<cv::Point2d>& truth) {
+  double worst = 0;
+  for (std::size_t c = 0; c < truth.size(); ++c) worst = std::max(worst, cv::norm(cv::Point2d(found[c]) - truth[c]));
+  return worst;
+}
+
 TEST(MarkerRanger, CornersFromTheEdgesAreWithinATenthOfAPixel) {
   // A 0.2 m marker, tilted, at 2 and 4.5 m (about 60 and 27 px wide), blurred like a camera's image, no noise: the
   // refined corners against the projection of the true ones.
   const cv::Mat k = test::pinhole();
-  const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
-  auto parameters = cv::aruco::DetectorParameters::create();
-  parameters->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
   for (const double d : {2.0, 4.5}) {
     const test::MarkerPlacement m{5, Vec3(0.1 * d, -0.05 * d, d), 0.25, -0.15};
     const cv::Mat image = test::render_markers({m}, 0.2, k, 640, 480, 0.8, 0.0);
-    std::vector<std::vector<cv::Point2f>> corners;
-    std::vector<int> ids;
-    cv::aruco::detectMarkers(image, dictionary, corners, ids, parameters);
-    ASSERT_EQ(ids.size(), 1u);
-    std::vector<cv::Point2f> refined = corners[0];
+    const std::vector<cv::Point2f> detected = detected_corners(image);
+    ASSERT_EQ(detected.size(), 4u);
+    std::vector<cv::Point2f> refined = detected;
     ASSERT_TRUE(refine_corners_by_edges(image, refined, 6));
-    const Eigen::Matrix3d r = (Eigen::AngleAxisd(m.yaw, Vec3::UnitY()) * Eigen::AngleAxisd(m.pitch, Vec3::UnitX())).toRotationMatrix();
-    double worst_before = 0, worst_after = 0;
-    for (int c = 0; c < 4; ++c) {
-      // cv::aruco's corner order: top left, top right, bottom right, bottom left, with the marker's y up.
-      const Vec3 local(c == 0 || c == 3 ? -0.1 : 0.1, c < 2 ? 0.1 : -0.1, 0);
-      const Vec3 p = m.position + r * Vec3(local.x(), -local.y(), 0);
-      const cv::Point2d truth(k.at<double>(0, 0) * p.x() / p.z() + k.at<double>(0, 2), k.at<double>(1, 1) * p.y() / p.z() + k.at<double>(1, 2));
-      worst_before = std::max(worst_before, cv::norm(cv::Point2d(corners[0][c]) - truth));
-      worst_after = std::max(worst_after, cv::norm(cv::Point2d(refined[c]) - truth));
-    }
+    const std::vector<cv::Point2d> truth = test::project(test::marker_corners(m, 0.2), k);
+    const double worst_before = worst_distance(detected, truth), worst_after = worst_distance(refined, truth);
     std::printf("marker at %.1f m: worst corner %.3f px as detected, %.3f px from the edges\n", d, worst_before, worst_after);
     EXPECT_LT(worst_after, 0.1) << d << " m";
   }
@@ -289,27 +293,11 @@ TEST(MarkerRanger, ALensThatBendsTheEdgesIsUndoneBeforeTheLinesAreFitted) {
   const cv::Mat lens = (cv::Mat_<double>(1, 5) << -0.3, 0.1, 0, 0, 0);
   const test::MarkerPlacement m{5, Vec3(-1.0, -0.7, 2.5), 0.2, 0.1};
   const cv::Mat image = test::distort(test::render_markers({m}, 0.2, k, 640, 480, 0.8, 0.0), k, lens);
-  const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
-  auto parameters = cv::aruco::DetectorParameters::create();
-  parameters->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
-  std::vector<std::vector<cv::Point2f>> corners;
-  std::vector<int> ids;
-  cv::aruco::detectMarkers(image, dictionary, corners, ids, parameters);
-  ASSERT_EQ(ids.size(), 1u);
-  const Eigen::Matrix3d r = (Eigen::AngleAxisd(m.yaw, Vec3::UnitY()) * Eigen::AngleAxisd(m.pitch, Vec3::UnitX())).toRotationMatrix();
-  std::vector<cv::Point3d> true_corners;
-  for (int c = 0; c < 4; ++c) {
-    const Vec3 p = m.position + r * Vec3(c == 0 || c == 3 ? -0.1 : 0.1, c < 2 ? -0.1 : 0.1, 0);
-    true_corners.emplace_back(p.x(), p.y(), p.z());
-  }
-  std::vector<cv::Point2d> truth;
-  cv::projectPoints(true_corners, cv::Vec3d::zeros(), cv::Vec3d::zeros(), k, lens, truth);
-  auto worst = [&](const std::vector<cv::Point2f>& c) {
-    double w = 0;
-    for (int i = 0; i < 4; ++i) w = std::max(w, cv::norm(cv::Point2d(c[i]) - truth[i]));
-    return w;
-  };
-  std::vector<cv::Point2f> with_lens = corners[0], as_if_none = corners[0];
+  const std::vector<cv::Point2f> detected = detected_corners(image);
+  ASSERT_EQ(detected.size(), 4u);
+  const std::vector<cv::Point2d> truth = test::project(test::marker_corners(m, 0.2), k, lens);
+  auto worst = [&](const std::vector<cv::Point2f>& c) { return worst_distance(c, truth); };
+  std::vector<cv::Point2f> with_lens = detected, as_if_none = detected;
   ASSERT_TRUE(refine_corners_by_edges(image, with_lens, 6, k, lens));
   ASSERT_TRUE(refine_corners_by_edges(image, as_if_none, 6));
   MarkerRanger ranger(cv::aruco::DICT_4X4_50, 0.2, {k, lens});
