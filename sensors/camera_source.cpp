@@ -97,8 +97,8 @@ std::vector<MarkerSighting> MarkerRanger::measure(const cv::Mat& image) {
   std::vector<MarkerSighting> out;
   if (ids.empty()) return out;
   const int cells = dictionary_->markerSize + 2;
+  // Corners from the edges; where a side cannot be followed, the corner detector's sub-pixel step (cv::aruco's).
   for (std::vector<cv::Point2f>& c : corners)
-    // Failing that, the corner detector's sub-pixel step, as cv::aruco's own refinement does.
     if (!refine_corners_by_edges(gray_, c, cells, intrinsics_.camera_matrix, intrinsics_.distortion))
       cv::cornerSubPix(gray_, c, cv::Size(5, 5), cv::Size(-1, -1),
                        cv::TermCriteria(cv::TermCriteria::MAX_ITER | cv::TermCriteria::EPS, 30, 0.1));
