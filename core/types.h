@@ -17,6 +17,10 @@ using Mat3 = Eigen::Matrix3d;
 /// Coordinates and ranges beyond 1000 km are not a scene for this method: the loop rejects such agent positions
 /// and treats such ranges as missing, which also keeps every square far from overflow.
 constexpr double kMaxMetres = 1e6;
+/// Seconds per step that scenarios, rigs and logs may declare: from a 1 kHz loop to one step an hour. Below it the
+/// replay clock's frames per wall second overflow; no vehicle is steered faster or slower than this.
+constexpr double kMinStepSeconds = 1e-3;
+constexpr double kMaxStepSeconds = 3600.0;
 
 struct Frame {
   std::int64_t k = 0;

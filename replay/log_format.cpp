@@ -186,7 +186,10 @@ Header parse_header(const json& j) {
     throw Error(sub(p, "targets"), "expected a target count 1.." + std::to_string(kMaxTargets));
   h.targets = targets.get<std::size_t>();
   h.dt = json_read::number(field(j, "dt", p), sub(p, "dt"));
-  if (!(h.dt > 0)) throw Error(sub(p, "dt"), "must be > 0");
+  if (!(h.dt >= kMinStepSeconds && h.dt <= kMaxStepSeconds))
+    throw Error(sub(p, "dt"), json_read::format_number(h.dt) + " s per step is outside [" +
+                                  json_read::format_number(kMinStepSeconds) + ", " +
+                                  json_read::format_number(kMaxStepSeconds) + "] s");
   const std::string sp = sub(p, "setup");
   const json& setup = field(j, "setup", p);
   h.setup.center_estimate = read_vec(setup, "center_estimate", sp);

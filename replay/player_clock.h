@@ -1,6 +1,9 @@
 #pragma once
 // The replay clock: which recorded frame to show, for play, pause, step, seek, speed and loop. Pure logic
-// (no clocks of its own): the caller says how much wall time passed.
+// (no clocks of its own): the caller says how much wall time passed. Every input is taken as it comes (any dt,
+// speed or wall time, finite or not): the position always stays a frame of the log.
+#include "core/types.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
@@ -9,8 +12,10 @@ namespace encircle {
 
 class PlayerClock {
  public:
-  /// `frames` recorded frames, `dt` seconds of recorded time per frame.
-  PlayerClock(std::size_t frames, double dt) : frames_(frames), dt_(dt) {}
+  /// `frames` recorded frames, `dt` seconds of recorded time per frame (taken into [kMinStepSeconds,
+  /// kMaxStepSeconds]; logs are refused outside it, so this only guards a caller that did not check).
+  PlayerClock(std::size_t frames, double dt)
+      : frames_(frames), dt_(std::isfinite(dt) ? std::clamp(dt, kMinStepSeconds, kMaxStepSeconds) : 0.1) {}
 
   static constexpr double kMinSpeed = 0.1, kMaxSpeed = 20.0;
 
@@ -19,7 +24,10 @@ class PlayerClock {
     playing_ = true;
   }
   void pause() { playing_ = false; }
-  void set_speed(double s) { speed_ = std::clamp(s, kMinSpeed, kMaxSpeed); }
+  /// Clamped to [kMinSpeed, kMaxSpeed]; a value that is not a number leaves the speed as it was.
+  void set_speed(double s) {
+    if (!std::isnan(s)) speed_ = std::clamp(s, kMinSpeed, kMaxSpeed);
+  }
   void set_loop(bool on) { loop_ = on; }
   /// Jumps to frame `index` (clamped to the last); keeps playing or paused as it was.
   void seek(std::size_t index) { position_ = static_cast<double>(std::min(index, last())); }
@@ -29,10 +37,13 @@ class PlayerClock {
     const std::size_t i = position();
     position_ = i < last() ? double(i + 1) : loop_ ? 0.0 : double(i);
   }
-  /// Advances by `wall_seconds` of real time when playing; returns the frame to show.
+  /// Advances by `wall_seconds` of real time when playing; returns the frame to show. A negative or non-finite
+  /// wall time moves nothing; more than the whole log at once moves at most once around it.
   std::size_t advance(double wall_seconds) {
     if (!playing_ || frames_ == 0) return position();
-    position_ += wall_seconds * speed_ / dt_;
+    const double frames_passed = wall_seconds * speed_ / dt_;
+    if (!(frames_passed > 0.0)) return position();
+    position_ += std::min(frames_passed, static_cast<double>(frames_));
     if (position_ > double(last())) {
       if (loop_) {
         position_ = std::fmod(position_, double(frames_));
@@ -44,7 +55,7 @@ class PlayerClock {
     return position();
   }
 
-  std::size_t position() const { return static_cast<std::size_t>(position_); }
+  std::size_t position() const { return std::min(static_cast<std::size_t>(position_), last()); }
   bool playing() const { return playing_; }
   bool looping() const { return loop_; }
   double speed() const { return speed_; }
@@ -55,7 +66,7 @@ class PlayerClock {
   std::size_t last() const { return frames_ ? frames_ - 1 : 0; }
   std::size_t frames_;
   double dt_;
-  double position_ = 0.0;
+  double position_ = 0.0;  ///< always in [0, last()]
   double speed_ = 1.0;
   bool playing_ = false;
   bool loop_ = false;

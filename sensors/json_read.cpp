@@ -1,5 +1,7 @@
 #include "sensors/json_read.h"
 
+#include <cstdio>
+
 #include <arpa/inet.h>
 
 #include <cmath>
@@ -55,10 +57,16 @@ double number(const json& j, const std::string& path) {
 double Object::number(const char* key) const { return json_read::number(at(key), path(key)); }
 double Object::number(const char* key, double fallback) const { return has(key) ? number(key) : fallback; }
 
+std::string format_number(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.6g", v);
+  return text;
+}
+
 double Object::number_in(const char* key, double fallback, double low, double high) const {
   const double v = number(key, fallback);
-  if (v < low || v > high)
-    throw Error(path(key), std::to_string(v) + " is outside [" + std::to_string(low) + ", " + std::to_string(high) + "]");
+  if (!(v >= low && v <= high))
+    throw Error(path(key), format_number(v) + " is outside [" + format_number(low) + ", " + format_number(high) + "]");
   return v;
 }
 

@@ -28,6 +28,8 @@ class Error : public std::runtime_error {
 };
 
 std::string type_name(const json& j);
+/// A number as a person reads it in an error: 6 significant digits, 5e-324 stays 4.94066e-324 (not 0.000000).
+std::string format_number(double v);
 std::string child(const std::string& path, const std::string& key);
 std::string index(const std::string& path, std::size_t i);
 

@@ -78,7 +78,7 @@ Rig parse_rig(const json& doc, const std::string& origin, const std::filesystem:
     else throw Error("type", "\"" + type + "\" is not a rig type (pose_stream, camera)");
     r.name = o.string("name", "");
     r.description = o.string("description", "");
-    r.dt = o.number_in("dt", r.dt, 1e-3, 60.0);
+    r.dt = o.number_in("dt", r.dt, kMinStepSeconds, kMaxStepSeconds);
     r.steps = o.integer("steps", 0, 0, kMaxSteps);
     if (o.has("agents")) {
       const json& a = json_read::array(o.at("agents"), "agents", 2, 2);

@@ -252,8 +252,7 @@ Scenario parse_scenario(const json& doc, const std::string& origin, const std::f
     s.name = o.string("name", "");
     s.description = o.string("description", "");
     s.steps = o.integer("steps", 300, 1, kMaxSteps);
-    s.dt = o.number_in("dt", 0.1, 1e-6, 3600.0);
-    if (!(s.dt > 0)) throw Error("dt", "must be > 0 s");
+    s.dt = o.number_in("dt", 0.1, kMinStepSeconds, kMaxStepSeconds);
     const json& agents = json_read::array(o.at("agents"), "agents", 2, 2);
     s.agents = {json_read::vec3(agents[0], "agents[0]"), json_read::vec3(agents[1], "agents[1]")};
     if ((s.agents[0] - s.agents[1]).norm() < 1e-9) throw Error("agents", "the two agents start at the same point");

@@ -150,7 +150,18 @@ unsigned short Server::start() {
   rt->listener->run();
   rt->work.emplace(context_->ioc.get_executor());
   for (int i = 0; i < std::max(1, context_->options.threads); ++i)
-    rt->threads.emplace_back([c = context_] { c->ioc.run(); });
+    rt->threads.emplace_back([c = context_] {
+      // A handler that throws must not end the process: report it and go on serving (Asio's own pattern; the
+      // connection whose handler threw is dropped with its shared state).
+      for (;;) {
+        try {
+          c->ioc.run();
+          return;
+        } catch (const std::exception& e) {
+          std::fprintf(stderr, "encircle: a network handler failed unexpectedly: %s\n", e.what());
+        }
+      }
+    });
   context_->session->start();
   runtime_ = std::move(rt);
   return port;

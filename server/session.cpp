@@ -7,6 +7,7 @@
 #include "sensors/simulator.h"
 #include "server/rig_source.h"
 
+#include <cstdio>
 #include <optional>
 #include <regex>
 
@@ -563,7 +564,11 @@ void Session::handle_replay_control(ClientId from, const protocol::Command& c) {
       break;
     case A::seek: {
       action = "seek";
-      const std::int64_t k = c.seek_time >= 0 ? static_cast<std::int64_t>(std::llround(c.seek_time / r.dt)) + r.log->step_of(0)
+      // A time is counted from the first frame's step, in doubles: any seconds >= 0 land on a frame (the last one
+      // beyond the end) without an integer overflow.
+      const double first = static_cast<double>(r.log->step_of(0));
+      const double last = static_cast<double>(r.log->step_of(r.log->frame_count() - 1));
+      const std::int64_t k = c.seek_time >= 0 ? static_cast<std::int64_t>(std::min(first + std::round(c.seek_time / r.dt), last))
                                               : c.seek_step;
       clock.seek(std::min(r.log->index_of_step(k), r.log->frame_count() - 1));
       break;
@@ -621,7 +626,7 @@ void Session::handle_set_gains(ClientId from, const protocol::Command& c) {
 
 void Session::handle_select_source(ClientId from, const protocol::Command& c) {
   const json& s = c.source;
-  const std::string kind = s.value("kind", "");
+  const std::string kind = s.contains("kind") && s["kind"].is_string() ? s["kind"].get<std::string>() : "";
   if (kind != "scenario" && kind != "log" && kind != "rig") {
     reply(from, protocol::error(c.id, "unknown source kind \"" + kind + "\" (available: scenario, log, rig)"));
     return;
@@ -665,7 +670,7 @@ void Session::handle_select_source(ClientId from, const protocol::Command& c) {
       return;
     }
   } else {
-    const std::string mode = s.value("mode", "replay");
+    const std::string mode = !s.contains("mode") ? "replay" : s["mode"].is_string() ? s["mode"].get<std::string>() : "";
     if (mode != "replay" && mode != "recorded_input") {
       reply(from, protocol::error(c.id, "a log source's \"mode\" is \"replay\" or \"recorded_input\""));
       return;
@@ -704,57 +709,23 @@ void Session::thread_main() {
       auto [from, cmd] = std::move(inbox_.front());
       inbox_.pop_front();
       lock.unlock();
-      handle(from, cmd);
+      try {
+        handle(from, cmd);
+      } catch (const std::exception& e) {
+        // No command may end the process: whatever a handler did not foresee is answered and the server goes on.
+        std::fprintf(stderr, "encircle: a command failed unexpectedly: %s\n", e.what());
+        reply(from, protocol::error(cmd.id, std::string("the server could not carry out this command (") + e.what() + ")"));
+      }
       lock.lock();
     }
     lock.unlock();
 
-    auto now = Clock::now();
-    Run& r = *run_;
-    if (r.replaying()) {
-      // The player clock says which recorded frame belongs to this moment.
-      const double elapsed = std::chrono::duration<double>(now - r.last_tick).count();
-      r.last_tick = now;
-      const bool was_playing = r.clock->playing();
-      const std::size_t index = r.clock->advance(elapsed);
-      if (index != r.shown) show_replay_frame(index);
-      if (was_playing && !r.clock->playing()) {
-        r.finished = true;
-        emit_event({{"event", "finished"}, {"k", r.result.k}, {"run", run_id_}});
-        refresh_hello();
-        dirty_ = true;
-      }
-    } else if (r.steps == 0) {
-      // Only a live rig gets here (every other run computed step 0 as it began): it waits for a pose from every
-      // body, showing the counts so far, and computes step 0 as soon as there is one.
-      if (r.source->started()) {
-        step_once();
-        next_step = Clock::now();
-      } else {
-        dirty_ = true;
-      }
-    } else {
-      const bool running = playing_ && !r.finished;
-      const bool ready = r.source->ready();
-      const auto wait = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(silence_wait()));
-      if (running && speed_ == 0.0 && ready) {
-        const auto until = now + std::chrono::milliseconds(5);  // as fast as possible, but answer commands
-        while (playing_ && !run_->finished && !run_->replaying() && Clock::now() < until && run_->source->ready())
-          step_once();
-        next_step = Clock::now();
-      } else if (running && now >= next_step && (ready || now >= next_step + wait)) {
-        // A live rig's step waits for its poses, up to the rig's silence timeout; then it goes ahead with
-        // what it has (missing ranges), so a silent body never freezes the loop. (Step 0 waited above.)
-        step_once();
-        const auto interval = std::chrono::duration_cast<Clock::duration>(
-            std::chrono::duration<double>(speed_ > 0 ? run_->dt / speed_ : 0.0));
-        next_step = (ready ? next_step : now) + interval;
-        if (now - next_step > std::chrono::seconds(1)) next_step = now + interval;  // fell behind: do not sprint
-      } else if (!running) {
-        next_step = now;
-      }
+    try {
+      advance_run(next_step);
+    } catch (const std::exception& e) {
+      stop_run_on_failure(e.what());
     }
-    now = Clock::now();
+    auto now = Clock::now();
     // Publish on a fixed grid of display ticks: "an interval after the last publish" would let wake-up
     // jitter accumulate and deliver fewer than display_rate_hz states a second.
     if (dirty_ && now >= next_publish) {
@@ -780,6 +751,66 @@ void Session::thread_main() {
     if (dirty_) wake_at = std::min(wake_at, next_publish);
     lock.lock();
     if (inbox_.empty() && !stopping_) wake_.wait_until(lock, wake_at);
+  }
+}
+
+void Session::stop_run_on_failure(const std::string& what) {
+  Run& r = *run_;
+  std::fprintf(stderr, "encircle: the run on %s stopped: %s\n", r.source_name.c_str(), what.c_str());
+  r.finished = true;
+  playing_ = false;
+  if (r.clock) r.clock->pause();
+  emit_event({{"event", "error"}, {"k", r.result.k}, {"run", run_id_},
+              {"message", "the run on " + r.source_name + " stopped: " + what + "; pick a source or reset to go on"}});
+  refresh_hello();
+  dirty_ = true;
+}
+
+void Session::advance_run(Clock::time_point& next_step) {
+  auto now = Clock::now();
+  Run& r = *run_;
+  if (r.replaying()) {
+    // The player clock says which recorded frame belongs to this moment.
+    const double elapsed = std::chrono::duration<double>(now - r.last_tick).count();
+    r.last_tick = now;
+    const bool was_playing = r.clock->playing();
+    const std::size_t index = r.clock->advance(elapsed);
+    if (index != r.shown) show_replay_frame(index);
+    if (was_playing && !r.clock->playing()) {
+      r.finished = true;
+      emit_event({{"event", "finished"}, {"k", r.result.k}, {"run", run_id_}});
+      refresh_hello();
+      dirty_ = true;
+    }
+  } else if (r.steps == 0) {
+    // Only a live rig gets here (every other run computed step 0 as it began): it waits for a pose from every
+    // body, showing the counts so far, and computes step 0 as soon as there is one.
+    if (r.source->started()) {
+      step_once();
+      next_step = Clock::now();
+    } else {
+      dirty_ = true;
+    }
+  } else {
+    const bool running = playing_ && !r.finished;
+    const bool ready = r.source->ready();
+    const auto wait = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(silence_wait()));
+    if (running && speed_ == 0.0 && ready) {
+      const auto until = now + std::chrono::milliseconds(5);  // as fast as possible, but answer commands
+      while (playing_ && !run_->finished && !run_->replaying() && Clock::now() < until && run_->source->ready())
+        step_once();
+      next_step = Clock::now();
+    } else if (running && now >= next_step && (ready || now >= next_step + wait)) {
+      // A live rig's step waits for its poses, up to the rig's silence timeout; then it goes ahead with
+      // what it has (missing ranges), so a silent body never freezes the loop. (Step 0 waited above.)
+      step_once();
+      const auto interval = std::chrono::duration_cast<Clock::duration>(
+          std::chrono::duration<double>(speed_ > 0 ? run_->dt / speed_ : 0.0));
+      next_step = (ready ? next_step : now) + interval;
+      if (now - next_step > std::chrono::seconds(1)) next_step = now + interval;  // fell behind: do not sprint
+    } else if (!running) {
+      next_step = now;
+    }
   }
 }
 

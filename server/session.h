@@ -94,6 +94,10 @@ class Session {
   /// Starts a replay of `log` (recorded_input false) or a recomputation on its measurements with `gains`.
   void begin_log_run(std::shared_ptr<const LogReader> log, bool recorded_input, const Gains& gains);
   void finish_begin();
+  /// One turn of the loop: the replay clock, a rig's wait for step 0, or the steps that are due.
+  void advance_run(std::chrono::steady_clock::time_point& next_step);
+  /// A run that threw: it stops with an "error" event; the session and every client go on.
+  void stop_run_on_failure(const std::string& what);
   void step_once();
   void show_replay_frame(std::size_t index);
   std::filesystem::path recording_dir() const;

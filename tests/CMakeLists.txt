@@ -13,6 +13,7 @@ encircle_test(loop_test loop_test.cpp)
 encircle_test(scenario_test scenario_test.cpp)
 encircle_test(cli_test cli_test.cpp)
 encircle_test(server_test server_test.cpp)
+encircle_test(security_test security_test.cpp)
 
 # Browser end to end (needs Debian's chromium and web/node_modules, both installed by scripts/dev).
 find_program(NODE node)

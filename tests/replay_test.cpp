@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 
 namespace encircle {
@@ -310,6 +311,68 @@ TEST(PlayerClock, PlaysAtSpeedPausesSeeksStepsAndLoops) {
   c.seek(95);
   EXPECT_EQ(c.advance(1.0), 5u) << "wraps when looping: 95 + 10 - 100";
   EXPECT_TRUE(c.playing());
+}
+
+TEST(PlayerClock, AnyDtSpeedOrWallTimeKeepsThePositionOnAFrame) {
+  // A log header once declared dt = 5e-324: wall * speed / dt was inf, fmod(inf, n) NaN, and the cast to an index
+  // reached frames_.at() with a garbage number. Logs are refused outside the physical range now; the clock
+  // still takes whatever it is given.
+  const double hostile[] = {5e-324, 0.0, -1.0, 1e308, std::numeric_limits<double>::infinity(),
+                            -std::numeric_limits<double>::infinity(), std::numeric_limits<double>::quiet_NaN()};
+  for (const double dt : hostile) {
+    for (const bool loop : {false, true}) {
+      PlayerClock c(100, dt);
+      c.set_loop(loop);
+      c.play();
+      for (const double speed : hostile) {
+        c.set_speed(speed);
+        EXPECT_TRUE(std::isfinite(c.speed()) && c.speed() >= PlayerClock::kMinSpeed) << speed;
+        for (const double wall : hostile) {
+          EXPECT_LT(c.advance(wall), 100u) << "dt " << dt << " speed " << speed << " wall " << wall;
+          c.play();
+        }
+        EXPECT_LT(c.advance(0.03), 100u);
+      }
+      c.seek(std::numeric_limits<std::size_t>::max());
+      EXPECT_EQ(c.position(), 99u);
+      c.step();
+      EXPECT_LT(c.position(), 100u);
+    }
+  }
+  PlayerClock empty(0, 0.1);
+  empty.play();
+  EXPECT_EQ(empty.advance(1.0), 0u);
+  empty.step();
+  EXPECT_EQ(empty.position(), 0u);
+  // More than the whole log at once, looping, moves exactly one lap: back to the frame it was on.
+  PlayerClock lap(100, 0.1);
+  lap.set_loop(true);
+  lap.seek(10);
+  lap.play();
+  lap.set_speed(20.0);
+  EXPECT_EQ(lap.advance(1000.0), 10u);
+}
+
+TEST(LogReader, RefusesAStepIntervalOutsideThePhysicalRange) {
+  const auto path = temp_path("dt.jsonl");
+  write_log(load_scenario(test::source_dir() + "/scenarios/paper.json"), 5, path);
+  std::ifstream in(path);
+  std::string header, rest, line;
+  std::getline(in, header);
+  while (std::getline(in, line)) rest += line + "\n";
+  for (const char* dt : {"5e-324", "0.0001", "1e9", "-0.1", "0"}) {
+    nlohmann::json h = nlohmann::json::parse(header);
+    h["dt"] = nlohmann::json::parse(dt);
+    std::ofstream(path, std::ios::trunc) << h.dump() << "\n" << rest;
+    try {
+      LogReader r(path);
+      ADD_FAILURE() << "dt " << dt << " was accepted";
+    } catch (const LogError& e) {
+      EXPECT_NE(std::string(e.what()).find(":1: header.dt: "), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("s per step is outside [0.001, 3600] s"), std::string::npos) << e.what();
+    }
+  }
+  fs::remove(path);
 }
 
 }  // namespace

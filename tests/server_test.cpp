@@ -1,13 +1,6 @@
 // The live server through a real client: Beast WebSocket and raw HTTP on loopback, port 0.
-#include "replay/log_reader.h"
-#include "server/server.h"
-#include "test_support.h"
+#include "server_support.h"
 #include "udp_support.h"
-
-#include <boost/asio.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-#include <boost/beast/websocket.hpp>
 
 #include <atomic>
 #include <filesystem>
@@ -17,127 +10,7 @@
 namespace encircle {
 namespace {
 
-namespace net = boost::asio;
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-using tcp = net::ip::tcp;
-using nlohmann::json;
-using namespace std::chrono_literals;
-
-void set_timeouts(tcp::socket& s, std::chrono::milliseconds t) {
-  timeval tv{static_cast<time_t>(t.count() / 1000), static_cast<suseconds_t>((t.count() % 1000) * 1000)};
-  ::setsockopt(s.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  ::setsockopt(s.native_handle(), SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
-}
-
-/// A synchronous WebSocket client whose reads give up after a timeout instead of hanging the test.
-class Client {
- public:
-  explicit Client(unsigned short port, const std::string& target = "/ws", const std::string& origin = "",
-                  bool read_timeouts = true) {
-    tcp::socket& s = ws_.next_layer();
-    s.connect({net::ip::make_address("127.0.0.1"), port});
-    if (read_timeouts) set_timeouts(s, 5s);
-    ws_.set_option(websocket::stream_base::decorator([origin](websocket::request_type& req) {
-      if (!origin.empty()) req.set(http::field::origin, origin);
-    }));
-    ws_.read_message_max(8u << 20);
-    ws_.handshake(response_, "127.0.0.1:" + std::to_string(port), target);
-  }
-
-  /// Next message, or null on timeout or close (error() says which).
-  json read() {
-    beast::flat_buffer b;
-    ws_.read(b, ec_);
-    if (ec_) return nullptr;
-    return json::parse(beast::buffers_to_string(b.data()));
-  }
-  /// Reads until a message satisfies `pred`, giving up after `limit` messages.
-  json read_until(const std::function<bool(const json&)>& pred, int limit = 2000) {
-    for (int i = 0; i < limit; ++i) {
-      json m = read();
-      if (m.is_null() || pred(m)) return m;
-    }
-    return nullptr;
-  }
-  json reply_to(int id) { return read_until([id](const json& m) { return m.value("id", json()) == id; }); }
-  json next_state() { return read_until([](const json& m) { return m["type"] == "state"; }); }
-
-  void send(const json& j) { ws_.write(net::buffer(j.dump())); }
-  void send_text(const std::string& t) { ws_.text(true); ws_.write(net::buffer(t), ec_); }
-  void send_binary(const std::string& t) { ws_.binary(true); ws_.write(net::buffer(t), ec_); ws_.text(true); }
-
-  beast::error_code error() const { return ec_; }
-  websocket::close_reason close_reason() const { return ws_.reason(); }
-
- private:
-  net::io_context ioc_;
-  websocket::stream<tcp::socket> ws_{ioc_};
-  websocket::response_type response_;
-  beast::error_code ec_;
-};
-
-struct HttpResult { int status; std::string content_type, body; };
-
-HttpResult http_get(unsigned short port, const std::string& target, http::verb verb = http::verb::get) {
-  net::io_context ioc;
-  tcp::socket s(ioc);
-  s.connect({net::ip::make_address("127.0.0.1"), port});
-  set_timeouts(s, 5s);
-  http::request<http::empty_body> req{verb, target, 11};
-  req.set(http::field::host, "127.0.0.1");
-  http::write(s, req);
-  beast::flat_buffer b;
-  http::response_parser<http::string_body> parser;
-  parser.skip(verb == http::verb::head);  // a HEAD response announces a length but has no body
-  beast::error_code ec;
-  http::read(s, b, parser, ec);
-  if (ec) return {0, "", ec.message()};
-  const auto& res = parser.get();
-  return {static_cast<int>(res.result_int()), std::string(res[http::field::content_type]), res.body()};
-}
-
-HttpResult http_post(unsigned short port, const std::string& target, const std::string& body) {
-  net::io_context ioc;
-  tcp::socket s(ioc);
-  s.connect({net::ip::make_address("127.0.0.1"), port});
-  set_timeouts(s, 10s);
-  http::request<http::string_body> req{http::verb::post, target, 11};
-  req.set(http::field::host, "127.0.0.1");
-  req.body() = body;
-  req.prepare_payload();
-  beast::error_code ec;
-  http::write(s, req, ec);
-  beast::flat_buffer b;
-  http::response<http::string_body> res;
-  http::read(s, b, res, ec);
-  if (ec) return {0, "", ec.message()};
-  return {static_cast<int>(res.result_int()), std::string(res[http::field::content_type]), res.body()};
-}
-
-class ServerTest : public ::testing::Test {
- protected:
-  ServerOptions options() {
-    ServerOptions o;
-    o.host = "127.0.0.1";
-    o.port = 0;
-    o.web_root = test::source_dir() + "/web";
-    o.session.scenarios_dir = test::source_dir() + "/scenarios";
-    o.session.scenario = test::source_dir() + "/scenarios/paper.json";
-    o.session.speed = 10.0;  // 100 steps a second
-    o.session.repeat = true;
-    return o;
-  }
-  unsigned short start(ServerOptions o) {
-    server_ = std::make_unique<Server>(std::move(o));
-    return server_->start();
-  }
-  void TearDown() override {
-    if (server_) server_->stop();
-  }
-  std::unique_ptr<Server> server_;
-};
+using namespace test::server;
 
 TEST_F(ServerTest, HelloFirstThenStatesThatAdvance) {
   const auto port = start(options());
@@ -430,18 +303,6 @@ TEST_F(ServerTest, RecordsEveryRunWithItsEvents) {
   EXPECT_GT(frames, 1);
   EXPECT_EQ(gain_events, 1);
   std::filesystem::remove_all(dir);
-}
-
-/// A folder of logs written by `encircle run`: good.jsonl (400 steps), and notalog.jsonl.
-std::filesystem::path make_logs(const std::string& tag) {
-  const auto dir = std::filesystem::temp_directory_path() / ("encircle_logs_" + tag + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  const std::string cmd = std::string(ENCIRCLE_BINARY) + " run --scenario " + test::source_dir() +
-                          "/scenarios/paper.json --steps 400 --out " + (dir / "good.jsonl").string();
-  EXPECT_EQ(std::system(cmd.c_str()), 0);
-  std::ofstream(dir / "notalog.jsonl") << "this is not a log\n";
-  return dir;
 }
 
 TEST_F(ServerTest, ReplaysALogWithSeekSpeedAndLoop) {
