@@ -46,12 +46,12 @@ const std::filesystem::path& big_log() {
     h.gains = s.gains;
     h.targets = 3;
     h.setup = {s.center_estimate, s.target_weights()};
-    w.write(log_format::header(h));
+    if (!w.write(log_format::header(h))) std::abort();
     Simulator sim(s);
     EncirclementLoop loop(s.gains, h.setup);
     for (std::size_t k = 0; k < n; ++k) {
       const StepResult r = loop.step(sim.frame());
-      w.write(log_format::frame(sim.frame(), r, {}));
+      if (!w.write(log_format::frame(sim.frame(), r, {}))) std::abort();
       sim.apply(r.commands);
     }
     w.close();

@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <cstring>
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 namespace encircle {
@@ -14,6 +15,7 @@ bool LogWriter::open(const std::filesystem::path& path) {
   error_.clear();
   path_ = path;
   lines_ = 0;
+  bytes_ = 0;
   if (path == "-") {
     file_ = stdout;
     owns_ = false;
@@ -36,9 +38,9 @@ bool LogWriter::open(const std::filesystem::path& path) {
   return true;
 }
 
-void LogWriter::fail(const std::string& what) {
-  error_ = path_.string() + ": " + what + " (" + std::strerror(errno) + "); recording stopped after " +
-           std::to_string(lines_) + " lines";
+void LogWriter::fail(const std::string& what, bool with_errno) {
+  error_ = path_.string() + ": " + what + (with_errno ? std::string(" (") + std::strerror(errno) + ")" : "") +
+           "; recording stopped after " + std::to_string(lines_) + " lines";
   if (owns_) std::fclose(file_);
   file_ = nullptr;
 }
@@ -51,6 +53,7 @@ bool LogWriter::write(const nlohmann::ordered_json& line) {
     return false;
   }
   ++lines_;
+  bytes_ += text.size();
   const auto now = std::chrono::steady_clock::now();
   if (now - last_flush_ >= flush_interval) {
     last_flush_ = now;
@@ -65,11 +68,16 @@ bool LogWriter::flush() {
     fail("flush failed");
     return false;
   }
+  struct stat st{};
+  if (owns_ && ::fstat(::fileno(file_), &st) == 0 && st.st_nlink == 0) {
+    fail("the file was deleted (or its folder removed) while recording", false);
+    return false;
+  }
   return true;
 }
 
 void LogWriter::close() {
-  if (!file_ || !flush()) return;
+  if (!file_ || !flush()) return;  // a failed flush has closed the file already
   if (owns_) std::fclose(file_);
   file_ = nullptr;
 }

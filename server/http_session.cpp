@@ -3,9 +3,12 @@
 #include "server/websocket_session.h"
 
 #include "replay/log_reader.h"
+#include "replay/log_store.h"
 
 #include <boost/beast/websocket.hpp>
 
+#include <cerrno>
+#include <cstring>
 #include <fcntl.h>
 #include <thread>
 #include <unistd.h>
@@ -15,53 +18,26 @@ namespace encircle {
 namespace beast = boost::beast;
 namespace http = beast::http;
 namespace net = boost::asio;
-
-std::string_view content_type(const std::filesystem::path& file) {
-  const std::string ext = file.extension().string();
-  if (ext == ".html") return "text/html; charset=utf-8";
-  if (ext == ".js" || ext == ".mjs") return "text/javascript; charset=utf-8";
-  if (ext == ".css") return "text/css; charset=utf-8";
-  if (ext == ".json") return "application/json";
-  if (ext == ".png") return "image/png";
-  if (ext == ".svg") return "image/svg+xml";
-  if (ext == ".ico") return "image/x-icon";
-  if (ext == ".txt" || ext == ".md") return "text/plain; charset=utf-8";
-  return "application/octet-stream";
-}
-
-std::filesystem::path resolve_static(const std::filesystem::path& web_root, std::string_view target) {
-  const std::string_view path = target.substr(0, target.find_first_of("?#"));
-  if (path.empty() || path.front() != '/' || path.find('\0') != std::string_view::npos ||
-      path.find('\\') != std::string_view::npos || path.find('%') != std::string_view::npos)
-    return {};
-  // Reject any ".." segment outright rather than trusting normalisation.
-  for (std::size_t at = 0; at < path.size();) {
-    const std::size_t end = std::min(path.find('/', at + 1), path.size());
-    if (path.substr(at + 1, end - at - 1) == "..") return {};
-    at = end;
-  }
-  std::filesystem::path file;
-  constexpr std::string_view vendor = "/vendor/uplot/";
-  if (path == "/") file = web_root / "index.html";
-  else if (path.substr(0, vendor.size()) == vendor)
-    file = web_root / "node_modules" / "uplot" / "dist" / std::string(path.substr(vendor.size()));
-  else if (path.find("/node_modules/") == 0 || path.find("/tests/") == 0 || path.find("/package") == 0)
-    return {};  // test tools and package files are not part of the dashboard
-  else file = web_root / std::string(path.substr(1));
-  std::error_code ec;
-  const auto real = std::filesystem::canonical(file, ec);
-  if (ec || !std::filesystem::is_regular_file(real, ec)) return {};
-  const auto rel = real.lexically_relative(web_root);
-  if (rel.empty() || *rel.begin() == "..") return {};  // a symlink that leads out of web/
-  return real;
-}
+using http_policy::Verdict;
 
 HttpSession::HttpSession(net::ip::tcp::socket&& socket, Server::Context& context)
     : stream_(std::move(socket)), context_(context) {
   context_.http_connections.fetch_add(1);
 }
 
-HttpSession::~HttpSession() { context_.http_connections.fetch_sub(1); }
+HttpSession::~HttpSession() {
+  if (!upload_file_.empty()) {
+    std::error_code ec;
+    std::filesystem::remove(upload_file_, ec);  // a connection that died mid-upload leaves nothing behind
+  }
+  release_upload_slot();
+  context_.http_connections.fetch_sub(1);
+}
+
+void HttpSession::release_upload_slot() {
+  if (holds_upload_slot_) context_.uploads_in_progress.fetch_sub(1);
+  holds_upload_slot_ = false;
+}
 
 void HttpSession::run() {
   net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
@@ -71,22 +47,11 @@ void HttpSession::do_read() {
   parser_.emplace();
   parser_->header_limit(kHeaderLimit);
   // Beast checks Content-Length against the body limit while it parses the header, before we know the route;
-  // on_header sets the route's limit and checks the declared length itself. (Not boost::none: Boost 1.74
-  // compares the length with the optional, and an empty optional is less than every length.)
+  // on_header sets the route's limit. (Not boost::none: Boost 1.74 compares the length with the optional, and an
+  // empty optional is less than every length.)
   parser_->body_limit(std::numeric_limits<std::uint64_t>::max());
   stream_.expires_after(context_.options.request_timeout);  // also ends a slowloris that trickles headers
   http::async_read_header(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_header, shared_from_this()));
-}
-
-void HttpSession::on_header(beast::error_code ec, std::size_t bytes) {
-  if (ec) return on_read(ec, bytes);
-  const auto& req = parser_->get();
-  const bool upload = req.method() == http::verb::post && req.target().starts_with("/api/logs");
-  const std::uint64_t limit = upload ? context_.options.upload_limit_bytes : kBodyLimit;
-  if (parser_->content_length() && *parser_->content_length() > limit) return on_read(http::error::body_limit, bytes);
-  parser_->body_limit(limit);
-  if (upload) stream_.expires_after(std::chrono::seconds(120));  // a large upload on a slow link
-  http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
 }
 
 namespace {
@@ -101,9 +66,26 @@ http::response<http::string_body> text_response(http::status status, unsigned ve
   return res;
 }
 
-std::string origin_of_host(const std::string& host) { return "http://" + host; }
+bool is_parse_error(const beast::error_code& ec) {
+  return ec.category() == http::make_error_code(http::error::bad_method).category() && ec != http::error::end_of_stream &&
+         ec != http::error::partial_message;
+}
 
 }  // namespace
+
+void HttpSession::on_header(beast::error_code ec, std::size_t bytes) {
+  if (ec) return on_read(ec, bytes);
+  const auto& req = parser_->get();
+  version_ = req.version() == 10 ? 10 : 11;
+  // The head decides: a name this server does not answer to (DNS rebinding) is refused for every request.
+  if (const Verdict v = http_policy::check_host(context_.policy, req)) return refuse(v.status, v.reason);
+  const bool upload = req.method() == http::verb::post && req.target().starts_with("/api/logs");
+  if (upload) return start_upload();
+  if (parser_->content_length() && *parser_->content_length() > kBodyLimit)
+    return refuse(413, "request too large (up to 16 KiB of body and 8 KiB of headers; logs go to POST /api/logs)");
+  parser_->body_limit(kBodyLimit);
+  http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
+}
 
 void HttpSession::on_read(beast::error_code ec, std::size_t) {
   if (ec == http::error::end_of_stream) {
@@ -112,22 +94,17 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
   }
   if (ec) {
     if (ec == http::error::header_limit || ec == http::error::body_limit)
-      return send(text_response(http::status::payload_too_large, 11, false,
-                                "request too large (logs up to " + std::to_string(context_.options.upload_limit_bytes) +
-                                    " bytes, other requests up to 16 KiB of body and 8 KiB of headers)"));
+      return refuse(413, "request too large (up to 16 KiB of body and 8 KiB of headers)");
+    // A request Beast cannot parse (conflicting or repeated lengths, bare LF, NUL in a header, ...) gets its 400.
+    if (is_parse_error(ec)) return refuse(400, "bad request: " + ec.message());
     return report_failure(ec, "http read");
   }
   auto& req = parser_->get();
   const std::string target(req.target());
-  if (req.method() == http::verb::post && target.starts_with("/api/logs")) return upload();
-  if (boost::beast::websocket::is_upgrade(req)) {
-    if (target != "/ws" && target.rfind("/ws?", 0) != 0)
-      return send(text_response(http::status::not_found, req.version(), false, "the WebSocket endpoint is /ws"));
-    return upgrade();
-  }
+  if (beast::websocket::is_upgrade(req)) return upgrade();
   if (req.method() != http::verb::get && req.method() != http::verb::head)
     return send(text_response(http::status::method_not_allowed, req.version(), req.keep_alive(), "only GET and HEAD"));
-  const auto file = resolve_static(context_.web_root, target);
+  const auto file = http_policy::resolve_static(context_.web_root, target);
   if (file.empty()) return send(text_response(http::status::not_found, req.version(), req.keep_alive(), "not found"));
   http::file_body::value_type body;
   body.open(file.c_str(), beast::file_mode::scan, ec);
@@ -135,7 +112,7 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
   const auto size = body.size();
   auto set_headers = [&](auto& res) {
     res.set(http::field::server, "encircle");
-    res.set(http::field::content_type, std::string(content_type(file)));
+    res.set(http::field::content_type, std::string(http_policy::content_type(file)));
     res.set(http::field::cache_control, "no-cache");
     res.set("X-Content-Type-Options", "nosniff");
     res.content_length(size);
@@ -152,127 +129,147 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
   send(std::move(res));
 }
 
-bool HttpSession::origin_allowed(const std::string& origin, const std::string& host) const {
-  if (origin.empty()) return true;  // not a browser
-  bool allowed = origin == origin_of_host(host);
-  for (const auto& o : context_.options.allowed_origins) allowed = allowed || origin == o;
-  return allowed;
-}
-
-namespace {
-
-/// The value of `key` in the target's query string, if present.
-std::optional<std::string> query_value(const std::string& target, const std::string& key) {
-  const auto q = target.find('?');
-  if (q == std::string::npos) return std::nullopt;
-  for (std::size_t at = q + 1; at < target.size();) {
-    const std::size_t end = std::min(target.find('&', at), target.size());
-    const std::string pair = target.substr(at, end - at);
-    if (pair.rfind(key + "=", 0) == 0) return pair.substr(key.size() + 1);
-    at = end + 1;
+void HttpSession::start_upload() {
+  const auto& req = parser_->get();
+  if (const Verdict v = http_policy::check_upload(context_.policy, req)) return refuse(v.status, v.reason);
+  const std::uint64_t length = *parser_->content_length();
+  if (length > context_.options.upload_limit_bytes)
+    return refuse(413, "a log upload is at most " + byte_text(context_.options.upload_limit_bytes) + "; this one is " +
+                           byte_text(length));
+  upload_name_ = *http_policy::query_value(std::string(req.target()), "name");
+  const auto& dir = context_.options.session.logs_dir;
+  std::error_code exists_ec;
+  if (std::filesystem::exists(dir / upload_name_, exists_ec))
+    return refuse(409, upload_name_ + " exists already; a log is never overwritten");
+  if (context_.uploads_in_progress.fetch_add(1) >= kUploadsAtOnce) {
+    context_.uploads_in_progress.fetch_sub(1);
+    return refuse(503, std::to_string(kUploadsAtOnce) + " uploads are in progress; try again");
   }
-  return std::nullopt;
+  holds_upload_slot_ = true;
+  const std::string full = refuse_new_file(measure_folder(dir), context_.options.session.log_quota, length, "the logs folder");
+  if (!full.empty()) return refuse(507, "cannot store the upload: " + full);
+  // The body streams into a temporary file of the logs folder (a dot file, so it is never listed), never into memory.
+  std::error_code fs_ec;
+  std::filesystem::create_directories(dir, fs_ec);
+  static std::atomic<std::uint64_t> serial{0};
+  upload_file_ = dir / ("." + upload_name_ + ".upload-" + std::to_string(::getpid()) + "-" + std::to_string(serial.fetch_add(1)));
+  upload_parser_.emplace(std::move(*parser_));
+  parser_.reset();
+  upload_parser_->body_limit(length);
+  beast::error_code ec;
+  upload_parser_->get().body().open(upload_file_.c_str(), beast::file_mode::write_new, ec);
+  if (ec) {
+    upload_file_.clear();
+    return refuse(500, "cannot store the upload (" + ec.message() + ")");
+  }
+  stream_.expires_after(std::chrono::seconds(120));  // a large upload on a slow link
+  const auto& head = upload_parser_->get();
+  if (beast::iequals(head[http::field::expect], "100-continue")) {
+    // The client waits for this before it sends the body: everything that could refuse it has been decided.
+    auto res = std::make_shared<http::response<http::empty_body>>(http::status::continue_, head.version());
+    return http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+      if (ec) return report_failure(ec, "http write");
+      http::async_read(self->stream_, self->buffer_, *self->upload_parser_,
+                       beast::bind_front_handler(&HttpSession::on_upload_read, self));
+    });
+  }
+  http::async_read(stream_, buffer_, *upload_parser_, beast::bind_front_handler(&HttpSession::on_upload_read, shared_from_this()));
 }
 
-}  // namespace
-
-bool HttpSession::token_in_query(const std::string& target) const {
-  if (context_.options.control_token.empty()) return true;
-  const auto token = query_value(target, "token");
-  return token && *token == context_.options.control_token;
+void HttpSession::on_upload_read(beast::error_code ec, std::size_t) {
+  if (ec) {
+    if (is_parse_error(ec) || ec == http::error::body_limit) return refuse(400, "bad upload: " + ec.message());
+    return report_failure(ec, "http upload");  // the destructor removes the partial file
+  }
+  upload_parser_->get().body().close();
+  const unsigned version = upload_parser_->get().version();
+  // Checking a large log takes a while: do it off the network thread, answer on it.
+  context_.upload_threads.fetch_add(1);
+  std::thread([self = shared_from_this(), name = upload_name_, file = std::exchange(upload_file_, {}), version]() mutable {
+    std::pair<int, std::string> answer;
+    try {
+      answer = store_uploaded_log(self->context_.options.session.logs_dir, name, file);
+      if (answer.first == 201) self->context_.session->sources_changed();
+    } catch (const std::exception& e) {
+      answer = {500, nlohmann::json{{"error", std::string("cannot store the upload: ") + e.what()}}.dump()};
+    }
+    auto& context = self->context_;
+    // Post the answer before saying the thread is done: Server::stop waits for that count, so the context (and the
+    // io_context the post goes to) outlives this thread's last use of it.
+    net::post(self->stream_.get_executor(), [self, answer = std::move(answer), version] {
+      self->release_upload_slot();
+      http::response<http::string_body> res{static_cast<http::status>(answer.first), version};
+      res.set(http::field::server, "encircle");
+      res.set(http::field::content_type, "application/json");
+      res.keep_alive(false);
+      res.body() = answer.second;
+      res.prepare_payload();
+      self->send(std::move(res));
+    });
+    self.reset();
+    context.upload_threads.fetch_sub(1);
+  }).detach();
 }
 
 std::pair<int, std::string> store_uploaded_log(const std::filesystem::path& dir, const std::string& name,
-                                               const std::string& body) {
+                                               const std::filesystem::path& received) {
   auto fail = [](int status, const std::string& reason) { return std::pair{status, nlohmann::json{{"error", reason}}.dump()}; };
-  // The rule select_source applies, so that every log that can be uploaded can also be picked.
-  if (!is_plain_file_name(name) || !name.ends_with(".jsonl"))
-    return fail(400, "name must be a plain file name ending in .jsonl (letters, digits, . _ -; at most 200 characters)");
   std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
   const auto final_path = dir / name;
-  if (std::filesystem::exists(final_path)) return fail(409, name + " exists already; a log is never overwritten");
-  const auto temp = dir / ("." + name + ".upload-" + std::to_string(::getpid()) + "-" +
-                           std::to_string(std::hash<std::thread::id>{}(std::this_thread::get_id())));
-  const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
-  if (fd < 0) return fail(500, "cannot store the upload (" + std::string(std::strerror(errno)) + ")");
-  const bool written = ::write(fd, body.data(), body.size()) == static_cast<ssize_t>(body.size());
-  const bool closed = ::close(fd) == 0;
-  if (!written || !closed) {
-    std::filesystem::remove(temp, ec);
-    return fail(507, "cannot store the upload (disk full?)");
-  }
   try {
-    const LogReader reader(temp);
+    const LogReader reader(received);
     reader.validate_all();
     // link() refuses an existing name, so two uploads of one name cannot overwrite each other.
-    if (::link(temp.c_str(), final_path.c_str()) != 0) {
-      std::filesystem::remove(temp, ec);
-      return fail(409, name + " exists already; a log is never overwritten");
+    if (::link(received.c_str(), final_path.c_str()) != 0) {
+      const int err = errno;
+      std::filesystem::remove(received, ec);
+      if (err == EEXIST) return fail(409, name + " exists already; a log is never overwritten");
+      return fail(500, "cannot store the upload (" + std::string(std::strerror(err)) + ")");
     }
-    std::filesystem::remove(temp, ec);
+    std::filesystem::remove(received, ec);
     nlohmann::json ok = {{"name", name}, {"frames", reader.frame_count()}};
-    if (!reader.warning().empty()) ok["warning"] = reader.warning();
+    if (!reader.warning().empty()) {
+      std::string warning = reader.warning();
+      if (warning.rfind(received.string(), 0) == 0) warning = name + warning.substr(received.string().size());
+      ok["warning"] = warning;
+    }
     return {201, ok.dump()};
   } catch (const LogError& e) {
-    std::filesystem::remove(temp, ec);
+    std::filesystem::remove(received, ec);
     std::string reason = e.what();
-    const std::string prefix = temp.string();
+    const std::string prefix = received.string();
     if (reason.rfind(prefix, 0) == 0) reason = name + reason.substr(prefix.size());  // name the file as uploaded
     return fail(400, reason);
   }
 }
 
-void HttpSession::upload() {
-  auto req = parser_->release();
-  const std::string target(req.target());
-  if (!origin_allowed(std::string(req[http::field::origin]), std::string(req[http::field::host])))
-    return send(text_response(http::status::forbidden, req.version(), false, "uploads are accepted from the dashboard's own origin only"));
-  if (!token_in_query(target))
-    return send(text_response(http::status::forbidden, req.version(), false, "this server needs the control token (?token=...) to upload"));
-  if (context_.uploads_in_progress.fetch_add(1) >= 2) {
-    context_.uploads_in_progress.fetch_sub(1);
-    return send(text_response(http::status::service_unavailable, req.version(), false, "two uploads are in progress; try again"));
-  }
-  const std::string name = query_value(target, "name").value_or("");
-  // Writing and validating a large log takes a while: do it off the network thread, answer on it.
-  std::thread([self = shared_from_this(), name, body = std::move(req.body()), version = req.version()]() mutable {
-    auto [status, text] = store_uploaded_log(self->context_.options.session.logs_dir, name, body);
-    auto& context = self->context_;
-    // Post the answer before saying the upload is done: Server::stop waits for that count, so the context
-    // (and the io_context the post goes to) outlives this thread's last use of it.
-    net::post(self->stream_.get_executor(), [self, status = status, text = std::move(text), version] {
-      http::response<http::string_body> res{static_cast<http::status>(status), version};
-      res.set(http::field::server, "encircle");
-      res.set(http::field::content_type, "application/json");
-      res.keep_alive(false);
-      res.body() = text;
-      res.prepare_payload();
-      self->send(std::move(res));
-    });
-    self.reset();
-    context.uploads_in_progress.fetch_sub(1);
-  }).detach();
-}
-
 void HttpSession::upgrade() {
   auto req = parser_->release();
-  const std::string origin(req[http::field::origin]);
-  if (!origin_allowed(origin, std::string(req[http::field::host])))
-    return send(text_response(http::status::forbidden, req.version(), false,
-                              "origin " + origin + " may not open the WebSocket (start the server with --allow-origin " +
-                                  origin + " to allow it)"));
-  const std::string target(req.target());
-  const bool can_control = token_in_query(target);
+  if (const Verdict v = http_policy::check_upgrade(context_.policy, req)) return refuse(v.status, v.reason);
+  const bool can_control = http_policy::token_in_query(context_.policy, std::string(req.target()));
   std::size_t count;
   {
     std::lock_guard lock(context_.clients_mutex);
     count = context_.clients.size();
   }
-  if (count >= context_.options.max_clients)
-    return send(text_response(http::status::service_unavailable, req.version(), false, "too many clients"));
+  if (count >= context_.options.max_clients) return refuse(503, "too many clients");
   const ClientId id = context_.next_client.fetch_add(1);
   std::make_shared<WebSocketSession>(stream_.release_socket(), context_, id, can_control)->run(std::move(req));
+}
+
+void HttpSession::refuse(int status, const std::string& reason) {
+  linger_after_write_ = true;
+  send(text_response(static_cast<http::status>(status), version_, false, reason));
+}
+
+void HttpSession::linger() {
+  // Bounded in time and bytes: a client that keeps sending is cut off when either runs out.
+  if (!drain_) drain_ = std::make_unique<char[]>(16 * 1024);
+  stream_.async_read_some(net::buffer(drain_.get(), 16 * 1024), [self = shared_from_this()](beast::error_code ec, std::size_t n) {
+    self->drained_ += n;
+    if (ec || self->drained_ > self->context_.options.upload_limit_bytes + (1u << 20)) return;
+    self->linger();
+  });
 }
 
 template <class Response>
@@ -288,10 +285,13 @@ void HttpSession::on_write(bool keep_alive, beast::error_code ec, std::size_t) {
   if (ec) return report_failure(ec, "http write");
   if (!keep_alive) {
     stream_.socket().shutdown(net::ip::tcp::socket::shutdown_send, ec);
+    if (linger_after_write_) {
+      stream_.expires_after(kLingerTime);
+      linger();
+    }
     return;
   }
   do_read();
 }
 
 }  // namespace encircle
-

@@ -153,7 +153,10 @@ int import_tum(const std::vector<std::string>& args) {
     std::fprintf(stderr, "encircle import tum: %s\n", log.error().c_str());
     return 1;
   }
-  log.write(log_format::header(h));
+  if (!log.write(log_format::header(h))) {
+    std::fprintf(stderr, "encircle import tum: %s\n", log.error().c_str());
+    return 1;
+  }
 
   EncirclementLoop loop(h.gains, h.setup);
   std::mt19937_64 rng(seed);

@@ -111,10 +111,26 @@ Parsed parse_command(std::string_view text) {
   return Parsed{std::move(c), id, ""};
 }
 
+double command_cost(const Parsed& parsed) {
+  if (!parsed.command) return 1.0;
+  switch (parsed.command->type) {
+    case Command::Type::list:
+    case Command::Type::auth: return 5.0;
+    case Command::Type::select_source: return 10.0;
+    case Command::Type::set_gains:
+    case Command::Type::control: return 1.0;
+  }
+  return 1.0;
+}
+
 std::string ack(const json& id, const json& detail) {
   json j = {{"type", "ack"}, {"id", id}};
   for (const auto& [k, v] : detail.items()) j[k] = v;
   return dump(j);
+}
+
+std::string ack_with_json(const json& id, const std::string& key, const std::string& json_text) {
+  return "{\"id\":" + dump(id) + "," + dump(key) + ":" + json_text + ",\"type\":\"ack\"}";
 }
 
 std::string error(const json& id, const std::string& reason) {

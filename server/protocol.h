@@ -39,11 +39,17 @@ struct Parsed {
 /// Parses one text message. Never throws.
 Parsed parse_command(std::string_view text);
 
+/// What a command costs from its client's budget (ServerOptions::commands_per_second): a control or a gain change
+/// 1, a list or an auth 5, a source switch (files read, a log indexed) 10. A message that does not parse costs 1.
+double command_cost(const Parsed& parsed);
+
 constexpr double kMinSpeed = 0.05, kMaxSpeed = 1000.0;
 
 // Serialisation. Each returns the message text, ready to share between clients.
 std::string ack(const nlohmann::json& id, const nlohmann::json& detail = nlohmann::json::object());
 std::string error(const nlohmann::json& id, const std::string& reason);
+/// An ack whose one detail `key` is JSON text serialised once elsewhere (the source list), spliced in as it is.
+std::string ack_with_json(const nlohmann::json& id, const std::string& key, const std::string& json_text);
 std::string event(const nlohmann::json& body);  ///< body has "event" and "k"; "type" is added
 
 /// The parts of hello that describe gains: every field with its help and kind, and the proven ranges.

@@ -4,6 +4,27 @@
 
 namespace encircle {
 
+namespace {
+
+bool is_loopback(const std::string& ipv4) { return ipv4.rfind("127.", 0) == 0; }
+
+}  // namespace
+
+std::vector<std::string> network_reach(const Rig& rig) {
+  std::vector<std::string> out;
+  auto address = [](const std::string& host, unsigned short port) { return host + ":" + std::to_string(port); };
+  if (rig.listen && !is_loopback(rig.listen->first)) out.push_back("listens on " + address(rig.listen->first, rig.listen->second));
+  if (!rig.commands.is_null()) {
+    const CommandOutputConfig c = parse_command_output(rig.commands, "commands");
+    std::vector<UdpAddress> to;
+    if (c.format == CommandOutputConfig::Format::json) to.push_back(c.to);
+    else to.assign(c.tellos.begin(), c.tellos.end());
+    for (const auto& a : to)
+      if (!is_loopback(a.host)) out.push_back("sends commands to " + address(a.host, a.port));
+  }
+  return out;
+}
+
 RigSource::RigSource(const Rig& rig) : rig_(rig) {
   const bool needs_poses = rig_.type == Rig::Type::pose_stream || rig_.camera.displacements == "pose_stream";
   if (needs_poses) {

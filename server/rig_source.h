@@ -9,6 +9,8 @@
 
 #include <memory>
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 namespace encircle {
 
@@ -17,6 +19,11 @@ class RigError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+/// What of `rig` reaches beyond this machine: "listens on 0.0.0.0:9870", "sends commands to 192.168.10.11:8889".
+/// Empty when it only listens and sends on loopback. Such a rig starts only when the operator said so on the
+/// command line (serve --rig FILE, or --allow-network-rigs): a web page must never make the server transmit.
+std::vector<std::string> network_reach(const Rig& rig);
 
 class RigSource final : public RangeSource {
  public:

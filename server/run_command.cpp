@@ -181,7 +181,10 @@ int run_command(const std::vector<std::string>& args) {
       std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
       return 1;
     }
-    log.write(log_format::header(header));
+    if (!log.write(log_format::header(header))) {
+      std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
+      return 1;
+    }
   }
 
   EncirclementLoop loop(gains, setup);

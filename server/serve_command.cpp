@@ -2,11 +2,14 @@
 
 #include "replay/log_reader.h"
 #include "sensors/json_read.h"
+#include "server/http_policy.h"
 #include "server/rig_source.h"
 #include "server/server.h"
 
 #include <boost/asio/ip/address.hpp>
 
+#include <cctype>
+#include <cmath>
 #include <csignal>
 #include <cstring>
 #include <unistd.h>
@@ -38,7 +41,15 @@ void help(std::FILE* to) {
                "  --web DIR             dashboard files (default web/)\n"
                "  --record DIR          record every live run from the start, into DIR (docs/log-format.md)\n"
                "  --control-token T     only clients that present T may command; others watch\n"
-               "  --allow-origin O      also accept WebSocket upgrades from origin O (repeatable)\n"
+               "  --allow-origin O      also accept WebSocket upgrades and uploads from origin O (repeatable)\n"
+               "  --allow-host NAME     also answer requests addressed to NAME (Host header; repeatable); besides\n"
+               "                        127.0.0.1, localhost, [::1] and --host every other name is refused\n"
+               "  --allow-network-rigs  let clients start rigs that listen beyond loopback or send commands to\n"
+               "                        other machines (--rig FILE always may)\n"
+               "  --logs-max-bytes N    the logs and recording folders hold at most N bytes (K, M, G suffixes;\n"
+               "                        default 4G); recordings stop and uploads are refused beyond it\n"
+               "  --logs-max-files N    ... and at most N logs (default 2000)\n"
+               "  --recordings-per-minute N  new recording files at most this often (default 12)\n"
                "  --speed X             times real time (default 1); 0 = as fast as possible\n"
                "  --paused              start paused\n"
                "  --repeat              start each run again when it ends\n"
@@ -51,6 +62,26 @@ bool parse_number(const std::string& text, double low, double high, double& out)
   const double v = std::strtod(text.c_str(), &end);
   if (text.empty() || *end != '\0' || !(v >= low && v <= high)) return false;
   out = v;
+  return true;
+}
+
+/// "512M", "4G", "1000000": bytes from 1 MiB to 1 TiB.
+bool parse_bytes(const std::string& text, double& out) {
+  if (text.empty()) return false;
+  double scale = 1;
+  std::string digits = text;
+  switch (std::toupper(static_cast<unsigned char>(text.back()))) {
+    case 'K': scale = 1024.0; break;
+    case 'M': scale = 1024.0 * 1024; break;
+    case 'G': scale = 1024.0 * 1024 * 1024; break;
+    default: break;
+  }
+  if (scale > 1) digits.pop_back();
+  double v = 0;
+  if (!parse_number(digits, 0, 1e15, v)) return false;
+  v *= scale;
+  if (!(v >= 1024.0 * 1024 && v <= 1024.0 * 1024 * 1024 * 1024)) return false;
+  out = std::floor(v);
   return true;
 }
 
@@ -70,7 +101,7 @@ int serve_command(const std::vector<std::string>& args) {
       help(stdout);
       return 0;
     }
-    const bool takes_value = a != "--paused" && a != "--repeat";
+    const bool takes_value = a != "--paused" && a != "--repeat" && a != "--allow-network-rigs";
     if (takes_value && i + 1 >= args.size()) {
       std::fprintf(stderr, "encircle serve: %s needs a value (see encircle serve --help)\n", a.c_str());
       return 2;
@@ -110,6 +141,20 @@ int serve_command(const std::vector<std::string>& args) {
       o.control_token = v;
     } else if (a == "--allow-origin") {
       o.allowed_origins.push_back(v);
+    } else if (a == "--allow-host") {
+      if (http_policy::host_name(v).empty() || v.find(':') != std::string::npos) return bad("a host name or IPv4 address (no port)");
+      o.allowed_hosts.push_back(v);
+    } else if (a == "--allow-network-rigs") {
+      o.session.allow_network_rigs = true;
+    } else if (a == "--logs-max-bytes") {
+      if (!parse_bytes(v, n)) return bad("a size in bytes (K, M, G suffixes allowed) from 1M to 1024G");
+      o.session.log_quota.max_bytes = static_cast<std::uintmax_t>(n);
+    } else if (a == "--logs-max-files") {
+      if (!parse_number(v, 1, 1e6, n) || n != std::floor(n)) return bad("a count 1..1000000");
+      o.session.log_quota.max_files = static_cast<std::size_t>(n);
+    } else if (a == "--recordings-per-minute") {
+      if (!parse_number(v, 0.1, 600, n)) return bad("a rate from 0.1 to 600");
+      o.session.recordings_per_minute = n;
     } else if (a == "--speed") {
       if (!parse_number(v, 0, 1000, n) || (n > 0 && n < 0.05)) return bad("0 or a factor from 0.05 to 1000");
       o.session.speed = n;

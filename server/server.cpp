@@ -7,6 +7,7 @@
 #include <boost/beast/websocket.hpp>
 
 #include <cstdio>
+#include <mutex>
 
 namespace encircle {
 
@@ -19,7 +20,31 @@ void report_failure(boost::system::error_code ec, const char* what) {
       ec == net::error::connection_reset || ec == boost::beast::error::timeout || ec == net::error::broken_pipe ||
       ec == net::error::bad_descriptor)
     return;
-  std::fprintf(stderr, "encircle: %s: %s\n", what, ec.message().c_str());
+  // At most kLinesPerSecond lines a second: a flood of bad requests must not also flood the terminal (or a log
+  // collector). What was left out is counted in the next line that is written.
+  constexpr int kLinesPerSecond = 10;
+  static std::mutex mutex;
+  static std::chrono::steady_clock::time_point window{};
+  static int written = 0;
+  static std::uint64_t suppressed = 0;
+  std::lock_guard lock(mutex);
+  const auto now = std::chrono::steady_clock::now();
+  if (now - window >= std::chrono::seconds(1)) {
+    window = now;
+    written = 0;
+  }
+  if (written >= kLinesPerSecond) {
+    ++suppressed;
+    return;
+  }
+  ++written;
+  if (suppressed > 0) {
+    std::fprintf(stderr, "encircle: %s: %s (and %llu similar lines left out)\n", what, ec.message().c_str(),
+                 static_cast<unsigned long long>(suppressed));
+    suppressed = 0;
+  } else {
+    std::fprintf(stderr, "encircle: %s: %s\n", what, ec.message().c_str());
+  }
 }
 
 std::vector<std::shared_ptr<WebSocketSession>> Server::Context::snapshot_clients() const {
@@ -171,7 +196,7 @@ void Server::stop() {
   if (!runtime_) return;
   auto rt = std::move(runtime_);
   // Uploads are validated on threads of their own; let them finish (bounded) before the context goes.
-  for (int i = 0; i < 300 && context_->uploads_in_progress.load() > 0; ++i)
+  for (int i = 0; i < 300 && context_->upload_threads.load() > 0; ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   context_->session->stop();
   rt->listener->close();

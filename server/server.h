@@ -18,6 +18,9 @@ struct ServerOptions {
   std::filesystem::path web_root = "web";   ///< static files; node_modules/uplot/dist is served at /vendor/uplot/
   std::string control_token;                ///< empty: every client may command; else only clients that present it
   std::vector<std::string> allowed_origins; ///< besides the server's own origin
+  /// Names besides 127.0.0.1, localhost, [::1] and `host` that requests may be addressed to (Host header): any
+  /// other name is refused, so a page on a name rebound to this machine cannot reach it.
+  std::vector<std::string> allowed_hosts;
   int threads = 1;
   std::size_t max_clients = 2000;
   /// Connections still in HTTP (reading a request, serving a file, receiving an upload): beyond this a new one

@@ -5,7 +5,9 @@
 #include "replay/recorded_source.h"
 #include "sensors/json_read.h"
 #include "sensors/simulator.h"
+#include "server/http_policy.h"
 #include "server/rig_source.h"
+#include "server/source_catalog.h"
 
 #include <cstdio>
 #include <optional>
@@ -77,24 +79,19 @@ json problems_json(const std::vector<GainProblem>& problems) {
   return out;
 }
 
-std::vector<std::filesystem::path> files_in(const std::filesystem::path& dir, const std::string& extension) {
-  std::vector<std::filesystem::path> out;
-  std::error_code ec;
-  for (const auto& e : std::filesystem::directory_iterator(dir, ec))
-    if (e.path().extension() == extension && e.is_regular_file(ec)) out.push_back(e.path());
-  std::sort(out.begin(), out.end());
-  return out;
-}
-
 }  // namespace
 
-bool is_plain_file_name(const std::string& name) {
-  static const std::regex ok("[A-Za-z0-9][A-Za-z0-9._-]{0,199}");
-  return std::regex_match(name, ok) && name.find("..") == std::string::npos;
-}
-
 Session::Session(SessionOptions options, SessionHandlers handlers)
-    : options_(std::move(options)), handlers_(std::move(handlers)), speed_(options_.speed) {
+    : options_(std::move(options)),
+      handlers_(std::move(handlers)),
+      catalog_({options_.scenarios_dir, options_.rigs_dir, options_.logs_dir},
+               [this](const Rig& rig, const std::filesystem::path& file, json& entry) {
+                 entry["network"] = network_reach(rig);
+                 const std::string refusal = network_refusal(rig, file);
+                 entry["may_start"] = refusal.empty();
+                 if (!refusal.empty()) entry["refusal"] = refusal;
+               }),
+      speed_(options_.speed) {
   playing_ = options_.start_playing;
   record_ = !options_.record_dir.empty();
   if (!options_.log.empty()) {
@@ -125,16 +122,22 @@ void Session::stop() {
 }
 
 void Session::submit(ClientId from, protocol::Command command) {
+  std::string refusal;
   {
     std::lock_guard lock(inbox_mutex_);
-    if (inbox_.size() < kMaxPendingCommands) {
+    std::size_t& mine = pending_per_client_[from];
+    if (mine >= kMaxPendingPerClient) {
+      refusal = "server busy: " + std::to_string(mine) + " of your commands are still waiting; wait for their answers";
+    } else if (inbox_.size() >= kMaxPendingCommands) {
+      refusal = "server busy: too many commands waiting; try again";
+    } else {
+      ++mine;
       inbox_.emplace_back(from, std::move(command));
       wake_.notify_all();
       return;
     }
   }
-  handlers_.reply(from, std::make_shared<const std::string>(
-                            protocol::error(command.id, "server busy: too many commands waiting; try again")));
+  handlers_.reply(from, std::make_shared<const std::string>(protocol::error(command.id, refusal)));
 }
 
 std::string Session::hello(bool can_control, bool needs_token) const {
@@ -151,37 +154,15 @@ SharedText Session::latest_state() const {
   return latest_state_;
 }
 
-json Session::list_sources() const {
-  json out = json::array();
-  for (const auto& p : files_in(options_.scenarios_dir, ".json")) {
-    json entry = {{"kind", "scenario"}, {"name", p.stem().string()}};
-    try {
-      const Scenario s = load_scenario(p);
-      entry["description"] = s.description;
-      entry["targets"] = s.targets.size();
-    } catch (const json_read::Error& e) {
-      entry["error"] = e.what();
-    }
-    out.push_back(std::move(entry));
-  }
-  for (const auto& p : files_in(options_.rigs_dir, ".json")) {
-    json entry = {{"kind", "rig"}, {"name", p.stem().string()}};
-    try {
-      const Rig r = load_rig(p);
-      entry["description"] = r.description;
-      entry["targets"] = r.target_bodies.size();
-      entry["type"] = r.type == Rig::Type::camera ? "camera" : "pose_stream";
-    } catch (const json_read::Error& e) {
-      entry["error"] = e.what();
-    }
-    out.push_back(std::move(entry));
-  }
-  // Logs are listed by name and size only: indexing a large log takes a moment, so it waits until picked.
-  for (const auto& p : files_in(options_.logs_dir, ".jsonl")) {
-    std::error_code ec;
-    out.push_back({{"kind", "log"}, {"name", p.filename().string()}, {"bytes", std::filesystem::file_size(p, ec)}});
-  }
-  return out;
+std::string Session::network_refusal(const Rig& rig, const std::filesystem::path& path) const {
+  const auto reach = network_reach(rig);
+  if (reach.empty() || options_.allow_network_rigs) return "";
+  std::error_code ec;
+  if (!options_.rig.empty() && std::filesystem::equivalent(path, options_.rig, ec)) return "";
+  std::string what;
+  for (const auto& r : reach) what += (what.empty() ? "" : " and ") + r;
+  return "rig " + path.stem().string() + " " + what + ": a rig that reaches beyond this machine starts only when the "
+         "operator allows it (serve --rig FILE, or --allow-network-rigs)";
 }
 
 json Session::play_json() const {
@@ -204,7 +185,7 @@ void Session::refresh_hello() {
             {"gains", gains_to_json(run_->gains)},
             {"gain_catalogue", protocol::gain_catalogue(run_->gains)},
             {"gains_outside_proof", run_->outside_proof},
-            {"sources", list_sources()},
+            {"sources", catalog_.entries()},
             {"play", play_json()},
             {"can_record", true},
             {"limits", {{"max_message_bytes", protocol::kMaxMessageBytes}}}};
@@ -308,9 +289,30 @@ std::filesystem::path Session::recording_dir() const {
   return options_.record_dir.empty() ? options_.logs_dir : options_.record_dir;
 }
 
-bool Session::start_recording() {
+std::string Session::start_recording() {
   Run& r = *run_;
-  if (r.recorder.is_open()) return true;
+  if (r.recorder.is_open()) return "";
+  const std::string folder = options_.record_dir.empty() ? "the logs folder" : "the recording folder";
+  std::string refusal = refuse_new_file(measure_folder(recording_dir()), options_.log_quota, 0, folder);
+  // New files at most recordings_per_minute a minute (a token bucket holding as many): a client that resets a
+  // recorded run at full speed, or --record --repeat at --speed 0, cannot fill the folder with files.
+  const auto now = Clock::now();
+  const double rate = options_.recordings_per_minute / 60.0;
+  recording_tokens_ = std::min(std::max(1.0, options_.recordings_per_minute),
+                               recording_tokens_ + rate * std::chrono::duration<double>(now - recording_tokens_at_).count());
+  recording_tokens_at_ = now;
+  if (refusal.empty() && recording_tokens_ < 1.0) {
+    char text[160];
+    std::snprintf(text, sizeof text, "at most %g new recordings a minute (serve --recordings-per-minute); this run is not recorded",
+                  options_.recordings_per_minute);
+    refusal = text;
+  }
+  if (!refusal.empty()) {
+    if (refusal != last_recording_refusal_)  // said once, not once per run of a fast --repeat
+      emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "failed"}, {"reason", refusal}});
+    last_recording_refusal_ = refusal;
+    return refusal;
+  }
   std::error_code ec;
   std::filesystem::create_directories(recording_dir(), ec);
   std::string stamp = log_format::utc_now_iso8601();
@@ -323,9 +325,14 @@ bool Session::start_recording() {
     if (!opened && r.recorder.error().find("File exists") == std::string::npos) break;
   }
   if (!opened) {
-    emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "failed"}, {"error", r.recorder.error()}});
-    return false;
+    last_recording_refusal_ = r.recorder.error();
+    emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "failed"}, {"reason", r.recorder.error()}});
+    return r.recorder.error();
   }
+  recording_tokens_ -= 1.0;
+  last_recording_refusal_.clear();
+  catalog_.changed();  // the new log is listed from the next hello or list
+  recording_usage_ = measure_folder(recording_dir());
   log_format::Header h;
   if (r.scenario) {
     h = log_format::simulation_header(*r.scenario, r.scenario->noise.seed, r.scenario->file.string());
@@ -340,9 +347,30 @@ bool Session::start_recording() {
     h.setup = r.setup;
   }
   h.gains = r.gains;  // the gains in force when the recording starts
-  r.recorder.write(log_format::header(h));
+  if (!r.recorder.write(log_format::header(h))) {
+    stop_recording(r.recorder.error());
+    return last_recording_refusal_ = r.recorder.error();
+  }
   emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "started"}, {"file", r.recorder.path().filename().string()}});
-  return true;
+  return "";
+}
+
+void Session::stop_recording(const std::string& reason) {
+  Run& r = *run_;
+  r.recorder.close();
+  record_ = false;  // a recording stopped by a rule or an error is not restarted behind the person's back
+  emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "stopped"}, {"reason", reason},
+              {"file", r.recorder.path().filename().string()}, {"lines", r.recorder.lines()}});
+}
+
+void Session::check_recording() {
+  Run& r = *run_;
+  if (!r.recorder.is_open()) return;
+  if (!r.recorder.flush()) return stop_recording(r.recorder.error());
+  const std::string folder = options_.record_dir.empty() ? "the logs folder" : "the recording folder";
+  const std::string full = refuse_growth(recording_usage_, options_.log_quota, r.recorder.bytes(),
+                                         free_space(recording_dir()), folder);
+  if (!full.empty()) stop_recording("recording stopped after " + std::to_string(r.recorder.lines()) + " lines: " + full);
 }
 
 void Session::step_once() {
@@ -358,7 +386,7 @@ void Session::step_once() {
   steps_done_.fetch_add(1);
   dirty_ = true;
   if (r.recorder.is_open() && !r.recorder.write(log_format::frame(r.frame, r.result, r.outside_proof)))
-    emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "stopped"}, {"error", r.recorder.error()}});
+    stop_recording(r.recorder.error());
   if (r.length >= 0 && r.steps >= r.length) {
     if (options_.repeat && r.scenario) {
       const Scenario again = *r.scenario;
@@ -440,8 +468,9 @@ void Session::publish_state() {
 }
 
 void Session::emit_event(json body) {
-  if (run_ && run_->recorder.is_open())
-    run_->recorder.write(log_format::event(body.value("k", std::int64_t{0}), body.value("event", ""), body));
+  if (run_ && run_->recorder.is_open() &&
+      !run_->recorder.write(log_format::event(body.value("k", std::int64_t{0}), body.value("event", ""), body)))
+    stop_recording(run_->recorder.error());  // closes first, so its own event is not written again
   {
     std::lock_guard lock(snapshot_mutex_);
     recent_events_.push_back(body);
@@ -456,6 +485,7 @@ void Session::reply(ClientId to, std::string text) {
 
 void Session::handle(ClientId from, const protocol::Command& c) {
   using T = protocol::Command::Type;
+  if (sources_changed_.exchange(false)) catalog_.changed();
   switch (c.type) {
     case T::control:
       if (run_->replaying()) handle_replay_control(from, c);
@@ -463,7 +493,7 @@ void Session::handle(ClientId from, const protocol::Command& c) {
       break;
     case T::set_gains: handle_set_gains(from, c); break;
     case T::select_source: handle_select_source(from, c); break;
-    case T::list: reply(from, protocol::ack(c.id, {{"sources", list_sources()}})); break;
+    case T::list: reply(from, protocol::ack_with_json(c.id, "sources", catalog_.entries_text())); break;
     case T::auth: reply(from, protocol::error(c.id, "auth is answered by the connection, not the session")); break;
   }
 }
@@ -516,9 +546,12 @@ void Session::handle_control(ClientId from, const protocol::Command& c) {
     case A::record:
       action = c.on ? "record start" : "record stop";
       record_ = c.on;
-      if (c.on && !start_recording()) {
-        reply(from, protocol::error(c.id, "cannot record: " + run_->recorder.error()));
-        return;
+      if (c.on) {
+        if (const std::string refusal = start_recording(); !refusal.empty()) {
+          record_ = false;
+          reply(from, protocol::error(c.id, "cannot record: " + refusal));
+          return;
+        }
       }
       if (!c.on && r.recorder.is_open()) {
         r.recorder.close();
@@ -636,19 +669,17 @@ void Session::handle_select_source(ClientId from, const protocol::Command& c) {
       reply(from, protocol::error(c.id, "unknown key \"" + key + "\" in a " + kind + " source"));
       return;
     }
-  const bool named_json = kind == "scenario" || kind == "rig";
-  const auto& dir = kind == "scenario" ? options_.scenarios_dir : kind == "rig" ? options_.rigs_dir : options_.logs_dir;
-  if (!s.contains("name") || !s["name"].is_string() || !is_plain_file_name(s["name"])) {
-    reply(from, protocol::error(c.id, "a " + kind + " source needs \"name\": a file name in " + dir.string() +
-                                          (named_json ? " without .json" : "")));
+  if (!s.contains("name") || !s["name"].is_string()) {
+    reply(from, protocol::error(c.id, "a " + kind + " source needs \"name\": a file name in its folder"));
     return;
   }
   const std::string name = s["name"];
-  const auto path = dir / (named_json ? name + ".json" : name);
-  if (!std::filesystem::is_regular_file(path)) {
-    reply(from, protocol::error(c.id, "no " + kind + " \"" + name + "\" in " + dir.string()));
+  const SourceCatalog::Pick pick = catalog_.resolve(kind, name);
+  if (!pick.error.empty()) {
+    reply(from, protocol::error(c.id, pick.error));
     return;
   }
+  const auto& path = pick.file;
   if (kind == "scenario") {
     Scenario scenario;
     try {
@@ -661,6 +692,10 @@ void Session::handle_select_source(ClientId from, const protocol::Command& c) {
   } else if (kind == "rig") {
     try {
       const Rig rig = load_rig(path);
+      if (const std::string refusal = network_refusal(rig, path); !refusal.empty()) {
+        reply(from, protocol::error(c.id, refusal));
+        return;
+      }
       begin_rig_run(rig, rig.gains);
     } catch (const json_read::Error& e) {
       reply(from, protocol::error(c.id, e.what()));
@@ -705,9 +740,14 @@ void Session::thread_main() {
   auto next_publish = Clock::now() + publish_interval;
   std::unique_lock lock(inbox_mutex_);
   while (!stopping_) {
-    while (!inbox_.empty()) {
+    // Commands get a slice of the loop, not all of it: what is left after kCommandSlice waits for the next turn,
+    // so a flood of commands delays the steps by at most a slice.
+    const auto slice_end = Clock::now() + kCommandSlice;
+    while (!inbox_.empty() && Clock::now() < slice_end) {
       auto [from, cmd] = std::move(inbox_.front());
       inbox_.pop_front();
+      if (auto it = pending_per_client_.find(from); it != pending_per_client_.end() && --it->second == 0)
+        pending_per_client_.erase(it);
       lock.unlock();
       try {
         handle(from, cmd);
@@ -735,8 +775,7 @@ void Session::thread_main() {
     }
     if (run_->recorder.is_open() && now - last_flush > std::chrono::milliseconds(200)) {
       last_flush = now;
-      if (!run_->recorder.flush())
-        emit_event({{"event", "recording"}, {"k", run_->result.k}, {"state", "stopped"}, {"error", run_->recorder.error()}});
+      check_recording();  // flushed, still linked into its folder, within the quota and the free space
     }
 
     auto wake_at = now + std::chrono::milliseconds(200);

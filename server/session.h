@@ -4,15 +4,18 @@
 // are serialised once and handed to the network through the handlers, which must never block.
 #include "core/encirclement_loop.h"
 #include "replay/log_reader.h"
+#include "replay/log_store.h"
 #include "replay/log_writer.h"
 #include "sensors/range_source.h"
 #include "sensors/rig.h"
 #include "sensors/scenario.h"
 #include "server/protocol.h"
+#include "server/source_catalog.h"
 
 #include <nlohmann/json.hpp>
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <deque>
 #include <filesystem>
@@ -21,14 +24,13 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <unordered_map>
 
 namespace encircle {
 
 class RigSource;
 using ClientId = std::uint64_t;
 
-/// A file name a client may name: letters, digits, '.', '_', '-', at most 200 characters, no "..", no folder.
-bool is_plain_file_name(const std::string& name);
 using SharedText = std::shared_ptr<const std::string>;
 
 struct SessionOptions {
@@ -43,6 +45,11 @@ struct SessionOptions {
   bool start_playing = true;
   bool repeat = false;             ///< start the run again when it reaches its last step
   std::filesystem::path record_dir;  ///< record every live run here from the start; empty: only on request
+  LogQuota log_quota;              ///< how full the logs and recording folders may get
+  double recordings_per_minute = 12; ///< new recording files at most this often (a burst of as many at once)
+  /// Rigs that listen beyond loopback or send to other machines may be picked by clients (serve
+  /// --allow-network-rigs). Without it only `rig`, which the operator named, may reach the network.
+  bool allow_network_rigs = false;
 };
 
 /// Called on the session thread. Each must hand the text over and return at once.
@@ -73,8 +80,14 @@ class Session {
   SharedText latest_state() const;
 
   std::int64_t steps_done() const { return steps_done_.load(); }
+  /// Thread-safe: a file appeared in one of the session's folders (an upload); the next list shows it.
+  void sources_changed() { sources_changed_.store(true); }
 
   static constexpr std::size_t kMaxPendingCommands = 4096;
+  /// Beyond this a client's command is refused at once: more than a full burst of the rate limit (100 units) can
+  /// only pile up while the session is slow, and then one client must not hold the queue.
+  static constexpr std::size_t kMaxPendingPerClient = 128;
+  static constexpr std::chrono::milliseconds kCommandSlice{5};
   static constexpr std::size_t kRecentEvents = 50;
 
  private:
@@ -101,17 +114,24 @@ class Session {
   void step_once();
   void show_replay_frame(std::size_t index);
   std::filesystem::path recording_dir() const;
-  bool start_recording();
+  /// Starts recording the current run; returns why it cannot (quota, rate, the folder), empty when it started.
+  std::string start_recording();
+  /// Ends the recording for `reason` with an event; the loop goes on.
+  void stop_recording(const std::string& reason);
+  /// Every flush: the recording still reaches its file (not deleted, disk not full) and stays within the quota.
+  void check_recording();
   void publish_state();
   void emit_event(nlohmann::json body);
   void reply(ClientId to, std::string text);
-  nlohmann::json list_sources() const;
+  /// Why a client may not start `rig` from `path` (empty: it may): it reaches beyond this machine.
+  std::string network_refusal(const Rig& rig, const std::filesystem::path& path) const;
   nlohmann::json play_json() const;
   double silence_wait() const;  ///< how long a step waits for a live source that is not ready [s]
   void refresh_hello();
 
   SessionOptions options_;
   SessionHandlers handlers_;
+  SourceCatalog catalog_;  ///< session thread only
 
   // Session thread only.
   std::unique_ptr<Run> run_;
@@ -120,11 +140,16 @@ class Session {
   double speed_ = 1.0;
   std::int64_t run_id_ = 0;
   bool dirty_ = false;
+  double recording_tokens_ = 1e9;  ///< new recordings allowed now (capped at recordings_per_minute)
+  std::chrono::steady_clock::time_point recording_tokens_at_{};
+  std::string last_recording_refusal_;
+  FolderUsage recording_usage_;    ///< the recording folder when the current recording began
 
   // Shared with network threads.
   mutable std::mutex inbox_mutex_;
   std::condition_variable wake_;
   std::deque<std::pair<ClientId, protocol::Command>> inbox_;
+  std::unordered_map<ClientId, std::size_t> pending_per_client_;
   bool stopping_ = false;
 
   mutable std::mutex snapshot_mutex_;
@@ -133,6 +158,7 @@ class Session {
   std::deque<nlohmann::json> recent_events_;
 
   std::atomic<std::int64_t> steps_done_{0};
+  std::atomic<bool> sources_changed_{false};
   std::thread thread_;
 };
 

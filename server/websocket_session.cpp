@@ -29,6 +29,14 @@ void WebSocketSession::run(http::request<http::string_body> request) {
   ws_.set_option(websocket::stream_base::decorator(
       [](websocket::response_type& res) { res.set(http::field::server, "encircle"); }));
   ws_.read_message_max(protocol::kMaxMessageBytes);
+  // Beast echoes any close code from 1000 up, but RFC 6455 (7.4) gives no meaning to 5000 and above: such a close
+  // fails the connection (TCP closed, nothing echoed). The callback runs before Beast writes its answer.
+  ws_.control_callback([this](websocket::frame_type kind, beast::string_view) {
+    if (kind == websocket::frame_type::close && ws_.reason().code >= 5000) {
+      beast::error_code ignored;
+      beast::get_lowest_layer(ws_).socket().shutdown(net::ip::tcp::socket::shutdown_both, ignored);
+    }
+  });
   ws_.async_accept(request, beast::bind_front_handler(&WebSocketSession::on_accept, shared_from_this()));
 }
 
@@ -66,22 +74,23 @@ void WebSocketSession::on_read(beast::error_code ec, std::size_t) {
   do_read();
 }
 
-bool WebSocketSession::take_command_token() {
+bool WebSocketSession::take_command_token(double cost) {
   const auto now = Clock::now();
   const double elapsed = std::chrono::duration<double>(now - tokens_at_).count();
   tokens_at_ = now;
   tokens_ = std::min(context_.options.command_burst, tokens_ + elapsed * context_.options.commands_per_second);
-  if (tokens_ < 1.0) return false;
-  tokens_ -= 1.0;
+  if (tokens_ < cost) return false;
+  tokens_ -= cost;
   return true;
 }
 
 void WebSocketSession::handle_text(const std::string& text) {
   auto reply = [&](std::string t) { enqueue(std::make_shared<const std::string>(std::move(t))); };
   protocol::Parsed parsed = protocol::parse_command(text);
-  if (!take_command_token()) {
-    char reason[96];
-    std::snprintf(reason, sizeof reason, "rate limit: at most %.0f commands per second; this one was ignored",
+  if (!take_command_token(protocol::command_cost(parsed))) {
+    char reason[160];
+    std::snprintf(reason, sizeof reason,
+                  "rate limit: %.0f units a second (a control 1, a list 5, a source switch 10); this one was ignored",
                   context_.options.commands_per_second);
     return reply(protocol::error(parsed.id, reason));
   }

@@ -37,7 +37,7 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   void on_write(boost::system::error_code ec, std::size_t bytes);
   void close_with(boost::beast::websocket::close_code code, const std::string& reason);
   void drop(const char* why);
-  bool take_command_token();
+  bool take_command_token(double cost);
 
   boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
   Server::Context& context_;

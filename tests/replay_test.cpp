@@ -42,10 +42,10 @@ struct Written { std::vector<Frame> frames; std::vector<StepResult> results; };
 Written write_log(const Scenario& s, std::int64_t steps, const fs::path& path) {
   LogWriter w;
   EXPECT_TRUE(w.open(path)) << w.error();
-  w.write(log_format::header(log_format::simulation_header(s, s.noise.seed, "test")));
+  EXPECT_TRUE(w.write(log_format::header(log_format::simulation_header(s, s.noise.seed, "test"))));
   Written out;
   test::run_closed_loop(s, steps, [&](const Frame& f, const StepResult& r) {
-    w.write(log_format::frame(f, r, {}));
+    EXPECT_TRUE(w.write(log_format::frame(f, r, {})));
     out.frames.push_back(f);
     out.results.push_back(r);
   });
@@ -263,12 +263,12 @@ TEST(Log, ReadingARecordingInProgressDoesNotDisturbIt) {
   h.gains = s.gains;
   h.targets = 3;
   h.setup = {s.center_estimate, s.target_weights()};
-  w.write(log_format::header(h));
+  ASSERT_TRUE(w.write(log_format::header(h)));
   int written = 0;
   test::run_closed_loop(s, 200, [&](const Frame& f, const StepResult& r) {
-    w.write(log_format::frame(f, r, {}));
+    EXPECT_TRUE(w.write(log_format::frame(f, r, {})));
     if (++written == 100) {
-      w.flush();
+      EXPECT_TRUE(w.flush());
       const LogReader mid(path);  // a replay opened while the recording goes on
       EXPECT_EQ(mid.frame_count(), 100u);
     }

@@ -164,7 +164,7 @@ TEST(Scenario, EachMistakeGetsItsOwnMessageWithThePath) {
        "s.json: gains.beta: beta = 0.5 makes |1 + beta| >= 1"},
       {with("\"targets\": [", "\"gains\": {\"bta\": -0.5}, \"targets\": ["), "s.json: gains.bta: unknown gain (known: estimator, beta"},
       {with("\"targets\": [", "\"gains\": {\"rho\": 1.5}, \"targets\": ["), "s.json: gains.rho: rho = 1.5 is outside (0, 1)"},
-      {with("\"targets\": [", "\"noise\": {\"dropout\": 2}, \"targets\": ["), "s.json: noise.dropout: 2.000000 is outside"},
+      {with("\"targets\": [", "\"noise\": {\"dropout\": 2}, \"targets\": ["), "s.json: noise.dropout: 2 is outside [0, 1]"},
       {with("\"targets\": [", "\"gains\": {\"estimator\": \"magic\"}, \"targets\": ["),
        "s.json: gains.estimator: expected one of \"paper\", \"kalman\", got \"magic\""},
       {with("\"targets\": [", "\"targets\": [], \"x\": ["), "s.json: x: unknown key"},

@@ -1,9 +1,15 @@
 // What a hostile client tries against `encircle serve` (docs/reliability.md, "Hostile clients"): each test is one
 // finding, reproduced on loopback as a web page or a script would, failing before its fix.
+#include "server/http_policy.h"
+#include "server/rig_source.h"
+#include "server/source_catalog.h"
 #include "server_support.h"
 
+#include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <thread>
 
 namespace encircle {
 namespace {
@@ -73,6 +79,276 @@ TEST_F(HostileClient, ALogWithAStepIntervalOfFiveEMinus324IsRefusedNotReplayed) 
   c.send({{"type", "control"}, {"id", 6}, {"action", "play"}});
   EXPECT_EQ(c.reply_to(6)["type"], "ack");
   EXPECT_TRUE(c.next_state().is_object());
+  fs::remove_all(dir);
+}
+
+std::string get_with_host(const std::string& host) {
+  return "GET / HTTP/1.1\r\nHost: " + host + "\r\nConnection: close\r\n\r\n";
+}
+
+TEST_F(HostileClient, ARebindingNameIsRefusedOnEveryRouteAndTheServersOwnNamesWork) {
+  ServerOptions o = options();
+  o.allowed_hosts = {"encircle.lan"};
+  const auto port = start(o);
+  const std::string p = ":" + std::to_string(port);
+  // A page on evil.example whose name was rebound to 127.0.0.1 sends Host and Origin of its own name: once it got a
+  // commanding WebSocket and could upload.
+  EXPECT_EQ(raw_http(port, get_with_host("evil.example" + p)).status, 403);
+  EXPECT_THROW(Client(port, "/ws", "http://evil.example" + p, true, "evil.example" + p), boost::system::system_error);
+  const std::string upload = "POST /api/logs?name=x.jsonl HTTP/1.1\r\nHost: evil.example" + p +
+                             "\r\nOrigin: http://evil.example" + p + "\r\nContent-Length: 5\r\n\r\nhello";
+  const HttpResult refused = raw_http(port, upload);
+  EXPECT_EQ(refused.status, 403);
+  EXPECT_NE(refused.body.find("does not answer to the name \"evil.example" + p + "\""), std::string::npos) << refused.body;
+  for (const std::string bad : {std::string("evil.example"), "127.0.0.1.evil.example" + p, "localhost.evil" + p, "10.0.0.1" + p,
+                                "[::2]" + p, std::string("127.0.0.1:99999"), std::string("a b"), std::string("::1")})
+    EXPECT_EQ(raw_http(port, get_with_host(bad)).status, 403) << bad;
+  EXPECT_EQ(raw_http(port, "GET / HTTP/1.1\r\nConnection: close\r\n\r\n").status, 400) << "no Host";
+  for (const std::string good : {"127.0.0.1" + p, "localhost" + p, "LOCALHOST" + p, "[::1]" + p, std::string("127.0.0.1"),
+                                 "encircle.lan" + p})
+    EXPECT_EQ(raw_http(port, get_with_host(good)).status, 200) << good;
+  Client named(port, "/ws", "http://encircle.lan" + p, true, "encircle.lan" + p);
+  EXPECT_EQ(named.read()["type"], "hello");
+}
+
+TEST(HttpPolicy, AServerListeningOnEveryAddressAnswersToAnyAddressButNoOtherName) {
+  http_policy::Policy any;
+  any.listen_host = "0.0.0.0";
+  EXPECT_TRUE(http_policy::host_allowed(any, "192.168.1.20:8080"));
+  EXPECT_TRUE(http_policy::host_allowed(any, "[fe80::1]:8080"));
+  EXPECT_FALSE(http_policy::host_allowed(any, "printer.local:8080"));
+  http_policy::Policy one;
+  one.listen_host = "192.168.1.20";
+  EXPECT_TRUE(http_policy::host_allowed(one, "192.168.1.20"));
+  EXPECT_FALSE(http_policy::host_allowed(one, "192.168.1.21"));
+  EXPECT_EQ(http_policy::host_name("[::0001]:80"), "::1");
+  EXPECT_EQ(http_policy::host_name("Example.COM."), "example.com");
+  EXPECT_EQ(http_policy::host_name("a:b:c"), "");
+}
+
+/// A rigs folder with a rig that listens on every address and one that stays on loopback.
+fs::path network_rigs(const std::string& tag) {
+  const auto dir = fs::temp_directory_path() / ("encircle_rigs_" + tag + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string body = R"(, "dt": 0.1, "agents": ["agent1", "agent2"], "targets": ["target1"],
+      "center_estimate": [0, 0, 0.5]})";
+  std::ofstream(dir / "lan.json") << R"({"type": "pose_stream", "listen": "0.0.0.0:0")" << body;
+  std::ofstream(dir / "loop.json") << R"({"type": "pose_stream", "listen": "127.0.0.1:0")" << body;
+  std::ofstream(dir / "tellos.json") << R"({"type": "pose_stream", "listen": "127.0.0.1:0", "commands":
+      {"format": "tello", "tellos": ["192.168.10.11:8889", "127.0.0.1:8889"]})" << body;
+  return dir;
+}
+
+TEST_F(HostileClient, ARigThatReachesOtherMachinesStartsOnlyOnTheOperatorsWord) {
+  const auto dir = network_rigs("net");
+  ServerOptions o = options();
+  o.session.rigs_dir = dir;
+  const auto port = start(o);
+  Client c(port);
+  const json hello = c.read();
+  std::map<std::string, json> rigs;
+  for (const auto& s : hello["sources"])
+    if (s["kind"] == "rig") rigs[s["name"]] = s;
+  ASSERT_EQ(rigs.size(), 3u) << hello["sources"].dump();
+  EXPECT_FALSE(rigs["lan"]["may_start"]) << rigs["lan"].dump();
+  EXPECT_EQ(rigs["lan"]["network"], json({"listens on 0.0.0.0:0"}));
+  EXPECT_FALSE(rigs["tellos"]["may_start"]);
+  EXPECT_EQ(rigs["tellos"]["network"], json({"sends commands to 192.168.10.11:8889"}));
+  EXPECT_TRUE(rigs["loop"]["may_start"]);
+  // Once any client that could command picked the Tello rig, and the server sent "command" to 192.168.10.11.
+  for (const char* name : {"lan", "tellos"}) {
+    c.send({{"type", "select_source"}, {"id", 1}, {"source", {{"kind", "rig"}, {"name", name}}}});
+    const json e = c.reply_to(1);
+    ASSERT_EQ(e["type"], "error") << name;
+    EXPECT_NE(e["reason"].get<std::string>().find("starts only when the operator allows it (serve --rig FILE, or "
+                                                  "--allow-network-rigs)"), std::string::npos) << e.dump();
+  }
+  c.send({{"type", "select_source"}, {"id", 2}, {"source", {{"kind", "rig"}, {"name", "loop"}}}});
+  EXPECT_EQ(c.reply_to(2)["type"], "ack");
+  server_->stop();
+  server_.reset();
+  // The operator's word: the rig named on the command line, or every rig with --allow-network-rigs.
+  o.session.rig = dir / "lan.json";
+  const auto named = start(o);
+  Client d(named);
+  const json h2 = d.read();
+  EXPECT_EQ(h2["source"]["name"], "lan");
+  server_->stop();
+  server_.reset();
+  o.session.rig.clear();
+  o.session.allow_network_rigs = true;
+  const auto allowed = start(o);
+  Client e(allowed);
+  e.read();
+  e.send({{"type", "select_source"}, {"id", 3}, {"source", {{"kind", "rig"}, {"name", "lan"}}}});
+  EXPECT_EQ(e.reply_to(3)["type"], "ack");
+  fs::remove_all(dir);
+}
+
+TEST(ShippedRigs, NoneInTheDefaultFolderReachesBeyondThisMachine) {
+  for (const auto& entry : fs::directory_iterator(test::source_dir() + "/rigs"))
+    if (entry.path().extension() == ".json")
+      EXPECT_TRUE(network_reach(load_rig(entry.path())).empty()) << entry.path();
+  EXPECT_FALSE(network_reach(load_rig(test::source_dir() + "/docs/examples/tello-pair.json")).empty());
+}
+
+std::string upload_head(const std::string& target, std::uint64_t length, bool expect_continue) {
+  return "POST " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: " + std::to_string(length) + "\r\n" +
+         (expect_continue ? "Expect: 100-continue\r\n" : "") + "\r\n";
+}
+
+TEST_F(HostileClient, AnUploadIsDecidedFromItsHeadBeforeItsBodyIsRead) {
+  const auto dir = make_logs("head");
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  o.control_token = "secret";
+  const auto port = start(o);
+  // Only the head is sent: once the server read 63 MB per upload before it looked at the token.
+  const auto t0 = std::chrono::steady_clock::now();
+  const HttpResult no_token = raw_http(port, upload_head("/api/logs?name=a.jsonl", 63u << 20, false));
+  EXPECT_EQ(no_token.status, 403) << no_token.body;
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 2s) << "answered from the head, not after a body";
+  EXPECT_EQ(raw_http(port, upload_head("/api/logs?name=..%2Fx.jsonl&token=secret", 10, true)).status, 400);
+  EXPECT_EQ(raw_http(port, upload_head("/api/logs?name=good.jsonl&token=secret", 10, true)).status, 409);
+  EXPECT_EQ(raw_http(port, upload_head("/api/logs?name=big.jsonl&token=secret", 65u << 20, true)).status, 413);
+  EXPECT_EQ(raw_http(port, "POST /api/logs?name=c.jsonl&token=secret HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                           "Transfer-Encoding: chunked\r\n\r\n").status, 411);
+
+  // An accepted one: "100 Continue" once everything is decided, then the body streams into a dot file of the
+  // logs folder (never into memory), and the log appears under its name.
+  std::ifstream in(dir / "good.jsonl");
+  const std::string body((std::istreambuf_iterator<char>(in)), {});
+  net::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect({net::ip::make_address("127.0.0.1"), port});
+  set_timeouts(s, 5s);
+  net::write(s, net::buffer(upload_head("/api/logs?name=new.jsonl&token=secret", body.size(), true)));
+  EXPECT_EQ(read_raw_response(s).status, 100);
+  net::write(s, net::buffer(body.data(), body.size() / 2));
+  bool streaming = false;
+  for (int i = 0; i < 200 && !streaming; ++i) {
+    for (const auto& e : fs::directory_iterator(dir))
+      streaming |= e.path().filename().string().rfind(".new.jsonl.upload-", 0) == 0 && fs::file_size(e.path()) > 0;
+    if (!streaming) std::this_thread::sleep_for(10ms);
+  }
+  EXPECT_TRUE(streaming) << "half the body is on disk while the rest is on its way";
+  net::write(s, net::buffer(body.data() + body.size() / 2, body.size() - body.size() / 2));
+  const HttpResult stored = read_raw_response(s);
+  EXPECT_EQ(stored.status, 201) << stored.body;
+  EXPECT_TRUE(fs::exists(dir / "new.jsonl"));
+  for (const auto& e : fs::directory_iterator(dir)) EXPECT_EQ(e.path().filename().string().find(".upload-"), std::string::npos);
+  fs::remove_all(dir);
+}
+
+TEST_F(HostileClient, MalformedRequestsGetA400AndDotPathsAndPackageFilesAreNotServed) {
+  const auto port = start(options());
+  const std::string host = "Host: 127.0.0.1\r\n";
+  for (const std::string& bad : std::vector<std::string>{"POST / HTTP/1.1\r\n" + host + "Content-Length: 5\r\nTransfer-Encoding: chunked\r\n\r\nhello",
+                                "POST / HTTP/1.1\r\n" + host + "Content-Length: 5\r\nContent-Length: 6\r\n\r\nhello!",
+                                "GET / HTTP/1.1\n" + host.substr(0, host.size() - 2) + "\n\n",
+                                "GET / HTTP/1.1\r\n" + host + std::string("X-Nul: a\0b\r\n\r\n", 13),
+                                std::string("G\x01T / HTTP/1.1\r\n") + host + "\r\n"}) {
+    const HttpResult r = raw_http(port, bad);
+    EXPECT_EQ(r.status, 400) << bad;
+    EXPECT_NE(r.body.find("bad request: "), std::string::npos) << r.body;
+  }
+  for (const char* path : {"/./package.json", "/./node_modules/ws/package.json", "/./node_modules/uplot/package.json",
+                           "/vendor/uplot/./uPlot.iife.min.js", "/.gitignore", "/vendor/uplot/../../package-lock.json",
+                           "/package-lock.json", "/node_modules/playwright-core/package.json", "/app.js/."})
+    EXPECT_EQ(http_get(port, path).status, 404) << path;
+  EXPECT_EQ(http_get(port, "//app.js").status, 200);
+  EXPECT_EQ(http_get(port, "/vendor/uplot/uPlot.min.css").status, 200);
+}
+
+TEST_F(HostileClient, CloseCodesThatRfc6455ForbidsAreNotEchoed) {
+  const auto port = start(options());
+  for (const std::uint16_t code : {std::uint16_t(5000), std::uint16_t(65535), std::uint16_t(1005), std::uint16_t(999)}) {
+    Client c(port);
+    c.read();
+    c.close_with(code);
+    EXPECT_NE(c.close_reason().code, code) << code;
+  }
+  Client good(port);
+  good.read();
+  good.close_with(4000);  // private use: a valid code, echoed
+  EXPECT_EQ(good.close_reason().code, 4000);
+}
+
+TEST_F(HostileClient, APercentEncodedTokenInTheUrlIsDecoded) {
+  ServerOptions o = options();
+  o.control_token = "t/k n+&";
+  const auto port = start(o);
+  Client encoded(port, "/ws?token=t%2Fk%20n%2B%26");
+  EXPECT_TRUE(encoded.read()["can_control"]);
+  Client wrong(port, "/ws?token=t/k%20n");
+  EXPECT_FALSE(wrong.read()["can_control"]);
+  Client bad_escape(port, "/ws?token=%zz");
+  EXPECT_FALSE(bad_escape.read()["can_control"]);
+}
+
+TEST_F(HostileClient, WatchersFloodingListCannotStarveAnotherClientsStates) {
+  const auto dir = fs::temp_directory_path() / ("encircle_catalogue_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  fs::copy_file(test::source_dir() + "/scenarios/paper.json", dir / "paper.json");
+  ServerOptions o = options();
+  o.session.scenarios_dir = dir;
+  o.control_token = "secret";  // watchers may list without it
+  const auto port = start(o);
+  {
+    // A list costs 5 of a client's 100-unit burst: 20 at once, the rest refused, where once all 30 re-parsed every
+    // scenario and rig on the loop's thread.
+    Client w(port);
+    w.read();
+    for (int i = 0; i < 30; ++i) w.send({{"type", "list"}, {"id", i}});
+    int acks = 0, limited = 0;
+    while (acks + limited < 30) {
+      const json m = w.read_until([](const json& m) { return m["type"] == "ack" || m["type"] == "error"; });
+      ASSERT_TRUE(m.is_object());
+      (m["type"] == "ack" ? acks : limited) += 1;
+    }
+    EXPECT_GE(acks, 20);
+    EXPECT_LE(acks, 25);
+    EXPECT_GE(limited, 5);
+  }
+  Client normal(port);
+  normal.read();
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> watchers;
+  for (int t = 0; t < 20; ++t)
+    watchers.emplace_back([&] {
+      Client w(port, "/ws", "", true);
+      w.read();
+      for (int i = 0; !stop.load(); ++i) {
+        w.send({{"type", "list"}, {"id", i}});
+        w.read();
+      }
+    });
+  const int k0 = normal.next_state()["k"];
+  const auto t0 = std::chrono::steady_clock::now();
+  int states = 0, k1 = k0;
+  while (std::chrono::steady_clock::now() - t0 < 1500ms) {
+    const json st = normal.next_state();
+    ASSERT_TRUE(st.is_object()) << "the normal client stopped getting states";
+    k1 = st["k"];
+    ++states;
+  }
+  stop = true;
+  for (auto& w : watchers) w.join();
+  if (!test::kSanitized) {
+    EXPECT_GE(states, 25) << "states in 1.5 s during the flood (30 a second undisturbed)";
+    EXPECT_GE(k1 - k0, 75) << "steps in 1.5 s at 10x (150 undisturbed)";
+  }
+  // The catalogue is read again when a file changes: a new scenario is listed without a restart.
+  fs::copy_file(test::source_dir() + "/scenarios/paper-drift.json", dir / "drift.json");
+  std::this_thread::sleep_for(SourceCatalog::kFreshFor + 50ms);
+  normal.send({{"type", "list"}, {"id", 99}});
+  const json listed = normal.reply_to(99);
+  ASSERT_EQ(listed["type"], "ack") << listed.dump();
+  bool found = false;
+  for (const auto& e : listed["sources"]) found |= e["name"] == "drift";
+  EXPECT_TRUE(found) << listed.dump();
   fs::remove_all(dir);
 }
 

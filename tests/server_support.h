@@ -33,8 +33,10 @@ inline void set_timeouts(tcp::socket& s, std::chrono::milliseconds t) {
 /// A synchronous WebSocket client whose reads give up after a timeout instead of hanging the test.
 class Client {
  public:
+  /// Throws boost::system::system_error when the server refuses the upgrade. `host` is the Host header
+  /// (default 127.0.0.1:PORT).
   explicit Client(unsigned short port, const std::string& target = "/ws", const std::string& origin = "",
-                  bool read_timeouts = true) {
+                  bool read_timeouts = true, const std::string& host = "") {
     tcp::socket& s = ws_.next_layer();
     s.connect({net::ip::make_address("127.0.0.1"), port});
     if (read_timeouts) set_timeouts(s, 5s);
@@ -42,7 +44,14 @@ class Client {
       if (!origin.empty()) req.set(http::field::origin, origin);
     }));
     ws_.read_message_max(8u << 20);
-    ws_.handshake(response_, "127.0.0.1:" + std::to_string(port), target);
+    ws_.handshake(response_, host.empty() ? "127.0.0.1:" + std::to_string(port) : host, target);
+  }
+
+  /// Sends a close frame with `code` (any 16-bit value, valid or not) and waits for the connection to end.
+  void close_with(std::uint16_t code) {
+    websocket::close_reason reason;
+    reason.code = code;
+    ws_.close(reason, ec_);
   }
 
   /// Next message, or null on timeout or close (error() says which).
@@ -113,6 +122,40 @@ inline HttpResult http_post(unsigned short port, const std::string& target, cons
   http::read(s, b, res, ec);
   if (ec) return {0, "", ec.message()};
   return {static_cast<int>(res.result_int()), std::string(res[http::field::content_type]), res.body()};
+}
+
+/// Reads one response from `s` (its head and a Content-Length body) within the socket's timeouts; status 0 when
+/// none came whole.
+inline HttpResult read_raw_response(tcp::socket& s) {
+  std::string got;
+  char buf[4096];
+  beast::error_code ec;
+  for (;;) {
+    const auto head_end = got.find("\r\n\r\n");
+    if (head_end != std::string::npos) {
+      std::size_t length = 0;
+      const auto cl = got.find("Content-Length: ");
+      if (cl != std::string::npos && cl < head_end) length = std::strtoul(got.c_str() + cl + 16, nullptr, 10);
+      if (got.size() >= head_end + 4 + length) {
+        const int status = got.rfind("HTTP/1.", 0) == 0 ? std::atoi(got.c_str() + 9) : 0;
+        return {status, "", got.substr(head_end + 4, length)};
+      }
+    }
+    const std::size_t n = s.read_some(net::buffer(buf), ec);
+    if (ec) return {0, "", got};
+    got.append(buf, n);
+  }
+}
+
+/// Sends `bytes` as they are (for requests no HTTP library would write) and reads the first response.
+inline HttpResult raw_http(unsigned short port, const std::string& bytes, std::chrono::milliseconds wait = 3s) {
+  net::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect({net::ip::make_address("127.0.0.1"), port});
+  set_timeouts(s, wait);
+  beast::error_code ec;
+  net::write(s, net::buffer(bytes), ec);
+  return read_raw_response(s);
 }
 
 /// A folder of logs written by `encircle run`: good.jsonl (400 steps), and notalog.jsonl.

@@ -269,8 +269,9 @@ TEST_F(ServerTest, CommandFloodsAreRateLimited) {
     if (m["type"] == "error" && m["reason"].get<std::string>().rfind("rate limit", 0) == 0) ++limited;
   }
   EXPECT_GT(limited, 0);
-  EXPECT_GE(acks, 100);  // the burst
-  EXPECT_EQ(acks + limited, 400);  // every command was answered one way or the other
+  EXPECT_GE(acks, 100 / 5);  // the burst: 100 units, and a list costs 5 (protocol::command_cost)
+  EXPECT_LE(acks, 60);       // ... plus what the budget refilled meanwhile
+  EXPECT_EQ(acks + limited, 400) << acks << " acks, " << limited << " limited";  // every command answered one way or the other
 }
 
 TEST_F(ServerTest, RecordsEveryRunWithItsEvents) {
@@ -449,8 +450,8 @@ TEST_F(ServerTest, ARecordingThatCannotBeWrittenIsReportedAndTheLoopGoesOn) {
   c.send({{"type", "control"}, {"id", 1}, {"action", "record"}, {"value", true}});
   const json refused = c.reply_to(1);
   EXPECT_EQ(refused["type"], "error");
-  EXPECT_NE(refused["reason"].get<std::string>().find("cannot record: /proc/encircle-cannot-create-this"), std::string::npos)
-      << refused.dump();
+  EXPECT_EQ(refused["reason"].get<std::string>().rfind("cannot record: ", 0), 0u) << refused.dump();
+  EXPECT_NE(refused["reason"].get<std::string>().find("the recording folder"), std::string::npos) << refused.dump();
   const int k1 = c.next_state()["k"];
   const json later = c.read_until([k1](const json& m) { return m["type"] == "state" && m["k"].get<int>() > k1 + 5; });
   EXPECT_TRUE(later.is_object()) << "the loop stopped";
