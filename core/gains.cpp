@@ -99,40 +99,63 @@ std::vector<GainProblem> validate(const Gains& g) {
   }
   if (!out.empty()) return out;  // the range checks below would only repeat the NaN
 
+  // Every gain has a hard range: what no physical set-up needs is refused, so that no value (1e308, 1e-320)
+  // can overflow a product or vanish into a denormal further on. The proven ranges below are narrower and only
+  // flagged.
+  auto within = [&](const char* field, double v, double low, double high, const char* unit, bool low_open = false) {
+    const bool ok = (low_open ? v > low : v >= low) && v <= high;
+    if (!ok)
+      error(field, std::string(field) + " = " + number(v) + " is outside " + (low_open ? "(" : "[") + number(low) + ", " +
+                       number(high) + "]" + unit);
+  };
   if (!(g.beta > -2.0 && g.beta < 0.0))
     error("beta", "beta = " + number(g.beta) + " makes |1 + beta| >= 1: the AS error cannot converge; need -2 < beta < 0");
   if (!(g.rho > 0.0 && g.rho < 1.0)) error("rho", "rho = " + number(g.rho) + " is outside (0, 1)");
   if (!(g.b > 0.0)) error("b", "b = " + number(g.b) + " must be > 0 m");
+  else within("b", g.b, 1e-3, 100.0, " m");
   if (!(g.max_step > 0.0)) error("max_step", "max_step = " + number(g.max_step) + " must be > 0 m");
-  if (!(g.forgetting > 0.0 && g.forgetting <= 1.0))
-    error("forgetting", "forgetting = " + number(g.forgetting) + " is outside (0, 1]");
-  if (!(g.information > 0.0 && g.information <= 1.0))
-    error("information", "information = " + number(g.information) + " is outside (0, 1]");
+  else within("max_step", g.max_step, 1e-6, 100.0, " m per step");
+  within("forgetting", g.forgetting, 1e-6, 1.0, "");
+  within("information", g.information, 1e-6, 1.0, "");
   if (!(g.covariance_min > 0.0)) error("covariance_min", "covariance_min must be > 0");
+  else within("covariance_min", g.covariance_min, 1e-15, 1e6, "");
   if (!(g.covariance_max > g.covariance_min))
     error("covariance_max", "covariance_max = " + number(g.covariance_max) + " must exceed covariance_min = " +
                                 number(g.covariance_min));
+  else within("covariance_max", g.covariance_max, 1e-15, 1e12, "");
   if (!(g.initial_covariance >= g.covariance_min && g.initial_covariance <= g.covariance_max))
     error("initial_covariance", "initial_covariance = " + number(g.initial_covariance) +
                                     " must lie in [covariance_min, covariance_max]");
   if (!(g.alpha >= 0.0 && g.alpha < 1.0)) error("alpha", "alpha = " + number(g.alpha) + " is outside [0, 1)");
   if (!(g.nu_bar > 0.0)) error("nu_bar", "nu_bar must be > 0 m^2");
+  else within("nu_bar", g.nu_bar, 1e-6, 1e12, " m^2");
   if (g.rules < 1 || g.rules > 64) error("rules", "rules = " + std::to_string(g.rules) + " is outside 1..64");
   if (g.sets < 1 || g.sets > 64) error("sets", "sets = " + std::to_string(g.sets) + " is outside 1..64");
   if (!(g.spread > 0.0)) error("spread", "spread must be > 0");
+  else within("spread", g.spread, 1e-6, 1e6, "");
+  within("sigma", g.sigma, -1e6, 1e6, "");
+  within("varrho", g.varrho, -1e6, 1e6, "");
   if (!(g.wavelet_scale > 0.0)) error("wavelet_scale", "wavelet_scale must be > 0");
+  else within("wavelet_scale", g.wavelet_scale, 1e-9, 1e3, "");
   if (!(g.radius_step > 0.0)) error("radius_step", "radius_step must be > 0 m");
+  else within("radius_step", g.radius_step, 1e-4, 100.0, " m");
   if (!(g.radius_fall_margin >= 0.0)) error("radius_fall_margin", "radius_fall_margin must be >= 0 m");
+  else within("radius_fall_margin", g.radius_fall_margin, 0.0, 100.0, " m");
   if (!(g.vertical_excitation >= 0.0 && g.vertical_excitation <= 100.0))
     error("vertical_excitation", "vertical_excitation = " + number(g.vertical_excitation) + " is outside [0, 100] m");
   if (!(g.vertical_excitation_period >= 2.0))
     error("vertical_excitation_period", "vertical_excitation_period must be >= 2 steps");
+  else within("vertical_excitation_period", g.vertical_excitation_period, 2.0, 1e6, " steps");
   if (!(g.kalman_position_noise >= 0.0)) error("kalman_position_noise", "kalman_position_noise must be >= 0 m");
+  else within("kalman_position_noise", g.kalman_position_noise, 0.0, 100.0, " m");
   if (!(g.kalman_velocity_noise > 0.0)) error("kalman_velocity_noise", "kalman_velocity_noise must be > 0 m per step");
+  else within("kalman_velocity_noise", g.kalman_velocity_noise, 1e-9, 100.0, " m per step");
   if (!(g.kalman_measurement_noise > 0.0)) error("kalman_measurement_noise", "kalman_measurement_noise must be > 0 m^2");
+  else within("kalman_measurement_noise", g.kalman_measurement_noise, 1e-6, 1e6, " m^2");
   if (!(g.kalman_initial_center_std > 0.0 && g.kalman_initial_center_std <= 1e4))
     error("kalman_initial_center_std", "kalman_initial_center_std = " + number(g.kalman_initial_center_std) +
                                            " is outside (0, 10000] m");
+  else within("kalman_initial_center_std", g.kalman_initial_center_std, 1e-6, 1e4, " m");
   if (!(g.radius_lead >= 0.0 && g.radius_lead <= 100.0))
     error("radius_lead", "radius_lead = " + number(g.radius_lead) + " is outside [0, 100] steps");
   if (g.frozen_range_steps < 0 || g.frozen_range_steps > 1000000)

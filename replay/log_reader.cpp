@@ -16,8 +16,6 @@ using nlohmann::json;
 
 namespace {
 
-constexpr std::size_t kMaxLineBytes = 64u << 20;  // a frame of 1000 targets is ~100 kB; this is far beyond
-
 bool starts_with(std::string_view s, std::string_view prefix) { return s.substr(0, prefix.size()) == prefix; }
 
 /// The integer right after `prefix`, as the writer puts it; false when the line is not of that form.
@@ -58,7 +56,10 @@ LogReader::LogReader(const std::filesystem::path& file) : path_(file) {
     std::size_t line = 0;
     auto on_line = [&](std::string_view text, std::uint64_t start) {
       ++line;
-      if (text.size() > kMaxLineBytes) throw LogError(where(line) + ": line longer than 64 MiB");
+      if (!text.empty() && text.back() == '\r') text.remove_suffix(1);  // CRLF line ends (a log edited on Windows)
+      if (text.size() > (line == 1 ? kMaxHeaderBytes : kMaxLineBytes))
+        throw LogError(where(line) + ": line of " + std::to_string(text.size()) + " bytes; a log's " +
+                       (line == 1 ? "header is at most 4 MiB" : "lines are at most 1 MiB (a frame of 1000 targets is ~100 kB)"));
       std::int64_t k = 0;
       if (line == 1) {
         json j = json::parse(text, nullptr, false);
@@ -84,9 +85,25 @@ LogReader::LogReader(const std::filesystem::path& file) : path_(file) {
       // Anything else is parsed in full: events (few), and lines written by hand in another key order.
       json j = json::parse(text, nullptr, false);
       if (j.is_discarded() || !j.is_object()) throw LogError(where(line) + ": malformed line (not a JSON object)");
-      const std::string type = j.value("type", "");
+      const std::string type = j.contains("type") && j["type"].is_string() ? j["type"].get<std::string>() : "";
       if (type == "event") {
-        events_.push_back({j.value("k", std::int64_t{0}), line, std::move(j)});
+        if (events_.size() >= kMaxEvents)
+          throw LogError(where(line) + ": more than " + std::to_string(kMaxEvents) + " events; a log holds at most that many");
+        const std::int64_t event_k = j.contains("k") && j["k"].is_number_integer() ? j["k"].get<std::int64_t>() : 0;
+        events_.push_back({event_k, line});
+        event_lines_.push_back({start, static_cast<std::uint32_t>(text.size()), line, event_k});
+        if (j.value("event", json()) == "gains" && j.contains("gains")) {
+          try {
+            // Each change on the gains in force before it, read once here instead of once per frame shown; kept in
+            // step order (events come in order; one that does not is put in its place).
+            const auto at = std::upper_bound(gains_changes_.begin(), gains_changes_.end(), event_k,
+                                             [](std::int64_t v, const auto& change) { return v < change.first; });
+            const Gains before = at == gains_changes_.begin() ? header_.gains : std::prev(at)->second;
+            gains_changes_.insert(at, {event_k, parse_gains(j["gains"], "gains", before)});
+          } catch (const json_read::Error&) {
+            // A gains event this program cannot read keeps the gains before it.
+          }
+        }
       } else if (type == "frame") {
         if (!j.contains("k") || !j["k"].is_number_integer()) throw LogError(where(line) + ": a frame without an integer \"k\"");
         k = j["k"].get<std::int64_t>();
@@ -107,7 +124,9 @@ LogReader::LogReader(const std::filesystem::path& file) : path_(file) {
         const void* nl = std::memchr(block.data() + pos, '\n', size - pos);
         if (!nl) {
           carry.append(block.data() + pos, size - pos);
-          if (carry.size() > kMaxLineBytes) throw LogError(where(line + 1) + ": line longer than 64 MiB");
+          if (carry.size() > (line == 0 ? kMaxHeaderBytes : kMaxLineBytes) + 1)  // decided before the line is held whole
+            throw LogError(where(line + 1) + ": line of more than " + std::to_string(carry.size() - 1) + " bytes; a log's " +
+                           (line == 0 ? "header is at most 4 MiB" : "lines are at most 1 MiB"));
           break;
         }
         const std::size_t end = static_cast<const char*>(nl) - block.data();
@@ -179,18 +198,16 @@ void LogReader::read(std::size_t index, log_format::Record& out) const {
 }
 
 Gains LogReader::gains_at(std::int64_t k) const {
-  Gains g = header_.gains;
-  for (const auto& e : events_) {
-    if (e.k > k) break;
-    if (e.body.value("event", "") == "gains" && e.body.contains("gains")) {
-      try {
-        g = parse_gains(e.body["gains"], "gains", g);
-      } catch (const json_read::Error&) {
-        // A gains event this program cannot read keeps the gains before it.
-      }
-    }
-  }
-  return g;
+  const auto after = std::upper_bound(gains_changes_.begin(), gains_changes_.end(), k,
+                                      [](std::int64_t v, const auto& change) { return v < change.first; });
+  return after == gains_changes_.begin() ? header_.gains : std::prev(after)->second;
+}
+
+json LogReader::read_event(std::size_t index) const {
+  const FrameIndex& at = event_lines_.at(index);
+  json j = json::parse(read_line(at), nullptr, false);
+  if (j.is_discarded()) throw LogError(where(at.line) + ": malformed line (not valid JSON)");
+  return j;
 }
 
 void LogReader::validate_all() const {

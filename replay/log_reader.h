@@ -41,10 +41,21 @@ class LogReader {
   void read(std::size_t index, log_format::Record& out) const;
   nlohmann::json read_json(std::size_t index) const;
 
-  struct Event { std::int64_t k; std::size_t line; nlohmann::json body; };
+  /// An event line, indexed like a frame; its body is read when asked for (events can be many).
+  struct Event { std::int64_t k; std::size_t line; };
   const std::vector<Event>& events() const { return events_; }
-  /// The gains in force at step k: the header's, changed by every "gains" event up to and including k.
+  /// The event's line as JSON; throws LogError when it no longer reads.
+  nlohmann::json read_event(std::size_t index) const;
+  /// The gains in force at step k: the header's, changed by every "gains" event up to and including k (the events
+  /// are read once, when the log is indexed).
   Gains gains_at(std::int64_t k) const;
+
+  /// What a log may hold, decided before it is held: a frame or event line beyond kMaxLineBytes, a header beyond
+  /// kMaxHeaderBytes (a scenario document is a few kB) or more than kMaxEvents events are refused. Every frame
+  /// costs 32 bytes of index, every gains event one Gains, whatever the line held.
+  static constexpr std::size_t kMaxLineBytes = 1u << 20;
+  static constexpr std::size_t kMaxHeaderBytes = 4u << 20;
+  static constexpr std::size_t kMaxEvents = 100'000;
 
   /// Set when the last line was cut off (a recording that stopped mid-write); the rest reads normally.
   const std::string& warning() const { return warning_; }
@@ -55,6 +66,8 @@ class LogReader {
  private:
   struct FrameIndex { std::uint64_t offset; std::uint32_t length; std::size_t line; std::int64_t k; };
   std::string read_line(const FrameIndex& at) const;
+  std::vector<FrameIndex> event_lines_;                        ///< where each event is, for read_event
+  std::vector<std::pair<std::int64_t, Gains>> gains_changes_;  ///< by step: the gains from that step on
   std::string where(std::size_t line) const;
 
   std::filesystem::path path_;

@@ -79,7 +79,49 @@ json problems_json(const std::vector<GainProblem>& problems) {
   return out;
 }
 
+/// The folder names every message to clients is given with instead of the server's paths: a reason says
+/// "paper.json: targets[2]: ..." or "no scenario "x" in the scenarios folder", never "/home/op/encircle/...".
+std::vector<std::pair<std::string, std::string>> public_names(const SessionOptions& o) {
+  std::vector<std::pair<std::string, std::string>> out;
+  auto add = [&](const std::filesystem::path& dir, const std::string& label) {
+    if (dir.empty()) return;
+    std::error_code ec;
+    for (const auto& form : {dir, std::filesystem::absolute(dir, ec), std::filesystem::weakly_canonical(dir, ec)}) {
+      std::string text = form.lexically_normal().string();
+      while (text.size() > 1 && text.back() == '/') text.pop_back();
+      if (text.size() > 1 && text != ".") out.emplace_back(text, label);
+    }
+  };
+  add(o.scenarios_dir, "the scenarios folder");
+  add(o.logs_dir, "the logs folder");
+  add(o.rigs_dir, "the rigs folder");
+  add(o.record_dir, "the recording folder");
+  if (!o.scenario.empty()) add(o.scenario.parent_path(), "the scenarios folder");
+  if (!o.rig.empty()) add(o.rig.parent_path(), "the rigs folder");
+  if (!o.log.empty()) add(o.log.parent_path(), "the logs folder");
+  // Longest first, so that a folder inside another is named for itself.
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.first.size() > b.first.size(); });
+  return out;
+}
+
 }  // namespace
+
+std::string Session::without_server_paths(std::string text) const {
+  for (const auto& [path, label] : public_names_) {
+    for (std::size_t at = text.find(path); at != std::string::npos; at = text.find(path, at)) {
+      const std::size_t end = at + path.size();
+      if (end < text.size() && text[end] == '/') {
+        text.erase(at, path.size() + 1);  // a file in the folder: its name alone
+      } else if (end == text.size() || text[end] == '"' || text[end] == ' ' || text[end] == ':' || text[end] == ')') {
+        text.replace(at, path.size(), label);
+        at += label.size();
+      } else {
+        at = end;  // a longer name that merely starts with the folder's
+      }
+    }
+  }
+  return text;
+}
 
 Session::Session(SessionOptions options, SessionHandlers handlers)
     : options_(std::move(options)),
@@ -91,6 +133,7 @@ Session::Session(SessionOptions options, SessionHandlers handlers)
                  entry["may_start"] = refusal.empty();
                  if (!refusal.empty()) entry["refusal"] = refusal;
                }),
+      public_names_(public_names(options_)),
       speed_(options_.speed) {
   playing_ = options_.start_playing;
   record_ = !options_.record_dir.empty();
@@ -146,7 +189,7 @@ std::string Session::hello(bool can_control, bool needs_token) const {
   h["can_control"] = can_control;
   h["needs_token"] = needs_token;
   h["events"] = json(recent_events_);
-  return h.dump(-1, ' ', false, json::error_handler_t::replace);
+  return without_server_paths(h.dump(-1, ' ', false, json::error_handler_t::replace));
 }
 
 SharedText Session::latest_state() const {
@@ -385,8 +428,12 @@ void Session::step_once() {
   ++r.steps;
   steps_done_.fetch_add(1);
   dirty_ = true;
-  if (r.recorder.is_open() && !r.recorder.write(log_format::frame(r.frame, r.result, r.outside_proof)))
-    stop_recording(r.recorder.error());
+  if (r.recorder.is_open()) {
+    if (!r.recorder.write(log_format::frame(r.frame, r.result, r.outside_proof)))
+      stop_recording(r.recorder.error());
+    else if (recording_usage_.bytes + r.recorder.bytes() > options_.log_quota.max_bytes)
+      check_recording();  // at --speed 0 a run writes 100 MB a second: the quota is looked at every frame
+  }
   if (r.length >= 0 && r.steps >= r.length) {
     if (options_.repeat && r.scenario) {
       const Scenario again = *r.scenario;
@@ -476,11 +523,11 @@ void Session::emit_event(json body) {
     recent_events_.push_back(body);
     if (recent_events_.size() > kRecentEvents) recent_events_.pop_front();
   }
-  handlers_.broadcast(std::make_shared<const std::string>(protocol::event(body)));
+  handlers_.broadcast(std::make_shared<const std::string>(without_server_paths(protocol::event(body))));
 }
 
 void Session::reply(ClientId to, std::string text) {
-  handlers_.reply(to, std::make_shared<const std::string>(std::move(text)));
+  handlers_.reply(to, std::make_shared<const std::string>(without_server_paths(std::move(text))));
 }
 
 void Session::handle(ClientId from, const protocol::Command& c) {

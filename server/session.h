@@ -123,6 +123,8 @@ class Session {
   void publish_state();
   void emit_event(nlohmann::json body);
   void reply(ClientId to, std::string text);
+  /// `text` with every server folder replaced by its name for clients (without_server_paths: docs/protocol.md).
+  std::string without_server_paths(std::string text) const;
   /// Why a client may not start `rig` from `path` (empty: it may): it reaches beyond this machine.
   std::string network_refusal(const Rig& rig, const std::filesystem::path& path) const;
   nlohmann::json play_json() const;
@@ -132,6 +134,7 @@ class Session {
   SessionOptions options_;
   SessionHandlers handlers_;
   SourceCatalog catalog_;  ///< session thread only
+  std::vector<std::pair<std::string, std::string>> public_names_;  ///< server folders and the names clients see
 
   // Session thread only.
   std::unique_ptr<Run> run_;

@@ -5,7 +5,10 @@
 #include "replay/recorded_source.h"
 #include "test_support.h"
 
+#include <csignal>
 #include <cstring>
+#include <sys/resource.h>
+#include <sys/wait.h>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -372,6 +375,102 @@ TEST(LogReader, RefusesAStepIntervalOutsideThePhysicalRange) {
       EXPECT_NE(std::string(e.what()).find("s per step is outside [0.001, 3600] s"), std::string::npos) << e.what();
     }
   }
+  fs::remove(path);
+}
+
+TEST(LogReader, LinesEventsAndHeadersHaveLimitsDecidedBeforeTheyAreHeld) {
+  const auto path = temp_path("limits.jsonl");
+  write_log(load_scenario(test::source_dir() + "/scenarios/paper.json"), 5, path);
+  std::ifstream in(path);
+  const std::string good((std::istreambuf_iterator<char>(in)), {});
+  auto refusal = [&](const std::string& content) -> std::string {
+    std::ofstream(path, std::ios::trunc | std::ios::binary) << content;
+    try {
+      LogReader r(path);
+      return "";
+    } catch (const LogError& e) {
+      return e.what();
+    }
+  };
+  // 10^6 tiny events once held 509 MB: now at most 10^5 events, each indexed, not kept as JSON.
+  std::string events;
+  for (int i = 0; i <= static_cast<int>(LogReader::kMaxEvents); ++i) events += R"({"type":"event","k":1,"event":"x"})" "\n";
+  const std::string many = refusal(good + events);
+  EXPECT_NE(many.find(":100007: more than 100000 events"), std::string::npos) << many;
+  // A 50 MB line of a 25 M element array once peaked at 1.46 GB: a line is at most 1 MiB, refused as it is read.
+  std::string wide = R"({"type":"event","k":1,"event":"x","a":[)";
+  while (wide.size() < (2u << 20)) wide += "0,";
+  wide += "0]}\n";
+  const std::string too_wide = refusal(good + wide);
+  EXPECT_NE(too_wide.find(":7: line of "), std::string::npos) << too_wide;
+  EXPECT_NE(too_wide.find("lines are at most 1 MiB"), std::string::npos) << too_wide;
+  EXPECT_EQ(refusal(good), "");
+  fs::remove(path);
+}
+
+TEST(LogReader, ReadsCrlfLineEndsLikeLf) {
+  const auto path = temp_path("crlf.jsonl");
+  write_log(noisy_paper(), 30, path);
+  const LogReader lf(path);
+  std::ifstream in(path);
+  std::string line, crlf;
+  while (std::getline(in, line)) crlf += line + "\r\n";
+  const auto crlf_path = temp_path("crlf2.jsonl");
+  std::ofstream(crlf_path, std::ios::binary) << crlf;
+  const LogReader reader(crlf_path);  // once: "malformed line (a frame that does not end with '}')"
+  ASSERT_EQ(reader.frame_count(), lf.frame_count());
+  log_format::Record a, b;
+  for (std::size_t i = 0; i < reader.frame_count(); ++i) {
+    lf.read(i, a);
+    reader.read(i, b);
+    expect_same(a.frame, b.frame, a.result, b.result);
+  }
+  fs::remove(path);
+  fs::remove(crlf_path);
+}
+
+TEST(LogReader, GainsEventsAreReadOnceInStepOrder) {
+  const auto path = temp_path("gains-order.jsonl");
+  write_log(noisy_paper(), 40, path);
+  {
+    std::ofstream out(path, std::ios::app);
+    out << R"({"type":"event","k":30,"event":"gains","gains":{"b":1.5}})" << "\n"
+        << R"({"type":"event","k":10,"event":"gains","gains":{"beta":-0.7}})" << "\n"  // out of order
+        << R"({"type":"event","k":20,"event":"gains","gains":{"beta":"fast"}})" << "\n"  // unreadable: ignored
+        << R"({"type":"event","k":35,"event":"gains","gains":{"rho":0.05}})" << "\n";
+  }
+  const LogReader reader(path);
+  EXPECT_EQ(reader.events().size(), 4u);
+  EXPECT_EQ(reader.read_event(1)["gains"]["beta"], -0.7);
+  EXPECT_EQ(reader.gains_at(9).beta, -0.85);
+  EXPECT_EQ(reader.gains_at(10).beta, -0.7);
+  EXPECT_EQ(reader.gains_at(29).b, 0.8);
+  EXPECT_EQ(reader.gains_at(30).b, 1.5);
+  EXPECT_EQ(reader.gains_at(40).rho, 0.05);
+  EXPECT_EQ(reader.gains_at(40).b, 1.5);
+  fs::remove(path);
+}
+
+TEST(LogWriter, AWriteThatFailsStopsTheRecordingWithTheReason) {
+  // A full disk, as the kernel says it to a process over its file size limit (EFBIG): in a child, so the limit
+  // and the ignored SIGXFSZ stay there.
+  const auto path = temp_path("full.jsonl");
+  const pid_t child = ::fork();
+  if (child == 0) {
+    ::signal(SIGXFSZ, SIG_IGN);
+    rlimit limit{64 * 1024, 64 * 1024};
+    ::setrlimit(RLIMIT_FSIZE, &limit);
+    LogWriter w;
+    if (!w.open(path)) ::_exit(2);
+    const nlohmann::ordered_json line = {{"type", "event"}, {"k", 0}, {"event", std::string(1000, 'x')}};
+    bool failed = false;
+    for (int i = 0; i < 1000 && !failed; ++i) failed = !w.write(line) || !w.flush();
+    const bool named = w.error().find("recording stopped after") != std::string::npos;
+    ::_exit(failed && !w.is_open() && named && !w.write(line) ? 0 : 1);
+  }
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
   fs::remove(path);
 }
 

@@ -230,6 +230,30 @@ TEST(Gains, ValidationReturnsEveryProblemAtOnce) {
   EXPECT_TRUE(validate(Gains{}).empty());  // the paper's gains are inside every proof
 }
 
+TEST(Gains, EveryNumberHasAHardRangeSoNoValueOverflowsOrVanishes) {
+  // Once accepted without a word: b 1e308, max_step 1e308, covariance_max 1e308, kalman_measurement_noise 1e-320.
+  auto refused = [](const char* field, double v) {
+    Gains g;
+    g.*std::get<double Gains::*>(find_gain_field(field)->member) = v;
+    for (const auto& p : validate(g))
+      if (p.field == field && p.severity == GainProblem::Severity::error) return true;
+    return false;
+  };
+  EXPECT_TRUE(refused("b", 1e308));
+  EXPECT_TRUE(refused("max_step", 1e308));
+  EXPECT_TRUE(refused("covariance_max", 1e308));
+  EXPECT_TRUE(refused("kalman_measurement_noise", 1e-320));
+  for (const auto& f : gain_fields()) {
+    if (!std::holds_alternative<double Gains::*>(f.member)) continue;
+    EXPECT_TRUE(refused(f.name, 1e308)) << f.name;
+    EXPECT_TRUE(refused(f.name, -1e308)) << f.name;
+  }
+  for (const char* positive : {"b", "max_step", "covariance_min", "nu_bar", "spread", "wavelet_scale", "radius_step",
+                               "kalman_velocity_noise", "kalman_measurement_noise", "kalman_initial_center_std",
+                               "forgetting", "information"})
+    EXPECT_TRUE(refused(positive, 1e-320)) << positive << ": a denormal is no physical value";
+}
+
 TEST(Gains, JsonRoundTrip) {
   Gains g;
   g.beta = -0.7;

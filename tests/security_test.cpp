@@ -6,6 +6,7 @@
 #include "server_support.h"
 
 #include <atomic>
+#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -350,6 +351,161 @@ TEST_F(HostileClient, WatchersFloodingListCannotStarveAnotherClientsStates) {
   for (const auto& e : listed["sources"]) found |= e["name"] == "drift";
   EXPECT_TRUE(found) << listed.dump();
   fs::remove_all(dir);
+}
+
+TEST_F(HostileClient, TheLogsFolderHasAQuotaAndNewRecordingsARate) {
+  const auto dir = make_logs("quota");  // good.jsonl and notalog.jsonl
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  o.session.log_quota.max_files = 2;
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  c.send({{"type", "control"}, {"id", 1}, {"action", "record"}, {"value", true}});
+  const json refused = c.reply_to(1);
+  ASSERT_EQ(refused["type"], "error") << refused.dump();
+  EXPECT_EQ(refused["reason"], "cannot record: the logs folder holds 2 logs, its limit (serve --logs-max-files); delete some");
+  const HttpResult up = raw_http(port, upload_head("/api/logs?name=more.jsonl", 1000, true));
+  EXPECT_EQ(up.status, 507) << up.body;
+  EXPECT_NE(up.body.find("the logs folder holds 2 logs"), std::string::npos) << up.body;
+  server_->stop();
+  server_.reset();
+
+  // Byte quota: a recording stops when the folder reaches it, with the reason, and the loop goes on.
+  o.session.log_quota = {};
+  o.session.log_quota.max_bytes = fs::file_size(dir / "good.jsonl") + 200'000;
+  o.session.speed = 0;  // as fast as possible: the quota is reached within a second
+  o.session.repeat = false;
+  o.session.scenario = test::source_dir() + "/bench/paper-long.json";
+  const auto p2 = start(o);
+  Client d(p2);
+  d.read();
+  d.send({{"type", "control"}, {"id", 2}, {"action", "record"}, {"value", true}});
+  EXPECT_EQ(d.reply_to(2)["type"], "ack");
+  const json stopped = d.read_until([](const json& m) { return m["type"] == "event" && m["event"] == "recording" && m["state"] == "stopped"; }, 20000);
+  ASSERT_TRUE(stopped.is_object());
+  EXPECT_NE(stopped["reason"].get<std::string>().find("the logs folder reached its"), std::string::npos) << stopped.dump();
+  EXPECT_TRUE(d.next_state()["recording"].is_null());
+  std::uintmax_t total = 0;
+  for (const auto& e : fs::directory_iterator(dir)) total += fs::file_size(e.path());
+  EXPECT_LE(total, o.session.log_quota.max_bytes + 64 * 1024) << "within the quota, give or take one flush";
+  fs::remove_all(dir);
+}
+
+TEST_F(HostileClient, RecordAndRepeatAtFullSpeedWritesNewFilesAtTheirRateOnly) {
+  const auto dir = fs::temp_directory_path() / ("encircle_rate_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  ServerOptions o = options();
+  o.session.record_dir = dir;
+  o.session.speed = 0;  // --record --repeat --speed 0 once wrote 131 files a second
+  o.session.recordings_per_minute = 3;
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  std::this_thread::sleep_for(1500ms);
+  server_->stop();
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(dir)) files += e.path().extension() == ".jsonl";
+  EXPECT_GE(files, 1u);
+  EXPECT_LE(files, 3u);
+  fs::remove_all(dir);
+}
+
+TEST_F(HostileClient, ARecordingWhoseFolderIsRemovedStopsWithTheReasonAndTheLoopGoesOn) {
+  const auto dir = fs::temp_directory_path() / ("encircle_gone_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  ServerOptions o = options();
+  o.session.record_dir = dir;
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  const json st = c.read_until([](const json& m) { return m["type"] == "state" && !m["recording"].is_null(); });
+  ASSERT_TRUE(st.is_object());
+  fs::remove_all(dir);  // once: the server wrote on into the deleted file and recording.lines kept growing
+  const json stopped = c.read_until([](const json& m) { return m["type"] == "event" && m["event"] == "recording" && m["state"] == "stopped"; });
+  ASSERT_TRUE(stopped.is_object());
+  EXPECT_NE(stopped["reason"].get<std::string>().find("the file was deleted (or its folder removed) while recording"),
+            std::string::npos) << stopped.dump();
+  const json after = c.next_state();
+  EXPECT_TRUE(after["recording"].is_null()) << after["recording"].dump();
+  const int k = after["k"];
+  EXPECT_TRUE(c.read_until([k](const json& m) { return m["type"] == "state" && m["k"].get<int>() > k + 5; }).is_object());
+}
+
+TEST_F(HostileClient, MessagesNameFilesByTheirFolderNeverByTheServersPaths) {
+  const auto logs = make_logs("paths");
+  const auto outside = fs::temp_directory_path() / ("encircle_outside_" + std::to_string(::getpid()) + ".jsonl");
+  fs::copy_file(logs / "good.jsonl", outside, fs::copy_options::overwrite_existing);
+  fs::create_symlink(outside, logs / "link.jsonl");
+  const auto scenarios = fs::temp_directory_path() / ("encircle_scn_" + std::to_string(::getpid()));
+  fs::remove_all(scenarios);
+  fs::create_directories(scenarios);
+  fs::copy_file(test::source_dir() + "/scenarios/paper.json", scenarios / "paper.json");
+  std::ofstream(scenarios / "broken.json") << R"({"steps": 10, "agents": [[0, 3, 0.5]]})";
+  ServerOptions o = options();
+  o.session.logs_dir = logs;
+  o.session.scenarios_dir = scenarios;
+  o.session.scenario = scenarios / "paper.json";
+  const auto port = start(o);
+  Client c(port);
+  const std::string hello = c.read().dump();
+  EXPECT_EQ(hello.find(scenarios.string()), std::string::npos) << hello;
+  EXPECT_EQ(hello.find(logs.string()), std::string::npos) << hello;
+  auto reason = [&](int id, const json& source) {
+    c.send({{"type", "select_source"}, {"id", id}, {"source", source}});
+    const json e = c.reply_to(id);
+    EXPECT_EQ(e["type"], "error") << e.dump();
+    return e.value("reason", "");
+  };
+  EXPECT_EQ(reason(1, {{"kind", "scenario"}, {"name", "nope"}}), "no scenario \"nope\" in the scenarios folder");
+  const std::string broken = reason(2, {{"kind", "scenario"}, {"name", "broken"}});
+  EXPECT_EQ(broken.rfind("broken.json: agents: ", 0), 0u) << broken;
+  EXPECT_EQ(reason(3, {{"kind", "log"}, {"name", "notalog.jsonl"}}).rfind("notalog.jsonl:1: not an encircle log", 0), 0u);
+  // A link in the logs folder to a log elsewhere is listed with the reason and never replayed (it once was).
+  EXPECT_EQ(reason(4, {{"kind", "log"}, {"name", "link.jsonl"}}),
+            "link.jsonl is a link to a file outside the logs folder; it is not served");
+  c.send({{"type", "list"}, {"id", 5}});
+  const json list = c.reply_to(5);
+  bool flagged = false;
+  for (const auto& e : list["sources"])
+    flagged |= e["name"] == "link.jsonl" && e.value("error", "") == "a link to a file outside the logs folder";
+  EXPECT_TRUE(flagged) << list.dump();
+  fs::remove_all(logs);
+  fs::remove_all(scenarios);
+  fs::remove(outside);
+}
+
+TEST_F(HostileClient, AFloodOfBadRequestsWritesAFewLinesASecondToStderr) {
+  const auto port = start(options());
+  // stderr into a file for the length of the flood (the test's own output goes to stdout).
+  const auto file = fs::temp_directory_path() / ("encircle_stderr_" + std::to_string(::getpid()));
+  std::fflush(stderr);
+  const int saved = ::dup(2);
+  const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  ::dup2(fd, 2);
+  ::close(fd);
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < 1000; ++i) {
+    net::io_context ioc;
+    tcp::socket s(ioc);
+    s.connect({net::ip::make_address("127.0.0.1"), port});
+    net::write(s, net::buffer(std::string("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Half: ")));
+    s.shutdown(tcp::socket::shutdown_send);  // a request cut off mid-header: "http read: partial message"
+    char b;
+    boost::system::error_code ec;
+    s.read_some(net::buffer(&b, 1), ec);
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::this_thread::sleep_for(100ms);
+  std::fflush(stderr);
+  ::dup2(saved, 2);
+  ::close(saved);
+  std::ifstream in(file);
+  int lines = 0;
+  for (std::string line; std::getline(in, line);) lines += line.find("http read") != std::string::npos;
+  fs::remove(file);
+  EXPECT_GE(lines, 1);
+  EXPECT_LE(lines, 10 * (static_cast<int>(seconds) + 2)) << lines << " lines in " << seconds << " s";
 }
 
 }  // namespace
