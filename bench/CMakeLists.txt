@@ -12,3 +12,6 @@ target_link_libraries(encircle_pose_bench PRIVATE encircle_sensors benchmark::be
 
 add_executable(encircle_camera_bench camera_bench.cpp)
 target_link_libraries(encircle_camera_bench PRIVATE encircle_sensors benchmark::benchmark)
+
+add_executable(encircle_abuse abuse.cpp)
+target_link_libraries(encircle_abuse PRIVATE Boost::boost Threads::Threads)

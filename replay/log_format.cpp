@@ -168,7 +168,12 @@ Line event(std::int64_t k, const std::string& kind, const json& detail) {
 
 Header parse_header(const json& j) {
   const std::string p = "header";
-  if (!j.is_object() || j.value("type", "") != "header" || j.value("format", "") != kFormat)
+  auto text = [&](const char* key) -> std::string {  // an optional string; any other type is named
+    if (!j.contains(key)) return "";
+    if (!j[key].is_string()) throw Error(sub(p, key), "expected a string, got " + json_read::type_name(j[key]));
+    return j[key].get<std::string>();
+  };
+  if (!j.is_object() || !j.contains("type") || j["type"] != "header" || !j.contains("format") || j["format"] != kFormat)
     throw Error("", "not an encircle log: the first line is not {\"type\": \"header\", \"format\": \"encircle-log\", ...}");
   const json& version = field(j, "version", p);
   if (!version.is_number_integer()) throw Error(sub(p, "version"), "expected an integer");
@@ -176,8 +181,8 @@ Header parse_header(const json& j) {
     throw Error(sub(p, "version"), "log format version " + version.dump() + " is newer than this program reads (" +
                                       std::to_string(kVersion) + "); use a newer encircle");
   Header h;
-  h.program = j.value("program", "");
-  h.created = j.value("created", "");
+  h.program = text("program");
+  h.created = text("created");
   h.source = j.value("source", json::object());
   h.scenario = j.value("scenario", json(nullptr));
   h.gains = parse_gains(field(j, "gains", p), sub(p, "gains"), Gains{});

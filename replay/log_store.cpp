@@ -42,7 +42,8 @@ FolderUsage measure_folder(const fs::path& dir) {
 
 std::string refuse_new_file(const FolderUsage& u, const LogQuota& q, std::uintmax_t bytes, const std::string& folder) {
   if (u.files >= q.max_files)
-    return folder + " holds " + std::to_string(u.files) + " logs, its limit (serve --logs-max-files); delete some";
+    return folder + " holds " + std::to_string(u.files) + (u.files == 1 ? " log" : " logs") +
+           ", its limit (serve --logs-max-files); delete some";
   if (u.bytes + bytes > q.max_bytes)
     return folder + " holds " + byte_text(u.bytes) + " of its " + byte_text(q.max_bytes) +
            " quota (serve --logs-max-bytes)" + (bytes ? "; " + byte_text(bytes) + " more do not fit" : "");

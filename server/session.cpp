@@ -315,7 +315,13 @@ void Session::finish_begin() {
   Run& r = *run_;
   r.outside_proof = outside_proof_fields(r.gains);
   ++run_id_;
-  if (record_ && !r.replaying()) start_recording();
+  if (record_ && !r.replaying()) {
+    // Said once, not once per run of a fast --repeat that the quota or the rate keeps from recording.
+    const std::string refusal = start_recording();
+    if (!refusal.empty() && refusal != last_recording_refusal_)
+      emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "failed"}, {"reason", refusal}});
+    last_recording_refusal_ = refusal;
+  }
   if (r.replaying()) {
     show_replay_frame(0);
     r.last_tick = Clock::now();
@@ -350,12 +356,7 @@ std::string Session::start_recording() {
                   options_.recordings_per_minute);
     refusal = text;
   }
-  if (!refusal.empty()) {
-    if (refusal != last_recording_refusal_)  // said once, not once per run of a fast --repeat
-      emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "failed"}, {"reason", refusal}});
-    last_recording_refusal_ = refusal;
-    return refusal;
-  }
+  if (!refusal.empty()) return refusal;
   std::error_code ec;
   std::filesystem::create_directories(recording_dir(), ec);
   std::string stamp = log_format::utc_now_iso8601();
@@ -367,13 +368,8 @@ std::string Session::start_recording() {
     opened = r.recorder.open(recording_dir() / (base + "-" + stamp + (n ? "-" + std::to_string(n) : "") + ".jsonl"));
     if (!opened && r.recorder.error().find("File exists") == std::string::npos) break;
   }
-  if (!opened) {
-    last_recording_refusal_ = r.recorder.error();
-    emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "failed"}, {"reason", r.recorder.error()}});
-    return r.recorder.error();
-  }
+  if (!opened) return r.recorder.error();
   recording_tokens_ -= 1.0;
-  last_recording_refusal_.clear();
   catalog_.changed();  // the new log is listed from the next hello or list
   recording_usage_ = measure_folder(recording_dir());
   log_format::Header h;
@@ -392,7 +388,7 @@ std::string Session::start_recording() {
   h.gains = r.gains;  // the gains in force when the recording starts
   if (!r.recorder.write(log_format::header(h))) {
     stop_recording(r.recorder.error());
-    return last_recording_refusal_ = r.recorder.error();
+    return r.recorder.error();
   }
   emit_event({{"event", "recording"}, {"k", r.result.k}, {"state", "started"}, {"file", r.recorder.path().filename().string()}});
   return "";

@@ -363,6 +363,18 @@ TEST(LogReader, RefusesAStepIntervalOutsideThePhysicalRange) {
   std::string header, rest, line;
   std::getline(in, header);
   while (std::getline(in, line)) rest += line + "\n";
+  {
+    // Found by fuzz_clock: a header whose "program" (or "type") was not a string threw nlohmann's type_error, which
+    // nothing caught: a log listed or uploaded could end the server.
+    nlohmann::json h = nlohmann::json::parse(header);
+    h["program"] = nlohmann::json::object();
+    std::ofstream(path, std::ios::trunc) << h.dump() << "\n" << rest;
+    EXPECT_THROW(LogReader{path}, LogError);
+    h["program"] = "encircle";
+    h["type"] = nlohmann::json::array();
+    std::ofstream(path, std::ios::trunc) << h.dump() << "\n" << rest;
+    EXPECT_THROW(LogReader{path}, LogError);
+  }
   for (const char* dt : {"5e-324", "0.0001", "1e9", "-0.1", "0"}) {
     nlohmann::json h = nlohmann::json::parse(header);
     h["dt"] = nlohmann::json::parse(dt);

@@ -122,7 +122,9 @@
     const select = $('source');
     select.innerHTML = '';
     const groups = [['Scenarios (simulated)', (s) => s.kind === 'scenario', (s) => [[`scenario:${s.name}`, s.error ? `${s.name} (unreadable)` : `${s.name} (M = ${s.targets})`]]],
-                    ['Rigs (pose streams, cameras)', (s) => s.kind === 'rig', (s) => [[`rig:${s.name}`, s.error ? `${s.name} (unreadable)` : `${s.name} (${s.type === 'camera' ? 'cameras' : 'poses'}, M = ${s.targets})`]]],
+                    ['Rigs (pose streams, cameras)', (s) => s.kind === 'rig', (s) => [[`rig:${s.name}`, s.error ? `${s.name} (unreadable)`
+                      : s.may_start === false ? `${s.name} (${s.network.join(', ')}: the operator starts it)`
+                      : `${s.name} (${s.type === 'camera' ? 'cameras' : 'poses'}, M = ${s.targets})`]]],
                     ['Logs: replay', (s) => s.kind === 'log', (s) => [[`log:replay:${s.name}`, s.name]]],
                     ['Logs: recorded range input', (s) => s.kind === 'log', (s) => [[`log:recorded_input:${s.name}`, s.name]]]];
     for (const [label, keep, options] of groups) {
@@ -133,8 +135,8 @@
       for (const s of list)
         for (const [value, text] of options(s)) {
           const o = Object.assign(document.createElement('option'), { value, textContent: text });
-          o.title = s.error || s.description || (s.bytes ? `${(s.bytes / 1e6).toFixed(1)} MB` : '');
-          o.disabled = !!s.error;
+          o.title = s.error || s.refusal || s.description || (s.bytes ? `${(s.bytes / 1e6).toFixed(1)} MB` : '');
+          o.disabled = !!s.error || s.may_start === false;
           g.appendChild(o);
         }
       select.appendChild(g);
@@ -144,8 +146,10 @@
   function onEvent(m) {
     if (m.event === 'gains') { gains = m.gains; outside = (m.problems || []).map((p) => p.field); renderGains(); }
     else if (m.event === 'finished') showMessage(`The run finished at step ${m.k}; Reset or pick a source to run again.`, 'info');
-    else if (m.event === 'recording' && m.error) showMessage('Recording: ' + m.error);
+    else if (m.event === 'recording' && m.state === 'failed') showMessage('Not recording: ' + m.reason);
+    else if (m.event === 'recording' && m.state === 'stopped' && m.reason) showMessage(`Recording ${m.file} stopped: ${m.reason}`);
     else if (m.event === 'recording' && m.state === 'stopped') showMessage(`Recording stopped: ${m.file} (${m.lines} lines)`, 'info', 4000);
+    else if (m.event === 'error') showMessage(m.message);
     else if (m.event === 'source') {
       if (hello) hello.source = m.source;
       $('source').value = sourceValue(m.source);

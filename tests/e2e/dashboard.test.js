@@ -26,6 +26,9 @@ const rigsDir = fs.mkdtempSync(path.join(os.tmpdir(), 'encircle-e2e-rigs-'));
   fs.writeFileSync(path.join(rigsDir, 'recorded-poses.json'), JSON.stringify(recorded));
   fs.writeFileSync(path.join(rigsDir, 'live.json'), JSON.stringify({
     type: 'pose_stream', targets: ['target1'], listen: '127.0.0.1:0', silence_timeout: 0.2 }));
+  // A rig that would listen on every address: listed, but only the operator may start it.
+  fs.writeFileSync(path.join(rigsDir, 'lan.json'), JSON.stringify({
+    type: 'pose_stream', targets: ['target1'], listen: '0.0.0.0:0' }));
 }
 
 function startServer() {
@@ -179,6 +182,10 @@ test('the same flight as recorded range input recomputes beside the recording', 
 test('a rig of recorded poses runs from the picker and shows its pose counts', async () => {
   const option = await page.$('#source optgroup[label^="Rigs"] option[value="rig:recorded-poses"]');
   assert.ok(option, 'the shipped rig is listed under Rigs');
+  const lan = await page.$eval('#source option[value="rig:lan"]', (o) => ({ disabled: o.disabled, text: o.textContent, title: o.title }));
+  assert.ok(lan.disabled, 'a rig that listens on every address cannot be picked from the page');
+  assert.match(lan.text, /listens on 0\.0\.0\.0:0: the operator starts it/);
+  assert.match(lan.title, /--allow-network-rigs/);
   await page.selectOption('#source', 'rig:recorded-poses');
   await until('rig source', () => page.evaluate(() => window.encircle.hello().source.kind === 'rig'));
   if (!(await page.evaluate(() => window.encircle.latest().playing))) await page.click('#play');

@@ -1,6 +1,6 @@
 # Fuzz harnesses. In every build each one is linked with driver.cpp into a test that replays its corpus and
 # every crash found so far; with -DENCIRCLE_FUZZ=ON (clang, scripts/dev fuzz) they link with libFuzzer instead.
-set(harnesses command scenario log loop pose rig marker)
+set(harnesses command scenario log loop pose rig marker clock http)
 foreach(name ${harnesses})
   if(ENCIRCLE_FUZZ)
     add_executable(fuzz_${name} fuzz_${name}.cpp)
