@@ -1,6 +1,6 @@
 #pragma once
 // The paper's estimate-control loop, one step at a time (ALGORITHM.md §2), composed of the units beside it.
-#include "core/center_estimator_interface.h"
+#include "core/center_estimator.h"
 #include "core/gains.h"
 #include "core/radius.h"
 #include "core/range_screen.h"

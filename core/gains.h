@@ -27,7 +27,7 @@ bool parse_choice(std::string_view name, E& out) {
 }
 
 struct Gains {
-  EstimatorKind estimator = EstimatorKind::paper;  ///< which centre estimator (center_estimator_interface.h)
+  EstimatorKind estimator = EstimatorKind::paper;  ///< which centre estimator (center_estimator.h)
   // Controller and trajectory
   double beta = -0.85;              ///< DASC gain (18); proven for (-1/sqrt3 - 1, 1/sqrt3 - 1] (35)
   double rho = 1.0 / 24.0;          ///< circumnavigation frequency of Upsilon, 0 < rho < 1

@@ -2,7 +2,7 @@
 // Beyond the paper: a constant-velocity Kalman filter on the state [C, h] with the paper's own scalar
 // measurement psi = p12^T C (9). The paper's FWNN barely learns (its wavelet scale makes eta ~ 1e-3), so its
 // estimate lags moving targets; this filter estimates the centre's velocity from the same measurements.
-#include "core/center_estimator_interface.h"
+#include "core/center_estimator.h"
 
 #include <Eigen/Core>
 

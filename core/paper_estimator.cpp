@@ -1,7 +1,6 @@
 #include "core/paper_estimator.h"
 
 #include "core/displacement_output.h"
-#include "core/kalman_estimator.h"
 
 #include <cmath>
 
@@ -50,11 +49,6 @@ EstimatorStep PaperEstimator::step(const Vec3& p12, double psi, bool measured) {
   center_prev_ = center;
   h_prev_ = h;
   return out;
-}
-
-std::unique_ptr<CenterEstimator> make_estimator(const Gains& g, const Vec3& center, const Vec3& displacement) {
-  if (g.estimator == EstimatorKind::kalman) return std::make_unique<KalmanEstimator>(g, center, displacement);
-  return std::make_unique<PaperEstimator>(g, center, displacement);
 }
 
 }  // namespace encircle

@@ -2,7 +2,7 @@
 // The paper's estimator: FWNN displacement prediction (12)-(13) and recursive least squares (14)-(15), in the
 // causal order of ALGORITHM.md §2.3-2.6.
 #include "core/center_estimator.h"
-#include "core/center_estimator_interface.h"
+#include "core/center_rls.h"
 #include "core/fwnn.h"
 
 namespace encircle {

@@ -1,5 +1,6 @@
 #pragma once
 // What the loop reads from: a Frame per step, and (for closed-loop sources) the commands it computed.
+#include "core/closed_loop.h"
 #include "core/types.h"
 
 #include <nlohmann/json.hpp>
@@ -10,13 +11,10 @@
 
 namespace encircle {
 
-class RangeSource {
+/// frame(): measurements (and truth, if known) at the current step. apply(): advances one step; closed-loop
+/// sources move the agents by the commands, open-loop ones ignore them (core/closed_loop.h).
+class RangeSource : public LoopPort {
  public:
-  virtual ~RangeSource() = default;
-  /// Measurements (and truth, if known) at the current step.
-  virtual const Frame& frame() const = 0;
-  /// Advances one step. Closed-loop sources move the agents by `commands`; open-loop ones ignore them.
-  virtual void apply(const std::array<Vec3, 2>& commands) = 0;
   /// Live sources: false while the current step's measurements are still on their way (the session waits, up
   /// to the source's own timeout). Simulated and recorded sources are always ready.
   virtual bool ready() const { return true; }

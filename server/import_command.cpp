@@ -1,11 +1,12 @@
 #include "server/import_command.h"
 
-#include "core/encirclement_loop.h"
+#include "core/closed_loop.h"
 #include "replay/log_format.h"
 #include "replay/log_writer.h"
 #include "sensors/range_noise.h"
 #include "sensors/tum.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <optional>
@@ -43,6 +44,77 @@ std::optional<Vec3> parse_vec(const std::string& s) {
   if (!(in >> x >> c1 >> y >> c2 >> z) || c1 != ',' || c2 != ',') return std::nullopt;
   return Vec3(x, y, z);
 }
+
+/// The recorded flight as the loop's input, step by step (open loop: the agents fly as recorded, whatever the
+/// commands): ranges between the interpolated poses, plus noise; displacements from the agents' successive poses.
+class TumFlight final : public LoopPort {
+ public:
+  TumFlight(const std::optional<Body> (&agents)[2], const std::vector<Body>& targets, double dt, double max_gap,
+            double sigma, std::uint64_t seed)
+      : agents_{&*agents[0], &*agents[1]}, targets_(targets), dt_(dt), max_gap_(max_gap), sigma_(sigma), rng_(seed) {
+    const std::size_t m = targets_.size();
+    frame_.ranges.resize(2 * m);
+    frame_.range_valid.resize(2 * m);
+    frame_.targets_true.resize(m);
+    frame_.has_truth = true;
+    for (int i = 0; i < 2; ++i) held_[i] = position(*agents_[i], 0).value_or(Vec3::Zero());
+    fill(0);
+  }
+  const Frame& frame() const override { return frame_; }
+  void apply(const std::array<Vec3, 2>&) override { fill(frame_.k + 1); }
+
+ private:
+  std::optional<Vec3> position(const Body& b, std::int64_t k) const {
+    auto p = b.trajectory.at(static_cast<double>(k) * dt_, max_gap_);
+    if (p) *p += b.offset;
+    return p;
+  }
+  bool center_at(std::int64_t k, Vec3& c) const {
+    c.setZero();
+    for (const Body& b : targets_) {
+      const auto p = position(b, k);
+      if (!p) return false;
+      c += *p / static_cast<double>(targets_.size());
+    }
+    return true;
+  }
+  void fill(std::int64_t k) {
+    Frame& f = frame_;
+    const std::size_t m = targets_.size();
+    f.k = k;
+    f.t = static_cast<double>(k) * dt_;
+    std::array<bool, 2> seen{};
+    for (int i = 0; i < 2; ++i) {
+      const auto p = position(*agents_[i], k);
+      seen[i] = p.has_value();
+      const Vec3 now = p.value_or(held_[i]);  // no pose: the agent is taken to hold still, its ranges missing
+      f.displacements[i] = k == 0 ? Vec3::Zero() : Vec3(now - held_[i]);
+      held_[i] = now;
+      f.agents[i] = f.agents_true[i] = now;
+    }
+    for (std::size_t j = 0; j < m; ++j) {
+      const auto s = position(targets_[j], k);
+      if (s) f.targets_true[j] = *s;
+      for (int i = 0; i < 2; ++i) {
+        const bool ok = s && seen[i];
+        f.range_valid[i * m + j] = ok;
+        f.ranges[i * m + j] = ok ? (f.agents[i] - *s).norm() + (sigma_ > 0 ? sigma_ * noise_(rng_) : 0.0) : NAN;
+      }
+    }
+    Vec3 c, c_next;
+    const bool have_c = center_at(k, c);
+    f.center_true = have_c ? c : f.center_true;
+    f.center_displacement_true = have_c && center_at(k + 1, c_next) ? Vec3(c_next - c) : Vec3::Zero();
+  }
+
+  std::array<const Body*, 2> agents_;
+  const std::vector<Body>& targets_;
+  double dt_, max_gap_, sigma_;
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> noise_{0.0, 1.0};
+  std::array<Vec3, 2> held_{Vec3::Zero(), Vec3::Zero()};
+  Frame frame_;
+};
 
 void usage(std::FILE* to) {
   std::fprintf(to,
@@ -158,54 +230,14 @@ int import_tum(const std::vector<std::string>& args) {
     return 1;
   }
 
-  EncirclementLoop loop(h.gains, h.setup);
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> noise(0.0, 1.0);
-  Frame f;
-  f.ranges.resize(2 * m);
-  f.range_valid.resize(2 * m);
-  f.targets_true.resize(m);
-  f.has_truth = true;
-  std::array<Vec3, 2> held = {*a0, *a1};
+  TumFlight flight(agent, targets, dt, max_gap, sigma, seed);
+  ClosedLoop closed(h.gains, h.setup);
   std::size_t missing = 0;
-  auto center_at = [&](std::int64_t k, Vec3& c) {
-    c.setZero();
-    for (const Body& b : targets) {
-      auto p = position(b, k);
-      if (!p) return false;
-      c += *p / static_cast<double>(m);
-    }
-    return true;
-  };
-  for (std::int64_t k = 0; k < steps; ++k) {
-    f.k = k;
-    f.t = static_cast<double>(k) * dt;
-    std::array<bool, 2> seen{};
-    for (int i = 0; i < 2; ++i) {
-      const auto p = position(*agent[i], k);
-      seen[i] = p.has_value();
-      const Vec3 now = p.value_or(held[i]);  // no pose: the agent is taken to hold still, its ranges missing
-      f.displacements[i] = k == 0 ? Vec3::Zero() : Vec3(now - held[i]);
-      held[i] = now;
-      f.agents[i] = f.agents_true[i] = now;
-    }
-    for (std::size_t j = 0; j < m; ++j) {
-      const auto s = position(targets[j], k);
-      if (s) f.targets_true[j] = *s;
-      for (int i = 0; i < 2; ++i) {
-        const bool ok = s && seen[i];
-        f.range_valid[i * m + j] = ok;
-        f.ranges[i * m + j] = ok ? (f.agents[i] - *s).norm() + (sigma > 0 ? sigma * noise(rng) : 0.0) : NAN;
-        missing += !ok;
-      }
-    }
-    Vec3 c, c_next;
-    const bool have_c = center_at(k, c);
-    f.center_true = have_c ? c : f.center_true;
-    f.center_displacement_true = have_c && center_at(k + 1, c_next) ? Vec3(c_next - c) : Vec3::Zero();
-    const StepResult r = loop.step(f);
-    if (!log.write(log_format::frame(f, r, {}))) break;
-  }
+  for (std::int64_t k = 0; k < steps && log.is_open(); ++k)
+    closed.step(flight, [&](const Frame& f, const StepResult& r) {
+      missing += std::count(f.range_valid.begin(), f.range_valid.end(), 0);
+      if (!log.write(log_format::frame(f, r, {}))) log.close();  // the error is kept for the report below
+    });
   log.close();
   if (!log.error().empty()) {
     std::fprintf(stderr, "encircle import tum: %s\n", log.error().c_str());

@@ -1,7 +1,6 @@
 #include "server/run_command.h"
 
-#include "core/encirclement_loop.h"
-#include "core/run_statistics.h"
+#include "core/closed_loop.h"
 #include "replay/log_format.h"
 #include "replay/log_writer.h"
 #include "sensors/json_read.h"
@@ -187,7 +186,7 @@ int run_command(const std::vector<std::string>& args) {
     }
   }
 
-  EncirclementLoop loop(gains, setup);
+  ClosedLoop closed(gains, setup, opt->settle);
   std::vector<std::string> outside;
   for (const auto& p : validate(gains))
     if (p.severity == GainProblem::Severity::outside_proof) {
@@ -207,8 +206,6 @@ int run_command(const std::vector<std::string>& args) {
     }
   }
 
-  RunStatistics stats;
-  stats.settle_step = opt->settle;
   const bool show_progress = isatty(STDERR_FILENO) && steps >= 20000;
   const auto start = std::chrono::steady_clock::now();
   auto last_progress = start;
@@ -220,14 +217,12 @@ int run_command(const std::vector<std::string>& args) {
       while (!source->ready() && std::chrono::steady_clock::now() < until)
         std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
-    const Frame& f = source->frame();
-    const StepResult r = loop.step(f);
-    stats.add(r);
-    if (log.is_open() && !log.write(log_format::frame(f, r, outside)) && !log_failed) {
-      log_failed = true;
-      std::fprintf(stderr, "encircle run: %s; the run goes on without it\n", log.error().c_str());
-    }
-    source->apply(r.commands);
+    closed.step(*source, [&](const Frame& f, const StepResult& r) {
+      if (log.is_open() && !log.write(log_format::frame(f, r, outside)) && !log_failed) {
+        log_failed = true;
+        std::fprintf(stderr, "encircle run: %s; the run goes on without it\n", log.error().c_str());
+      }
+    });
     if (show_progress && (k & 1023) == 0) {
       const auto now = std::chrono::steady_clock::now();
       if (now - last_progress > std::chrono::milliseconds(250)) {
@@ -244,6 +239,7 @@ int run_command(const std::vector<std::string>& args) {
     std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
   }
 
+  const RunStatistics& stats = closed.statistics();
   if (opt->summary) {
     auto finite_or_null = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
     nlohmann::json s{{opt->rig.empty() ? "scenario" : "rig", opt->rig.empty() ? opt->scenario : opt->rig},
@@ -260,7 +256,7 @@ int run_command(const std::vector<std::string>& args) {
                      {"clearance_min_settled", finite_or_null(stats.clearance_min_settled)},
                      {"steps_under_b", stats.steps_under_b},
                      {"converged_from_step", stats.first_converged_step},
-                     {"radius_changes", loop.radius_changes()},
+                     {"radius_changes", closed.loop().radius_changes()},
                      {"saturated_steps", stats.saturated_steps},
                      {"measured_steps", stats.measured_steps},
                      {"steps_per_second", seconds > 0 ? stats.steps / seconds : 0.0}};

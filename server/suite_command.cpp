@@ -1,7 +1,6 @@
 #include "server/suite_command.h"
 
-#include "core/encirclement_loop.h"
-#include "core/run_statistics.h"
+#include "core/closed_loop.h"
 #include "sensors/json_read.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
@@ -137,22 +136,19 @@ RunRow run_one(const Scenario& s, const std::string& name, EstimatorKind estimat
   row.seed_index = seed_index;
   row.seed = s.noise.seed + static_cast<std::uint64_t>(seed_index);
   Simulator sim(s, row.seed);
-  EncirclementLoop loop(g, {s.center_estimate, s.target_weights()});
-  RunStatistics stats;
-  stats.settle_step = settle;
-  std::chrono::nanoseconds in_loop{0};
+  ClosedLoop closed(g, {s.center_estimate, s.target_weights()}, settle);
   std::optional<Vec3> center_start;
-  for (std::int64_t k = 0; k < s.steps; ++k) {
-    const Frame& f = sim.frame();
-    const auto t0 = std::chrono::steady_clock::now();
-    const StepResult r = loop.step(f);
-    in_loop += std::chrono::steady_clock::now() - t0;
-    stats.add(r);
-    // Moving: the true centre travels more than a centimetre from where it started.
-    if (!center_start) center_start = f.center_true;
-    if ((f.center_true - *center_start).norm() > 0.01) row.moving = true;
-    sim.apply(r.commands);
-  }
+  // The time of a whole closed-loop step (the simulator's world included) over the steps: the table's ns/step.
+  const auto t0 = std::chrono::steady_clock::now();
+  for (std::int64_t k = 0; k < s.steps; ++k)
+    closed.step(sim, [&](const Frame& f, const StepResult&) {
+      // Moving: the true centre travels more than a centimetre from where it started.
+      if (!center_start) center_start = f.center_true;
+      if ((f.center_true - *center_start).norm() > 0.01) row.moving = true;
+    });
+  const std::chrono::nanoseconds in_loop = std::chrono::steady_clock::now() - t0;
+  const RunStatistics& stats = closed.statistics();
+  const EncirclementLoop& loop = closed.loop();
   row.steps = stats.steps;
   row.as_error_mean = stats.as_error_mean();
   row.as_error_max = stats.as_error_max;

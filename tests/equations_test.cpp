@@ -1,5 +1,5 @@
 // Each equation of ALGORITHM.md §2 against an independent formula or numbers worked by hand.
-#include "core/center_estimator.h"
+#include "core/center_rls.h"
 #include "core/controller.h"
 #include "core/displacement_output.h"
 #include "core/fwnn.h"

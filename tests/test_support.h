@@ -1,7 +1,6 @@
 #pragma once
 // Helpers shared by the tests: matrix comparisons that print both sides, and small scenario builders.
-#include "core/encirclement_loop.h"
-#include "core/run_statistics.h"
+#include "core/closed_loop.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
 
@@ -82,16 +81,12 @@ inline RunStatistics run_closed_loop(const Scenario& s, std::int64_t steps,
                                      const std::function<void(const Frame&, const StepResult&)>& each = {},
                                      std::int64_t settle = 50) {
   Simulator sim(s);
-  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
-  RunStatistics stats;
-  stats.settle_step = settle;
-  for (std::int64_t k = 0; k < steps; ++k) {
-    const StepResult r = loop.step(sim.frame());
-    stats.add(r);
-    if (each) each(sim.frame(), r);
-    sim.apply(r.commands);
-  }
-  return stats;
+  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()}, settle);
+  for (std::int64_t k = 0; k < steps; ++k)
+    closed.step(sim, [&](const Frame& f, const StepResult& r) {
+      if (each) each(f, r);
+    });
+  return closed.statistics();
 }
 
 }  // namespace encircle::test

@@ -1,4 +1,4 @@
-#include "core/center_estimator.h"
+#include "core/center_rls.h"
 
 #include <Eigen/Eigenvalues>
 
