@@ -1,6 +1,6 @@
 #include "replay/log_format.h"
 
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/scenario.h"
 
 #include <chrono>

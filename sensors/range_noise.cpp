@@ -1,6 +1,6 @@
 #include "sensors/range_noise.h"
 
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,6 +1,6 @@
 #include "sensors/rig.h"
 
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/scenario.h"
 
 #include <cmath>
@@ -94,7 +94,7 @@ Rig parse_rig(const json& doc, const std::string& origin, const std::filesystem:
     }
     r.max_gap = o.number_in("max_gap", r.max_gap, 1e-3, 60.0);
     r.silence_timeout = o.number_in("silence_timeout", r.silence_timeout, 0.01, 60.0);
-    if (o.has("listen")) r.listen = json_read::host_port(o.at("listen"), "listen", 0);
+    if (o.has("listen")) r.listen = read_udp_address(o.at("listen"), "listen", 0);
     if (o.has("files")) {
       const json& files = o.at("files");
       if (!files.is_object() || files.empty())

@@ -5,6 +5,7 @@
 // commands out ("commands", read by uplink/). Unknown keys are errors, as in scenario files.
 #include "core/gains.h"
 #include "core/types.h"
+#include "net/udp_address.h"
 
 #include <nlohmann/json.hpp>
 
@@ -48,7 +49,7 @@ struct Rig {
   std::vector<std::string> target_bodies;  ///< pose_stream: body names; camera: one entry per marker
   double max_gap = 0.5;               ///< no interpolation across a longer gap between two poses [s]
   double silence_timeout = 1.0;       ///< a step waits at most this long for a silent body, then goes ahead [s]
-  std::optional<std::pair<std::string, unsigned short>> listen;  ///< live poses: UDP host, port
+  std::optional<UdpAddress> listen;   ///< live poses: where they are received
   std::vector<PoseFileSpec> files;    ///< recorded poses
   double range_sigma = 0.0;           ///< Gaussian noise added to each range [m]
   std::uint64_t seed = 1;

@@ -3,6 +3,7 @@
 // Documented in docs/scenario-format.md.
 #include "core/gains.h"
 #include "core/types.h"
+#include "json/gains_json.h"
 #include "sensors/range_noise.h"
 
 #include <nlohmann/json.hpp>
@@ -90,9 +91,5 @@ constexpr std::uintmax_t kMaxScenarioBytes = 16u << 20;
 Scenario load_scenario(const std::filesystem::path& file);
 /// Validates a parsed document; `origin` prefixes error messages; relative paths inside are taken from `base`.
 Scenario parse_scenario(const nlohmann::json& doc, const std::string& origin = "", const std::filesystem::path& base = ".");
-
-/// Gains from a JSON object of {name: value} on top of `base`; unknown names are errors.
-Gains parse_gains(const nlohmann::json& j, const std::string& path, Gains base);
-nlohmann::json gains_to_json(const Gains& g);
 
 }  // namespace encircle

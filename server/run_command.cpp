@@ -3,12 +3,12 @@
 #include "core/closed_loop.h"
 #include "replay/log_format.h"
 #include "replay/log_writer.h"
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/scenario.h"
 #include "sensors/rig.h"
 #include "sensors/simulator.h"
 #include "server/cli_args.h"
-#include "server/rig_source.h"
+#include "sensors/rig_source.h"
 
 #include <nlohmann/json.hpp>
 
@@ -153,7 +153,7 @@ int run_command(const std::vector<std::string>& args) {
         return 2;
       }
       steps = opt->steps ? (s->length() < 0 ? *opt->steps : std::min(*opt->steps, s->length())) : s->length();
-      if (r.listen) std::fprintf(stderr, "encircle run: waiting for poses on udp %s:%u\n", r.listen->first.c_str(), unsigned(s->listen_port()));
+      if (r.listen) std::fprintf(stderr, "encircle run: waiting for poses on udp %s:%u\n", r.listen->host.c_str(), unsigned(s->listen_port()));
       source = std::move(s);
     }
   } catch (const json_read::Error& e) {
@@ -201,7 +201,7 @@ int run_command(const std::vector<std::string>& args) {
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     if (!source->ready()) {
       std::fprintf(stderr, "encircle run: no poses from every body in 60 s on udp %s:%u; stopping\n",
-                   rig->rig().listen->first.c_str(), unsigned(rig->listen_port()));
+                   rig->rig().listen->host.c_str(), unsigned(rig->listen_port()));
       return 1;
     }
   }

@@ -1,9 +1,9 @@
 #include "server/serve_command.h"
 
 #include "replay/log_reader.h"
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "server/http_policy.h"
-#include "server/rig_source.h"
+#include "sensors/rig_source.h"
 #include "server/server.h"
 
 #include <boost/asio/ip/address.hpp>

@@ -3,10 +3,10 @@
 #include "replay/log_format.h"
 #include "replay/player_clock.h"
 #include "replay/recorded_source.h"
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/simulator.h"
 #include "server/http_policy.h"
-#include "server/rig_source.h"
+#include "sensors/rig_source.h"
 #include "server/source_catalog.h"
 
 #include <cstdio>

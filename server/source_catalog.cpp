@@ -1,6 +1,6 @@
 #include "server/source_catalog.h"
 
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/scenario.h"
 #include "server/http_policy.h"
 

@@ -1,6 +1,7 @@
 #include "server/stand_in_command.h"
 
-#include "sensors/json_read.h"
+#include "json/json_read.h"
+#include "net/udp_address.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
 #include "server/cli_args.h"
@@ -40,16 +41,10 @@ void help(std::FILE* to) {
 
 /// "host:port" (IPv4) as a socket address, read by the same rule as a rig's addresses.
 std::optional<sockaddr_in> address(const std::string& text) {
-  try {
-    const auto [host, port] = json_read::host_port(text, "", 1);
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_port = htons(port);
-    ::inet_pton(AF_INET, host.c_str(), &a.sin_addr);
-    return a;
-  } catch (const json_read::Error&) {
-    return std::nullopt;
-  }
+  std::string why;
+  const auto a = parse_udp_address(text, 1, why);
+  if (!a) return std::nullopt;
+  return a->sockaddr();
 }
 
 /// The step's command line, if it is one: {"k": K, "u1": [3], "u2": [3]} with finite numbers.

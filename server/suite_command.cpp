@@ -1,7 +1,7 @@
 #include "server/suite_command.h"
 
 #include "core/closed_loop.h"
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
 #include "server/cli_args.h"

@@ -1,5 +1,5 @@
 // Range noise measured on real UWB sensors, and the simulator drawing from it.
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/range_noise.h"
 #include "test_support.h"
 

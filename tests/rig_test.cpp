@@ -1,10 +1,10 @@
 // Rigs (issue 4): ranges from recorded and live pose streams and from cameras, and the commands going out.
 #include "marker_render.h"
 #include "replay/log_reader.h"
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/marker_edges.h"
 #include "sensors/tum.h"
-#include "server/rig_source.h"
+#include "sensors/rig_source.h"
 #include "test_support.h"
 #include "udp_support.h"
 

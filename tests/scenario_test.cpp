@@ -1,5 +1,5 @@
 // Scenario files: every shipped one loads; every kind of mistake gets its own message naming the JSON path.
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/tum.h"
 #include "test_support.h"
 

@@ -1,7 +1,7 @@
 // What a hostile client tries against `encircle serve` (docs/reliability.md, "Hostile clients"): each test is one
 // finding, reproduced on loopback as a web page or a script would, failing before its fix.
 #include "server/http_policy.h"
-#include "server/rig_source.h"
+#include "sensors/rig_source.h"
 #include "server/source_catalog.h"
 #include "server_support.h"
 
@@ -385,7 +385,8 @@ TEST_F(HostileClient, TheLogsFolderHasAQuotaAndNewRecordingsARate) {
   const json stopped = d.read_until([](const json& m) { return m["type"] == "event" && m["event"] == "recording" && m["state"] == "stopped"; }, 20000);
   ASSERT_TRUE(stopped.is_object());
   EXPECT_NE(stopped["reason"].get<std::string>().find("the logs folder reached its"), std::string::npos) << stopped.dump();
-  EXPECT_TRUE(d.next_state()["recording"].is_null());
+  // A state serialised before the stop may still be on its way (events go first): the next few say null.
+  EXPECT_TRUE(d.read_until([](const json& m) { return m["type"] == "state" && m["recording"].is_null(); }, 50).is_object());
   std::uintmax_t total = 0;
   for (const auto& e : fs::directory_iterator(dir)) total += fs::file_size(e.path());
   EXPECT_LE(total, o.session.log_quota.max_bytes + 64 * 1024) << "within the quota, give or take one flush";
@@ -426,8 +427,8 @@ TEST_F(HostileClient, ARecordingWhoseFolderIsRemovedStopsWithTheReasonAndTheLoop
   ASSERT_TRUE(stopped.is_object());
   EXPECT_NE(stopped["reason"].get<std::string>().find("the file was deleted (or its folder removed) while recording"),
             std::string::npos) << stopped.dump();
-  const json after = c.next_state();
-  EXPECT_TRUE(after["recording"].is_null()) << after["recording"].dump();
+  const json after = c.read_until([](const json& m) { return m["type"] == "state" && m["recording"].is_null(); }, 50);
+  ASSERT_TRUE(after.is_object()) << "state.recording stays set";
   const int k = after["k"];
   EXPECT_TRUE(c.read_until([k](const json& m) { return m["type"] == "state" && m["k"].get<int>() > k + 5; }).is_object());
 }

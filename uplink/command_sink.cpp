@@ -1,6 +1,6 @@
 #include "uplink/command_sink.h"
 
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -20,19 +20,6 @@ using json_read::Object;
 
 namespace {
 
-UdpAddress parse_address(const nlohmann::json& j, const std::string& path) {
-  const auto [host, port] = json_read::host_port(j, path, 1);
-  return {host, port};
-}
-
-sockaddr_in to_sockaddr(const UdpAddress& a) {
-  sockaddr_in s{};
-  s.sin_family = AF_INET;
-  s.sin_port = htons(a.port);
-  ::inet_pton(AF_INET, a.host.c_str(), &s.sin_addr);
-  return s;
-}
-
 std::string number(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.17g", v);  // round-trips: the flight stack gets the loop's numbers
@@ -47,14 +34,14 @@ CommandOutputConfig parse_command_output(const nlohmann::json& j, const std::str
   const std::string format = o.string("format", "json");
   if (format == "json") {
     c.format = CommandOutputConfig::Format::json;
-    c.to = parse_address(o.at("to"), o.path("to"));
+    c.to = read_udp_address(o.at("to"), o.path("to"), 1);
     if (o.has("tellos") || o.has("rc_per_mps") || o.has("max_rc"))
       throw Error(path, "tellos, rc_per_mps and max_rc belong to \"format\": \"tello\"");
   } else if (format == "tello") {
     c.format = CommandOutputConfig::Format::tello;
     if (o.has("to")) throw Error(o.path("to"), "a Tello output names its drones in \"tellos\"");
     const auto& list = json_read::array(o.at("tellos"), o.path("tellos"), 2, 2);
-    for (std::size_t i = 0; i < 2; ++i) c.tellos[i] = parse_address(list[i], json_read::index(o.path("tellos"), i));
+    for (std::size_t i = 0; i < 2; ++i) c.tellos[i] = read_udp_address(list[i], json_read::index(o.path("tellos"), i), 1);
     c.rc_per_mps = o.number_in("rc_per_mps", c.rc_per_mps, 1.0, 1000.0);
     c.max_rc = static_cast<int>(o.integer("max_rc", c.max_rc, 1, 100));
   } else {
@@ -83,7 +70,7 @@ CommandSink::CommandSink(CommandOutputConfig config) : config_(std::move(config)
   if (fd_ < 0) throw std::runtime_error("cannot open a UDP socket for commands: " + std::string(std::strerror(errno)));
   const bool tello = config_.format == CommandOutputConfig::Format::tello;
   for (int i = 0; i < 2; ++i) {
-    addresses_[i] = to_sockaddr(tello ? config_.tellos[i] : config_.to);
+    addresses_[i] = (tello ? config_.tellos[i] : config_.to).sockaddr();
   }
   if (tello)
     for (int i = 0; i < 2; ++i) send_to(i, "command");  // enter SDK mode; the drone answers "ok", which we ignore

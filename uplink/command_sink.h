@@ -3,6 +3,7 @@
 // loop's u_1, u_2 go out over UDP, either as one JSON line per step for an external flight stack or as DJI Tello
 // SDK `rc` velocity commands. Sending never blocks the loop: a datagram that cannot go is counted, not retried.
 #include "core/types.h"
+#include "net/udp_address.h"
 
 #include <nlohmann/json.hpp>
 #include <netinet/in.h>
@@ -13,11 +14,6 @@
 #include <string>
 
 namespace encircle {
-
-struct UdpAddress {
-  std::string host = "127.0.0.1";  ///< IPv4 address
-  unsigned short port = 0;
-};
 
 struct CommandOutputConfig {
   enum class Format { json, tello };

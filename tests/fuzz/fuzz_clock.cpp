@@ -3,7 +3,7 @@
 // (as a replay reads it); what follows drives the clock. Whatever comes, the position is a frame of the log.
 #include "replay/log_format.h"
 #include "replay/player_clock.h"
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 
 #include <cstdint>
 #include <cstdlib>

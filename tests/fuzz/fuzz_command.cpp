@@ -1,7 +1,7 @@
 // libFuzzer harness: one WebSocket text message through the command parser, then any gains it carries through
 // the gain parser and validation, as the session does. Must never crash; errors are values.
 #include "core/gains.h"
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/scenario.h"
 #include "server/protocol.h"
 

@@ -1,7 +1,7 @@
 // libFuzzer harness: bytes as a rig file (sensors/rig.h), then its "commands" block as the command output reads
 // it (uplink/). Only json_read::Error may come out. Nothing is opened: a fuzzed rig must not bind ports or read
 // the machine's files, so the harness stops where RigSource would start.
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/rig.h"
 #include "uplink/command_sink.h"
 

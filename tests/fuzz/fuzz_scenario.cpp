@@ -2,7 +2,7 @@
 // json_read::Error may come out of the loader. Relative paths resolve under a folder that does not exist, so the
 // fuzzer cannot make the harness read the machine's files.
 #include "core/encirclement_loop.h"
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
 

@@ -1,8 +1,7 @@
-#include "sensors/json_read.h"
+#include "json/json_read.h"
 
 #include <cstdio>
 
-#include <arpa/inet.h>
 
 #include <cmath>
 #include <cstdlib>
@@ -120,21 +119,6 @@ const json& array(const json& j, const std::string& path, std::size_t min_size, 
     throw Error(path, "expected " + std::to_string(min_size) + ".." + std::to_string(max_size) + " entries, got " +
                           std::to_string(j.size()));
   return j;
-}
-
-std::pair<std::string, unsigned short> host_port(const json& j, const std::string& path, int lowest_port) {
-  if (!j.is_string()) throw Error(path, "expected \"host:port\", got " + type_name(j));
-  const std::string s = j;
-  const auto colon = s.rfind(':');
-  if (colon == std::string::npos) throw Error(path, "\"" + s + "\" is not host:port");
-  const std::string host = s.substr(0, colon), port = s.substr(colon + 1);
-  in_addr probe{};
-  if (::inet_pton(AF_INET, host.c_str(), &probe) != 1) throw Error(path, "\"" + host + "\" is not an IPv4 address");
-  char* end = nullptr;
-  const long p = std::strtol(port.c_str(), &end, 10);
-  if (port.empty() || *end != '\0' || p < lowest_port || p > 65535)
-    throw Error(path, "\"" + port + "\" is not a port " + std::to_string(lowest_port) + "..65535");
-  return {host, static_cast<unsigned short>(p)};
 }
 
 json parse(const std::string& text, const std::string& origin) {

@@ -1,26 +1,19 @@
-#include "server/rig_source.h"
+#include "sensors/rig_source.h"
 
 #include "sensors/tum.h"
 
 namespace encircle {
 
-namespace {
-
-bool is_loopback(const std::string& ipv4) { return ipv4.rfind("127.", 0) == 0; }
-
-}  // namespace
-
 std::vector<std::string> network_reach(const Rig& rig) {
   std::vector<std::string> out;
-  auto address = [](const std::string& host, unsigned short port) { return host + ":" + std::to_string(port); };
-  if (rig.listen && !is_loopback(rig.listen->first)) out.push_back("listens on " + address(rig.listen->first, rig.listen->second));
+  if (rig.listen && !rig.listen->loopback()) out.push_back("listens on " + rig.listen->text());
   if (!rig.commands.is_null()) {
     const CommandOutputConfig c = parse_command_output(rig.commands, "commands");
     std::vector<UdpAddress> to;
     if (c.format == CommandOutputConfig::Format::json) to.push_back(c.to);
     else to.assign(c.tellos.begin(), c.tellos.end());
     for (const auto& a : to)
-      if (!is_loopback(a.host)) out.push_back("sends commands to " + address(a.host, a.port));
+      if (!a.loopback()) out.push_back("sends commands to " + a.text());
   }
   return out;
 }
@@ -50,7 +43,7 @@ RigSource::RigSource(const Rig& rig) : rig_(rig) {
     }
     if (rig_.listen) {
       try {
-        receiver_ = std::make_unique<UdpPoseReceiver>(*poses_, rig_.listen->first, rig_.listen->second);
+        receiver_ = std::make_unique<UdpPoseReceiver>(*poses_, rig_.listen->host, rig_.listen->port);
       } catch (const std::runtime_error& e) {
         throw RigError(std::string("listen: ") + e.what());
       }
@@ -111,7 +104,7 @@ std::string RigSource::describe() const {
   if (poses_) {
     if (cameras_) s += "; agents from a ";
     s += poses_->describe();
-    if (receiver_) s += " (udp " + rig_.listen->first + ":" + std::to_string(receiver_->port()) + ")";
+    if (receiver_) s += " (udp " + rig_.listen->host + ":" + std::to_string(receiver_->port()) + ")";
     if (!rig_.files.empty()) s += " (" + std::to_string(rig_.files.size()) + " pose files)";
   }
   if (commands_) s += "; " + commands_->describe();

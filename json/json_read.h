@@ -1,7 +1,8 @@
 #pragma once
 // Strict reading of JSON documents written by people: every mistake is reported with the JSON path where it
 // happened ("targets[2].motion.points[5]: expected [k, x, y, z]"), and unknown keys are errors, so a typo is
-// never silently ignored. Shared by the scenario loader, the log reader and the wire protocol.
+// never silently ignored. Shared by the scenario and rig loaders, the log reader and the wire protocol (json/: it depends on core and
+// nlohmann-json only).
 #include "core/types.h"
 
 #include <nlohmann/json.hpp>
@@ -59,9 +60,6 @@ class Object {
 double number(const json& j, const std::string& path);
 Vec3 vec3(const json& j, const std::string& path);
 const json& array(const json& j, const std::string& path, std::size_t min_size, std::size_t max_size);
-
-/// "host:port" with an IPv4 host; ports from `lowest_port` (0: any free one may be asked for) to 65535.
-std::pair<std::string, unsigned short> host_port(const json& j, const std::string& path, int lowest_port);
 
 /// Parses text, turning nlohmann's byte offset into "line L, column C".
 json parse(const std::string& text, const std::string& origin);
