@@ -34,6 +34,7 @@ add_subdirectory(sensors)
 add_subdirectory(replay)
 add_subdirectory(plot)
 add_subdirectory(server)
+add_subdirectory(app)
 
 enable_testing()
 add_subdirectory(tests)

@@ -1,6 +1,8 @@
 // The `encircle run` contract of DESIGN.md, exercised on the built program.
 #include "test_support.h"
 
+#include <nlohmann/json.hpp>
+
 #include <array>
 #include <cstdio>
 #include <filesystem>

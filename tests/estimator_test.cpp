@@ -1,6 +1,6 @@
 // Beyond the paper: the Kalman estimator on [C, h] against the paper's, and switching between them mid-run.
 #include "core/kalman_estimator.h"
-#include "test_support.h"
+#include "simulation_support.h"
 
 #include <Eigen/Eigenvalues>
 

@@ -1,7 +1,7 @@
 // The composed loop against the paper's reported behaviour and the project's safety requirements.
 #include "core/encirclement_loop.h"
 #include "core/range_screen.h"
-#include "test_support.h"
+#include "simulation_support.h"
 
 #include <Eigen/Eigenvalues>
 

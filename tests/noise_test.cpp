@@ -1,7 +1,7 @@
 // Range noise measured on real UWB sensors, and the simulator drawing from it.
 #include "json/json_read.h"
 #include "sensors/range_noise.h"
-#include "test_support.h"
+#include "simulation_support.h"
 
 #include <algorithm>
 #include <filesystem>

@@ -3,7 +3,7 @@
 #include "replay/log_writer.h"
 #include "replay/player_clock.h"
 #include "replay/recorded_source.h"
-#include "test_support.h"
+#include "simulation_support.h"
 
 #include <csignal>
 #include <cstring>

@@ -5,7 +5,7 @@
 #include "sensors/marker_edges.h"
 #include "sensors/tum.h"
 #include "sensors/rig_source.h"
-#include "test_support.h"
+#include "simulation_support.h"
 #include "udp_support.h"
 
 #include <opencv2/videoio.hpp>

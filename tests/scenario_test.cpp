@@ -1,7 +1,7 @@
 // Scenario files: every shipped one loads; every kind of mistake gets its own message naming the JSON path.
 #include "json/json_read.h"
 #include "sensors/tum.h"
-#include "test_support.h"
+#include "simulation_support.h"
 
 #include <filesystem>
 #include <fstream>

@@ -1,5 +1,5 @@
 // `encircle suite` and `encircle plot` on the built program, and the suite's safety property.
-#include "test_support.h"
+#include "simulation_support.h"
 
 #include <opencv2/imgcodecs.hpp>
 

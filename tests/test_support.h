@@ -1,8 +1,6 @@
 #pragma once
-// Helpers shared by the tests: matrix comparisons that print both sides, and small scenario builders.
-#include "core/closed_loop.h"
-#include "sensors/scenario.h"
-#include "sensors/simulator.h"
+// Helpers shared by the tests: matrix comparisons that print both sides, the program and temporary folders.
+// Nothing here needs more than core/ (simulation_support.h adds scenarios and the closed loop).
 
 #include <gtest/gtest.h>
 
@@ -63,30 +61,6 @@ inline std::filesystem::path temp_dir(const std::string& name) {
   std::filesystem::remove_all(p);
   std::filesystem::create_directories(p);
   return p;
-}
-
-inline Scenario scenario_from(const std::string& json_text) {
-  return parse_scenario(nlohmann::json::parse(json_text), "test scenario");
-}
-
-inline Scenario paper_scenario_with(const std::string& targets_json, const std::string& gains_json = "{}") {
-  Scenario s = scenario_from(R"({"agents": [[0, 3, 0.5], [0, 6, 0.5]], "center_estimate": [0, 0, 0.5],
-                                  "targets": )" + targets_json + "}");
-  s.gains = parse_gains(nlohmann::json::parse(gains_json), "gains", s.gains);
-  return s;
-}
-
-/// Runs the closed loop for `steps`, calling `each` with every frame and result.
-inline RunStatistics run_closed_loop(const Scenario& s, std::int64_t steps,
-                                     const std::function<void(const Frame&, const StepResult&)>& each = {},
-                                     std::int64_t settle = 50) {
-  Simulator sim(s);
-  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()}, settle);
-  for (std::int64_t k = 0; k < steps; ++k)
-    closed.step(sim, [&](const Frame& f, const StepResult& r) {
-      if (each) each(f, r);
-    });
-  return closed.statistics();
 }
 
 }  // namespace encircle::test

@@ -1,11 +1,11 @@
 // encircle: the program. Subcommands live in their own files; this only dispatches.
-#include "server/export_command.h"
-#include "server/import_command.h"
-#include "server/plot_command.h"
-#include "server/run_command.h"
-#include "server/serve_command.h"
-#include "server/stand_in_command.h"
-#include "server/suite_command.h"
+#include "app/export_command.h"
+#include "app/import_command.h"
+#include "app/plot_command.h"
+#include "app/run_command.h"
+#include "app/serve_command.h"
+#include "app/stand_in_command.h"
+#include "app/suite_command.h"
 
 #include <csignal>
 #include <cstdio>

@@ -1,4 +1,4 @@
-#include "server/run_command.h"
+#include "app/run_command.h"
 
 #include "core/closed_loop.h"
 #include "replay/log_format.h"
@@ -7,7 +7,7 @@
 #include "sensors/scenario.h"
 #include "sensors/rig.h"
 #include "sensors/simulator.h"
-#include "server/cli_args.h"
+#include "app/cli_args.h"
 #include "sensors/rig_source.h"
 
 #include <nlohmann/json.hpp>

@@ -1,5 +1,6 @@
-#include "server/import_command.h"
+#include "app/import_command.h"
 
+#include "app/cli_args.h"
 #include "core/closed_loop.h"
 #include "replay/log_format.h"
 #include "replay/log_writer.h"
@@ -8,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <optional>
 #include <random>
@@ -151,7 +153,6 @@ int import_tum(const std::vector<std::string>& args) {
       std::fprintf(stderr, "encircle import tum: %s '%s' is not %s\n", a.c_str(), v.c_str(), what);
       return 2;
     };
-    char* end = nullptr;
     if (a == "--agent1" || a == "--agent2" || a == "--target") {
       auto b = parse_body(v);
       if (!b) return bad("FILE or FILE@dx,dy,dz");
@@ -160,17 +161,15 @@ int import_tum(const std::vector<std::string>& args) {
     } else if (a == "--out") {
       out = v;
     } else if (a == "--dt") {
-      dt = std::strtod(v.c_str(), &end);
-      if (*end || !(dt >= 1e-3 && dt <= 60)) return bad("a step from 0.001 to 60 s");
+      if (!parse_number(v, 1e-3, 60, dt)) return bad("a step from 0.001 to 60 s");
     } else if (a == "--max-gap") {
-      max_gap = std::strtod(v.c_str(), &end);
-      if (*end || !(max_gap > 0)) return bad("a positive number of seconds");
+      if (!parse_number(v, 1e-6, 3600, max_gap)) return bad("a number of seconds from 1e-6 to 3600");
     } else if (a == "--range-sigma") {
-      sigma = std::strtod(v.c_str(), &end);
-      if (*end || !(sigma >= 0 && sigma <= 100)) return bad("a noise from 0 to 100 m");
+      if (!parse_number(v, 0, 100, sigma)) return bad("a noise from 0 to 100 m");
     } else if (a == "--seed") {
-      seed = std::strtoull(v.c_str(), &end, 10);
-      if (*end) return bad("a non-negative integer");
+      std::int64_t n = 0;
+      if (!parse_integer(v, 0, std::numeric_limits<std::int64_t>::max(), n)) return bad("a non-negative integer");
+      seed = static_cast<std::uint64_t>(n);
     } else if (a == "--center-estimate") {
       center = parse_vec(v);
       if (!center) return bad("x,y,z");

@@ -1,10 +1,10 @@
-#include "server/stand_in_command.h"
+#include "app/stand_in_command.h"
 
 #include "json/json_read.h"
 #include "net/udp_address.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
-#include "server/cli_args.h"
+#include "app/cli_args.h"
 
 #include <nlohmann/json.hpp>
 

@@ -1,8 +1,8 @@
-#include "server/plot_command.h"
+#include "app/plot_command.h"
 
 #include "plot/figures.h"
 #include "replay/log_reader.h"
-#include "server/cli_args.h"
+#include "app/cli_args.h"
 
 #include <opencv2/imgcodecs.hpp>
 

@@ -1,10 +1,10 @@
-#include "server/suite_command.h"
+#include "app/suite_command.h"
 
 #include "core/closed_loop.h"
 #include "json/json_read.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
-#include "server/cli_args.h"
+#include "app/cli_args.h"
 
 #include <algorithm>
 #include <atomic>

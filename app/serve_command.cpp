@@ -1,7 +1,8 @@
-#include "server/serve_command.h"
+#include "app/serve_command.h"
 
 #include "replay/log_reader.h"
 #include "json/json_read.h"
+#include "app/cli_args.h"
 #include "server/http_policy.h"
 #include "sensors/rig_source.h"
 #include "server/server.h"
@@ -57,34 +58,6 @@ void help(std::FILE* to) {
                "  --threads N           network threads (default 1)\n");
 }
 
-bool parse_number(const std::string& text, double low, double high, double& out) {
-  char* end = nullptr;
-  const double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || *end != '\0' || !(v >= low && v <= high)) return false;
-  out = v;
-  return true;
-}
-
-/// "512M", "4G", "1000000": bytes from 1 MiB to 1 TiB.
-bool parse_bytes(const std::string& text, double& out) {
-  if (text.empty()) return false;
-  double scale = 1;
-  std::string digits = text;
-  switch (std::toupper(static_cast<unsigned char>(text.back()))) {
-    case 'K': scale = 1024.0; break;
-    case 'M': scale = 1024.0 * 1024; break;
-    case 'G': scale = 1024.0 * 1024 * 1024; break;
-    default: break;
-  }
-  if (scale > 1) digits.pop_back();
-  double v = 0;
-  if (!parse_number(digits, 0, 1e15, v)) return false;
-  v *= scale;
-  if (!(v >= 1024.0 * 1024 && v <= 1024.0 * 1024 * 1024 * 1024)) return false;
-  out = std::floor(v);
-  return true;
-}
-
 }  // namespace
 
 int serve_command(const std::vector<std::string>& args) {
@@ -108,6 +81,8 @@ int serve_command(const std::vector<std::string>& args) {
     }
     const std::string v = takes_value ? args[++i] : "";
     double n = 0;
+    std::int64_t count = 0;
+    std::uint64_t bytes = 0;
     auto bad = [&](const char* what) {
       std::fprintf(stderr, "encircle serve: %s '%s' is not %s\n", a.c_str(), v.c_str(), what);
       return 2;
@@ -118,8 +93,8 @@ int serve_command(const std::vector<std::string>& args) {
       if (ec) return bad("an IP address");
       o.host = v;
     } else if (a == "--port") {
-      if (!parse_number(v, 0, 65535, n) || n != static_cast<int>(n)) return bad("a port number 0..65535");
-      o.port = static_cast<unsigned short>(n);
+      if (!parse_integer(v, 0, 65535, count)) return bad("a port number 0..65535");
+      o.port = static_cast<unsigned short>(count);
     } else if (a == "--scenario") {
       o.session.scenario = v;
     } else if (a == "--scenarios") {
@@ -147,11 +122,11 @@ int serve_command(const std::vector<std::string>& args) {
     } else if (a == "--allow-network-rigs") {
       o.session.allow_network_rigs = true;
     } else if (a == "--logs-max-bytes") {
-      if (!parse_bytes(v, n)) return bad("a size in bytes (K, M, G suffixes allowed) from 1M to 1024G");
-      o.session.log_quota.max_bytes = static_cast<std::uintmax_t>(n);
+      if (!parse_bytes(v, bytes)) return bad("a size in bytes (K, M, G suffixes allowed) from 1M to 1024G");
+      o.session.log_quota.max_bytes = bytes;
     } else if (a == "--logs-max-files") {
-      if (!parse_number(v, 1, 1e6, n) || n != std::floor(n)) return bad("a count 1..1000000");
-      o.session.log_quota.max_files = static_cast<std::size_t>(n);
+      if (!parse_integer(v, 1, 1'000'000, count)) return bad("a count 1..1000000");
+      o.session.log_quota.max_files = static_cast<std::size_t>(count);
     } else if (a == "--recordings-per-minute") {
       if (!parse_number(v, 0.1, 600, n)) return bad("a rate from 0.1 to 600");
       o.session.recordings_per_minute = n;
@@ -162,8 +137,8 @@ int serve_command(const std::vector<std::string>& args) {
       if (!parse_number(v, 0.1, 240, n)) return bad("a rate from 0.1 to 240 Hz");
       o.session.display_rate_hz = n;
     } else if (a == "--threads") {
-      if (!parse_number(v, 1, 64, n) || n != static_cast<int>(n)) return bad("a thread count 1..64");
-      o.threads = static_cast<int>(n);
+      if (!parse_integer(v, 1, 64, count)) return bad("a thread count 1..64");
+      o.threads = static_cast<int>(count);
     } else if (a == "--paused") {
       o.session.start_playing = false;
     } else if (a == "--repeat") {

@@ -1,4 +1,4 @@
-#include "server/export_command.h"
+#include "app/export_command.h"
 
 #include "replay/log_reader.h"
 
