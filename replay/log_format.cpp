@@ -112,6 +112,18 @@ Header rig_header(const Rig& rig, const std::string& rig_path) {
   return h;
 }
 
+Header recorded_input_header(const Header& recorded, const std::string& log_path) {
+  Header h;
+  h.program = std::string("encircle ") + ENCIRCLE_VERSION;
+  h.created = utc_now_iso8601();
+  h.source = {{"kind", "recorded_input"}, {"log", log_path}};
+  h.targets = recorded.targets;
+  h.dt = recorded.dt;
+  h.setup = recorded.setup;
+  h.gains = recorded.gains;
+  return h;
+}
+
 Line frame(const Frame& f, const StepResult& r, const std::vector<std::string>& gains_outside_proof) {
   const std::size_t m = f.target_count();
   json ranges = json::array();

@@ -44,6 +44,9 @@ Line header(const Header& h);
 Header simulation_header(const Scenario& s, std::uint64_t seed, const std::string& scenario_path);
 /// The header of a run on a rig (sensors/rig.h): gamma_j = 1/M, the rig document in place of a scenario.
 Header rig_header(const Rig& rig, const std::string& rig_path);
+/// The header of a recomputation on the measurements of a log with header `recorded` (read from `log_path`): the
+/// recorded targets, dt and setup; the gains are the caller's.
+Header recorded_input_header(const Header& recorded, const std::string& log_path);
 /// One step: the frame's measurements (and truth when known) beside everything the loop computed.
 Line frame(const Frame& f, const StepResult& r, const std::vector<std::string>& gains_outside_proof);
 /// Something that happened between steps: a gain change, a source switch, a note. `detail` is merged in.

@@ -1,9 +1,11 @@
 #include "server/protocol.h"
 
+#include "json/gains_json.h"
+#include "json/json_read.h"
 #include "replay/log_format.h"
-#include "sensors/scenario.h"
 
 #include <cmath>
+#include <initializer_list>
 
 namespace encircle::protocol {
 
@@ -18,7 +20,49 @@ Parsed fail(json id, std::string reason) { return Parsed{std::nullopt, std::move
 const char* kTypes = "set_gains, control, select_source, list, auth";
 const char* kActions = "play, pause, step, reset, speed, seek, loop, record";
 
+/// The unknown-key rule of every file and message (json_read::Object), as a reason instead of a throw.
+std::string unknown_key(const json& j, const std::string& path, std::initializer_list<const char*> allowed) {
+  try {
+    json_read::Object(j, path, allowed);
+    return "";
+  } catch (const json_read::Error& e) {
+    return e.what();
+  }
+}
+
+std::string parse_source(const json& j, SourceRef& out) {
+  if (!j.is_object()) return "select_source needs \"source\", e.g. {\"kind\": \"scenario\", \"name\": \"paper-drift\"}";
+  const std::string kind = j.contains("kind") && j["kind"].is_string() ? j["kind"].get<std::string>() : "";
+  if (kind == "scenario") out.kind = SourceRef::Kind::scenario;
+  else if (kind == "rig") out.kind = SourceRef::Kind::rig;
+  else if (kind == "log") out.kind = SourceRef::Kind::log;
+  else return "unknown source kind \"" + kind + "\" (available: scenario, log, rig)";
+  const bool log = out.kind == SourceRef::Kind::log;
+  if (auto e = log ? unknown_key(j, "source", {"kind", "name", "mode"}) : unknown_key(j, "source", {"kind", "name"}); !e.empty())
+    return e;
+  if (!j.contains("name") || !j["name"].is_string())
+    return "a " + kind + " source needs \"name\": a file name in its folder" + (log ? "" : " without .json");
+  out.name = j["name"];
+  if (log && j.contains("mode")) {
+    const json& mode = j["mode"];
+    if (mode != "replay" && mode != "recorded_input") return "a log source's \"mode\" is \"replay\" or \"recorded_input\"";
+    out.recorded_input = mode == "recorded_input";
+  }
+  return "";
+}
+
+json number_or_null(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
+
 }  // namespace
+
+const char* kind_name(SourceRef::Kind k) {
+  switch (k) {
+    case SourceRef::Kind::scenario: return "scenario";
+    case SourceRef::Kind::rig: return "rig";
+    case SourceRef::Kind::log: return "log";
+  }
+  return "scenario";
+}
 
 Parsed parse_command(std::string_view text) {
   if (text.size() > kMaxMessageBytes) return fail(nullptr, "message larger than " + std::to_string(kMaxMessageBytes) + " bytes");
@@ -32,24 +76,16 @@ Parsed parse_command(std::string_view text) {
   if (!j.contains("type") || !j["type"].is_string()) return fail(id, std::string("missing \"type\" (one of ") + kTypes + ")");
   if (id.is_null()) return fail(nullptr, "missing \"id\": every command carries one, and its ack or error echoes it");
   const std::string type = j["type"];
-  auto allow = [&](std::initializer_list<const char*> keys) -> std::string {
-    for (const auto& [key, value] : j.items()) {
-      bool ok = key == "type" || key == "id";
-      for (const char* k : keys) ok = ok || key == k;
-      if (!ok) return "unknown key \"" + key + "\" in " + type;
-    }
-    return "";
-  };
   Command c;
   c.id = id;
   if (type == "set_gains") {
-    if (auto e = allow({"gains"}); !e.empty()) return fail(id, e);
+    if (auto e = unknown_key(j, type, {"type", "id", "gains"}); !e.empty()) return fail(id, e);
     if (!j.contains("gains") || !j["gains"].is_object() || j["gains"].empty())
       return fail(id, "set_gains needs \"gains\": an object of {name: value}, e.g. {\"beta\": -0.7}");
     c.type = Command::Type::set_gains;
     c.gains = j["gains"];
   } else if (type == "control") {
-    if (auto e = allow({"action", "value", "time"}); !e.empty()) return fail(id, e);
+    if (auto e = unknown_key(j, type, {"type", "id", "action", "value", "time"}); !e.empty()) return fail(id, e);
     if (!j.contains("action") || !j["action"].is_string())
       return fail(id, std::string("control needs \"action\": one of ") + kActions);
     const std::string a = j["action"];
@@ -92,16 +128,16 @@ Parsed parse_command(std::string_view text) {
     if (!takes_value && j.contains("value")) return fail(id, "\"value\" does not belong to the " + a + " action");
     if (c.action != Command::Action::seek && j.contains("time")) return fail(id, "\"time\" belongs to the seek action only");
   } else if (type == "select_source") {
-    if (auto e = allow({"source"}); !e.empty()) return fail(id, e);
-    if (!j.contains("source") || !j["source"].is_object())
+    if (auto e = unknown_key(j, type, {"type", "id", "source"}); !e.empty()) return fail(id, e);
+    if (!j.contains("source"))
       return fail(id, "select_source needs \"source\", e.g. {\"kind\": \"scenario\", \"name\": \"paper-drift\"}");
     c.type = Command::Type::select_source;
-    c.source = j["source"];
+    if (auto e = parse_source(j["source"], c.source); !e.empty()) return fail(id, e);
   } else if (type == "list") {
-    if (auto e = allow({}); !e.empty()) return fail(id, e);
+    if (auto e = unknown_key(j, type, {"type", "id"}); !e.empty()) return fail(id, e);
     c.type = Command::Type::list;
   } else if (type == "auth") {
-    if (auto e = allow({"token"}); !e.empty()) return fail(id, e);
+    if (auto e = unknown_key(j, type, {"type", "id", "token"}); !e.empty()) return fail(id, e);
     if (!j.contains("token") || !j["token"].is_string()) return fail(id, "auth needs \"token\": a string");
     c.type = Command::Type::auth;
     c.token = j["token"];
@@ -123,24 +159,19 @@ double command_cost(const Parsed& parsed) {
   return 1.0;
 }
 
-std::string ack(const json& id, const json& detail) {
-  json j = {{"type", "ack"}, {"id", id}};
-  for (const auto& [k, v] : detail.items()) j[k] = v;
-  return dump(j);
-}
-
-std::string ack_with_json(const json& id, const std::string& key, const std::string& json_text) {
-  return "{\"id\":" + dump(id) + "," + dump(key) + ":" + json_text + ",\"type\":\"ack\"}";
-}
-
-std::string error(const json& id, const std::string& reason) {
-  return dump({{"type", "error"}, {"id", id}, {"reason", reason}});
-}
-
-std::string event(const json& body) {
-  json j = {{"type", "event"}};
-  for (const auto& [k, v] : body.items()) j[k] = v;
-  return dump(j);
+std::string action_name(const Command& c) {
+  using A = Command::Action;
+  switch (c.action) {
+    case A::play: return "play";
+    case A::pause: return "pause";
+    case A::step: return "step";
+    case A::reset: return "reset";
+    case A::speed: return "speed";
+    case A::seek: return "seek";
+    case A::loop: return c.on ? "loop on" : "loop off";
+    case A::record: return c.on ? "record start" : "record stop";
+  }
+  return "";
 }
 
 json gain_catalogue(const Gains& g) {
@@ -165,11 +196,162 @@ json gain_catalogue(const Gains& g) {
   return {{"fields", fields}, {"proven_ranges", ranges}};
 }
 
+json problems(const std::vector<GainProblem>& list) {
+  json out = json::array();
+  for (const auto& p : list)
+    out.push_back({{"field", p.field},
+                   {"severity", p.severity == GainProblem::Severity::error ? "error" : "outside_proof"},
+                   {"message", p.message}});
+  return out;
+}
+
+json source(const SourceInfo& s) {
+  json j = {{"kind", kind_name(s.kind)}, {"name", s.name}, {"targets", s.targets}, {"dt", s.dt}};
+  switch (s.kind) {
+    case SourceRef::Kind::scenario:
+      j["description"] = s.description;
+      j["steps"] = s.steps;
+      j["detail"] = s.detail;
+      break;
+    case SourceRef::Kind::rig:
+      j["description"] = s.description;
+      j["type"] = s.rig_type;
+      j["steps"] = s.steps;
+      j["detail"] = s.detail;
+      if (s.listen_port) j["listen_port"] = s.listen_port;
+      break;
+    case SourceRef::Kind::log:
+      j["mode"] = s.recorded_input ? "recorded_input" : "replay";
+      j["frames"] = s.steps;
+      j["recorded_source"] = s.recorded_source;
+      j["created"] = s.created;
+      if (!s.warning.empty()) j["warning"] = s.warning;
+      break;
+  }
+  return j;
+}
+
+json play(const PlayView& p) {
+  json j = {{"playing", p.playing}, {"speed", p.speed}, {"finished", p.finished}, {"mode", p.mode},
+            {"recording", p.recording}};
+  if (p.loop) j["loop"] = *p.loop;
+  return j;
+}
+
+json hello(const HelloView& v) {
+  return {{"type", "hello"},
+          {"protocol", kVersion},
+          {"program", std::string("encircle ") + ENCIRCLE_VERSION},
+          {"source", *v.source},
+          {"run", v.run},
+          {"gains", gains_to_json(*v.gains)},
+          {"gain_catalogue", gain_catalogue(*v.gains)},
+          {"gains_outside_proof", *v.gains_outside_proof},
+          {"sources", *v.sources},
+          {"play", play(v.play)},
+          {"can_record", true},
+          {"limits", {{"max_message_bytes", kMaxMessageBytes}}}};
+}
+
+std::string hello_for(const json& hello, bool can_control, bool needs_token, const std::deque<json>& events) {
+  json h = hello;
+  h["can_control"] = can_control;
+  h["needs_token"] = needs_token;
+  h["events"] = json(events);
+  return dump(h);
+}
+
+std::string ack(const json& id, const json& detail) {
+  json j = {{"type", "ack"}, {"id", id}};
+  for (const auto& [k, v] : detail.items()) j[k] = v;
+  return dump(j);
+}
+
+std::string ack_with_json(const json& id, const std::string& key, const std::string& json_text) {
+  return "{\"id\":" + dump(id) + "," + dump(key) + ":" + json_text + ",\"type\":\"ack\"}";
+}
+
+std::string control_ack(const json& id, const std::string& action, std::int64_t k, const PlayView& p,
+                        std::optional<double> speed, std::optional<std::size_t> position) {
+  json detail = {{"action", action}, {"k", k}, {"play", play(p)}};
+  if (speed) detail["speed"] = *speed;
+  if (position) detail["position"] = *position;
+  return ack(id, detail);
+}
+
+std::string gains_ack(const json& id, std::int64_t applied_at_step, const Gains& gains, const std::vector<GainProblem>& list) {
+  return ack(id, {{"applied_at_step", applied_at_step}, {"gains", gains_to_json(gains)}, {"problems", problems(list)}});
+}
+
+std::string source_ack(const json& id, const json& source, std::int64_t run) {
+  return ack(id, {{"source", source}, {"run", run}});
+}
+
+std::string auth_ack(const json& id) { return ack(id, {{"can_control", true}}); }
+
+std::string error(const json& id, const std::string& reason) {
+  return dump({{"type", "error"}, {"id", id}, {"reason", reason}});
+}
+
+std::string event(const json& body) {
+  json j = {{"type", "event"}};
+  for (const auto& [k, v] : body.items()) j[k] = v;
+  return dump(j);
+}
+
+json control_event(const std::string& action, std::int64_t k, std::uint64_t by, const PlayView& p, std::int64_t run) {
+  return {{"event", "control"}, {"action", action}, {"k", k}, {"by", by}, {"play", play(p)}, {"run", run}};
+}
+
+json gains_event(std::int64_t k, const json& changed, const Gains& gains, const std::vector<GainProblem>& list,
+                 std::uint64_t by) {
+  return {{"event", "gains"}, {"k", k}, {"changed", changed}, {"gains", gains_to_json(gains)},
+          {"problems", problems(list)}, {"by", by}};
+}
+
+json source_event(std::int64_t k, const json& source, std::int64_t run, std::uint64_t by) {
+  return {{"event", "source"}, {"k", k}, {"source", source}, {"run", run}, {"by", by}};
+}
+
+json finished_event(std::int64_t k, std::int64_t run) { return {{"event", "finished"}, {"k", k}, {"run", run}}; }
+
+json reset_event(std::int64_t run, const std::string& reason) {
+  return {{"event", "reset"}, {"k", 0}, {"run", run}, {"reason", reason}};
+}
+
+json recording_started(std::int64_t k, const std::string& file) {
+  return {{"event", "recording"}, {"k", k}, {"state", "started"}, {"file", file}};
+}
+
+json recording_stopped(std::int64_t k, const std::string& file, std::uint64_t lines, const std::string& reason) {
+  json j = {{"event", "recording"}, {"k", k}, {"state", "stopped"}, {"file", file}, {"lines", lines}};
+  if (!reason.empty()) j["reason"] = reason;
+  return j;
+}
+
+json recording_failed(std::int64_t k, const std::string& reason) {
+  return {{"event", "recording"}, {"k", k}, {"state", "failed"}, {"reason", reason}};
+}
+
+json warning_event(std::int64_t k, const std::string& message) { return {{"event", "warning"}, {"k", k}, {"message", message}}; }
+
+json error_event(std::int64_t k, std::int64_t run, const std::string& message) {
+  return {{"event", "error"}, {"k", k}, {"run", run}, {"message", message}};
+}
+
 std::string state(const StateView& v) {
   using log_format::vec;
-  json j = {{"type", "state"},     {"playing", v.playing}, {"finished", v.finished},
-            {"speed", v.speed},    {"length", v.length},   {"server_time_us", v.server_time_us},
-            {"recording", v.recording}, {"replay", v.replay}};
+  json j = {{"type", "state"}, {"run", v.run}, {"playing", v.playing}, {"finished", v.finished}, {"speed", v.speed},
+            {"length", v.length}, {"server_time_us", v.server_time_us}};
+  j["recording"] = v.recording ? json{{"file", v.recording->file}, {"lines", v.recording->lines}} : json(nullptr);
+  if (v.replay) {
+    const auto& r = *v.replay;
+    j["replay"] = {{"mode", r.mode}, {"log", r.log}, {"frames", r.frames}, {"position", r.position},
+                   {"first_k", r.first_k}, {"last_k", r.last_k}};
+    if (r.loop) j["replay"]["loop"] = *r.loop;
+  } else {
+    j["replay"] = nullptr;
+  }
   j["gains"] = gains_to_json(*v.gains);
   j["gains_outside_proof"] = *v.gains_outside_proof;
   if (!v.source_status.is_null()) j["source_status"] = v.source_status;
@@ -179,7 +361,6 @@ std::string state(const StateView& v) {
   }
   const Frame& f = *v.frame;
   const StepResult& r = *v.result;
-  auto norm_or_null = [](double x) { return std::isfinite(x) ? json(x) : json(nullptr); };
   j["k"] = r.k;
   j["t"] = r.t;
   j["agents"] = {vec(f.agents[0]), vec(f.agents[1])};
@@ -192,7 +373,7 @@ std::string state(const StateView& v) {
   j["as_error"] = vec(r.as_error);
   j["as_error_norm"] = r.as_error.norm();
   j["agent_error_norms"] = {r.agent_errors[0].norm(), r.agent_errors[1].norm()};
-  j["clearance"] = norm_or_null(r.clearance);
+  j["clearance"] = number_or_null(r.clearance);
   j["flags"] = log_format::flag_names(r.flags);
   if (f.has_truth) {
     json targets = json::array();
@@ -204,8 +385,11 @@ std::string state(const StateView& v) {
   } else {
     j["center_error_norm"] = nullptr;
   }
-  if (!v.recorded.is_null()) j["recorded"] = v.recorded;
-  if (!v.sensor_faults.is_null()) j["sensor_faults"] = v.sensor_faults;
+  if (v.recorded)
+    j["recorded"] = {{"center_estimate", vec(v.recorded->center_estimate)}, {"radius", v.recorded->radius},
+                     {"as_error_norm", v.recorded->as_error_norm}, {"estimate_difference", v.recorded->estimate_difference}};
+  if (v.sensor_faults)
+    j["sensor_faults"] = {{"range_frozen_steps", v.sensor_faults->frozen_steps}, {"range_jump_steps", v.sensor_faults->jump_steps}};
   return dump(j);
 }
 

@@ -1,15 +1,14 @@
 #pragma once
-// The live session: which source, which gains, running or paused. The loop runs on the session's own thread at
-// the source's rate times a speed factor; commands from clients are queued and applied between steps; states
-// are serialised once and handed to the network through the handlers, which must never block.
-#include "core/encirclement_loop.h"
-#include "replay/log_reader.h"
+// The live session: which run (run.h), which gains, playing or paused, recording or not. Its own thread steps the
+// run at the source's rate times a speed factor; commands from clients wait in a bounded inbox and are carried out
+// between steps; states are serialised once and handed to the network through the handlers, which must never
+// block. The messages themselves are built in protocol.h, the recording in replay/recorder.h, the runs in their
+// own files.
 #include "replay/log_store.h"
-#include "replay/log_writer.h"
-#include "sensors/range_source.h"
+#include "replay/recorder.h"
 #include "sensors/rig.h"
-#include "sensors/scenario.h"
 #include "server/protocol.h"
+#include "server/run.h"
 #include "server/source_catalog.h"
 
 #include <nlohmann/json.hpp>
@@ -28,9 +27,7 @@
 
 namespace encircle {
 
-class RigSource;
 using ClientId = std::uint64_t;
-
 using SharedText = std::shared_ptr<const std::string>;
 
 struct SessionOptions {
@@ -91,44 +88,38 @@ class Session {
   static constexpr std::size_t kRecentEvents = 50;
 
  private:
-  struct Run;
+  using Clock = std::chrono::steady_clock;
 
   void thread_main();
   void handle(ClientId from, const protocol::Command& c);
   void handle_control(ClientId from, const protocol::Command& c);
+  void handle_record(ClientId from, const protocol::Command& c);
   void handle_set_gains(ClientId from, const protocol::Command& c);
   void handle_select_source(ClientId from, const protocol::Command& c);
-  void handle_replay_control(ClientId from, const protocol::Command& c);
-  /// Starts a live run of `scenario` with `gains`; computes its step 0.
-  void begin_run(const Scenario& scenario, const Gains& gains);
-  /// Starts a run on a rig; throws RigError (and changes nothing) when its inputs or outputs cannot open.
-  /// `reuse`: the source of the run being reset, restarted instead of opened again (its ports stay bound).
-  void begin_rig_run(const Rig& rig, const Gains& gains, std::unique_ptr<RigSource> reuse = nullptr);
-  /// Starts a replay of `log` (recorded_input false) or a recomputation on its measurements with `gains`.
-  void begin_log_run(std::shared_ptr<const LogReader> log, bool recorded_input, const Gains& gains);
-  void finish_begin();
-  /// One turn of the loop: the replay clock, a rig's wait for step 0, or the steps that are due.
-  void advance_run(std::chrono::steady_clock::time_point& next_step);
+  /// The first run, or the run a client picked: throws what loading and opening it throws.
+  std::unique_ptr<Run> open(const protocol::SourceRef& ref, const std::filesystem::path& file);
+  /// Makes `run` the session's run: closes the recording of the last one, records this one if recording is on,
+  /// shows its first step.
+  void begin(std::unique_ptr<Run> run);
+  /// The run reached its end: again (serve --repeat), or the finished event.
+  void on_finished();
   /// A run that threw: it stops with an "error" event; the session and every client go on.
   void stop_run_on_failure(const std::string& what);
-  void step_once();
-  void show_replay_frame(std::size_t index);
-  std::filesystem::path recording_dir() const;
-  /// Starts recording the current run; returns why it cannot (quota, rate, the folder), empty when it started.
+  /// Every step a run computes: the count, and the recording.
+  void on_step(const Frame& f, const StepResult& r);
+  Run::StepObserver observer();
+  /// Starts recording the current run; returns why it cannot (quota, rate, the folder, a replay), empty when it did.
   std::string start_recording();
-  /// Ends the recording for `reason` with an event; the loop goes on.
-  void stop_recording(const std::string& reason);
-  /// Every flush: the recording still reaches its file (not deleted, disk not full) and stays within the quota.
-  void check_recording();
+  /// The recording stopped by itself (deleted, disk full, quota): the event with the recorder's reason.
+  void recording_lost();
+  void emit_warnings();
   void publish_state();
   void emit_event(nlohmann::json body);
   void reply(ClientId to, std::string text);
-  /// `text` with every server folder replaced by its name for clients (without_server_paths: docs/protocol.md).
+  /// `text` with every server folder replaced by its name for clients (docs/protocol.md).
   std::string without_server_paths(std::string text) const;
   /// Why a client may not start `rig` from `path` (empty: it may): it reaches beyond this machine.
   std::string network_refusal(const Rig& rig, const std::filesystem::path& path) const;
-  nlohmann::json play_json() const;
-  double silence_wait() const;  ///< how long a step waits for a live source that is not ready [s]
   void refresh_hello();
 
   SessionOptions options_;
@@ -138,15 +129,13 @@ class Session {
 
   // Session thread only.
   std::unique_ptr<Run> run_;
-  bool playing_ = false;
+  Pace pace_;
+  Recorder recorder_;
   bool record_ = false;            ///< record the live and recorded-input runs
-  double speed_ = 1.0;
-  std::int64_t run_id_ = 0;
-  bool dirty_ = false;
-  double recording_tokens_ = 1e9;  ///< new recordings allowed now (capped at recordings_per_minute)
-  std::chrono::steady_clock::time_point recording_tokens_at_{};
   std::string last_recording_refusal_;
-  FolderUsage recording_usage_;    ///< the recording folder when the current recording began
+  std::int64_t run_id_ = 0;
+  bool failed_ = false;            ///< the run threw: it is stopped until a reset or another source
+  bool dirty_ = false;
 
   // Shared with network threads.
   mutable std::mutex inbox_mutex_;

@@ -98,10 +98,10 @@ void WebSocketSession::handle_text(const std::string& text) {
   protocol::Command& c = *parsed.command;
   if (c.type == protocol::Command::Type::auth) {
     const std::string& expected = context_.options.control_token;
-    if (expected.empty()) return reply(protocol::ack(c.id, {{"can_control", true}}));
+    if (expected.empty()) return reply(protocol::auth_ack(c.id));
     if (c.token != expected) return reply(protocol::error(c.id, "wrong control token"));
     can_control_ = true;
-    return reply(protocol::ack(c.id, {{"can_control", true}}));
+    return reply(protocol::auth_ack(c.id));
   }
   if (!can_control_ && c.type != protocol::Command::Type::list)
     return reply(protocol::error(c.id, "this connection may watch but not command: the server was started with "

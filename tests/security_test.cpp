@@ -101,11 +101,11 @@ TEST_F(HostileClient, ARebindingNameIsRefusedOnEveryRouteAndTheServersOwnNamesWo
   const HttpResult refused = raw_http(port, upload);
   EXPECT_EQ(refused.status, 403);
   EXPECT_NE(refused.body.find("does not answer to the name \"evil.example" + p + "\""), std::string::npos) << refused.body;
-  for (const std::string bad : {std::string("evil.example"), "127.0.0.1.evil.example" + p, "localhost.evil" + p, "10.0.0.1" + p,
+  for (const std::string& bad : {std::string("evil.example"), "127.0.0.1.evil.example" + p, "localhost.evil" + p, "10.0.0.1" + p,
                                 "[::2]" + p, std::string("127.0.0.1:99999"), std::string("a b"), std::string("::1")})
     EXPECT_EQ(raw_http(port, get_with_host(bad)).status, 403) << bad;
   EXPECT_EQ(raw_http(port, "GET / HTTP/1.1\r\nConnection: close\r\n\r\n").status, 400) << "no Host";
-  for (const std::string good : {"127.0.0.1" + p, "localhost" + p, "LOCALHOST" + p, "[::1]" + p, std::string("127.0.0.1"),
+  for (const std::string& good : {"127.0.0.1" + p, "localhost" + p, "LOCALHOST" + p, "[::1]" + p, std::string("127.0.0.1"),
                                  "encircle.lan" + p})
     EXPECT_EQ(raw_http(port, get_with_host(good)).status, 200) << good;
   Client named(port, "/ws", "http://encircle.lan" + p, true, "encircle.lan" + p);
@@ -188,9 +188,10 @@ TEST_F(HostileClient, ARigThatReachesOtherMachinesStartsOnlyOnTheOperatorsWord) 
 }
 
 TEST(ShippedRigs, NoneInTheDefaultFolderReachesBeyondThisMachine) {
-  for (const auto& entry : fs::directory_iterator(test::source_dir() + "/rigs"))
-    if (entry.path().extension() == ".json")
-      EXPECT_TRUE(network_reach(load_rig(entry.path())).empty()) << entry.path();
+  for (const auto& entry : fs::directory_iterator(test::source_dir() + "/rigs")) {
+    if (entry.path().extension() != ".json") continue;
+    EXPECT_TRUE(network_reach(load_rig(entry.path())).empty()) << entry.path();
+  }
   EXPECT_FALSE(network_reach(load_rig(test::source_dir() + "/docs/examples/tello-pair.json")).empty());
 }
 

@@ -1,0 +1,49 @@
+#pragma once
+// What the two runs that compute their steps share (live_run.h, recorded_input_run.h): a range source, the closed
+// loop on it, and the pace of its steps: on time at the source's dt over the speed, as fast as possible at speed
+// 0 (in slices, so commands are still answered), and for a live rig the wait for its poses.
+#include "core/closed_loop.h"
+#include "sensors/range_source.h"
+#include "server/run.h"
+
+#include <memory>
+
+namespace encircle {
+
+class ComputedRun : public Run {
+ public:
+  bool has_step() const override { return steps_ > 0; }
+  void begin(Pace& pace) override;
+  bool advance(Clock::time_point now, Pace& pace) override;
+  Clock::time_point wake_at(Clock::time_point now, const Pace& pace, Clock::time_point display) const override;
+  Control control(const protocol::Command& c, Pace& pace) override;
+  void set_gains(const Gains& gains) override;
+  protocol::PlayView play(const Pace& pace, bool recording) const override;
+  void end(Pace& pace) override { pace.playing = false; }
+  void describe(protocol::StateView& v) const override;
+
+ protected:
+  /// `silence_wait`: how long a step waits for a live source that is not ready before it goes ahead [s].
+  ComputedRun(std::unique_ptr<RangeSource> source, const Gains& gains, const LoopSetup& setup, StepObserver observer,
+              double silence_wait);
+  /// Why seek and loop do not apply to this run.
+  virtual std::string seek_refusal(const std::string& action) const = 0;
+  /// Called within each step, after the loop and before the source moves on.
+  virtual void on_step() {}
+  std::int64_t steps() const { return steps_; }
+
+  std::unique_ptr<RangeSource> source_;
+  StepObserver observer_;
+
+ private:
+  void step();
+
+  ClosedLoop closed_;
+  double silence_wait_ = 0;
+  std::int64_t steps_ = 0;         ///< steps computed in this run
+  std::int64_t frozen_steps_ = 0;  ///< steps with a range caught frozen (range_screen.h)
+  std::int64_t jump_steps_ = 0;    ///< ... and with a range caught jumping
+  Clock::time_point next_step_{};
+};
+
+}  // namespace encircle
