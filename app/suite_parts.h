@@ -53,9 +53,9 @@ std::string part_text(const SuiteSpec& spec, int shard, int shards, const std::v
 
 /// Reads `files` as the parts of one suite and joins them: every part of the same suite, every shard once, every
 /// run once. False with the problem (naming the file and line) in `error`.
-bool join_parts(const std::vector<std::string>& files, SuiteSpec& spec, std::vector<RunRow>& rows, std::string& error);
+[[nodiscard]] bool join_parts(const std::vector<std::string>& files, SuiteSpec& spec, std::vector<RunRow>& rows, std::string& error);
 
 /// Writes `text` to `path` through a temporary file renamed over it; false with the problem in `error`.
-bool write_file_atomically(const std::filesystem::path& path, const std::string& text, std::string& error);
+[[nodiscard]] bool write_file_atomically(const std::filesystem::path& path, const std::string& text, std::string& error);
 
 }  // namespace encircle::suite

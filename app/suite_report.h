@@ -16,7 +16,7 @@ struct Tables {
 /// The report of `rows`; `how_made` is the command that made it.
 Tables make_tables(const SuiteSpec& spec, const std::vector<RunRow>& rows, const std::string& how_made);
 /// Writes the report to `out` (markdown) and the CSV beside it; false, said on stderr, when it cannot.
-bool write_tables(const std::filesystem::path& out, const SuiteSpec& spec, const std::vector<RunRow>& rows,
+[[nodiscard]] bool write_tables(const std::filesystem::path& out, const SuiteSpec& spec, const std::vector<RunRow>& rows,
                   const std::string& how_made);
 
 }  // namespace encircle::suite

@@ -1,6 +1,6 @@
 // Opening (indexing) and seeking a log of 10^6 frames, beside the time to read the same file's bytes once
 // (the floor any indexer pays) as the baseline. The log is written once into the system's temp folder.
-#include "core/encirclement_loop.h"
+#include "core/closed_loop.h"
 #include "replay/log_reader.h"
 #include "replay/log_writer.h"
 #include "sensors/scenario.h"
@@ -41,19 +41,18 @@ const std::filesystem::path& big_log() {
       s.targets.push_back(t);
     }
     LogWriter w;
-    w.open(partial);
+    if (!w.open(partial)) std::abort();
     log_format::Header h;
     h.gains = s.gains;
     h.targets = 3;
     h.setup = {s.center_estimate, s.target_weights()};
     if (!w.write(log_format::header(h))) std::abort();
     Simulator sim(s);
-    EncirclementLoop loop(s.gains, h.setup);
-    for (std::size_t k = 0; k < n; ++k) {
-      const StepResult r = loop.step(sim.frame());
-      if (!w.write(log_format::frame(sim.frame(), r, {}))) std::abort();
-      sim.apply(r.commands);
-    }
+    ClosedLoop closed(s.gains, h.setup);
+    for (std::size_t k = 0; k < n; ++k)
+      closed.step(sim, [&](const Frame& f, const StepResult& r) {
+        if (!w.write(log_format::frame(f, r, {}))) std::abort();
+      });
     w.close();
     std::filesystem::rename(partial, p);
     return p;

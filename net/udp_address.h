@@ -23,7 +23,7 @@ struct UdpAddress {
 
 /// "host:port" with an IPv4 host and a port from `lowest_port` (0: any free one may be asked for) to 65535.
 /// Empty, with the reason in `why`, when it is not.
-std::optional<UdpAddress> parse_udp_address(std::string_view text, int lowest_port, std::string& why);
+[[nodiscard]] std::optional<UdpAddress> parse_udp_address(std::string_view text, int lowest_port, std::string& why);
 /// The same from a file's JSON value (a rig's "listen", a command block's "to"); throws json_read::Error naming
 /// `path`.
 UdpAddress read_udp_address(const nlohmann::json& j, const std::string& path, int lowest_port);

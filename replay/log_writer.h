@@ -19,7 +19,7 @@ class LogWriter {
   LogWriter& operator=(const LogWriter&) = delete;
 
   /// Creates `path` (fails if it exists). "-" writes to stdout. Returns false and sets error() on failure.
-  bool open(const std::filesystem::path& path);
+  [[nodiscard]] bool open(const std::filesystem::path& path);
   /// Appends one JSON line; false once the recording has stopped on an error.
   [[nodiscard]] bool write(const nlohmann::ordered_json& line);
   /// Hands what is buffered to the file and checks the file is still there (a recording into a deleted file or

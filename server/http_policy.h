@@ -55,11 +55,11 @@ struct Verdict {
 using RequestHead = boost::beast::http::request_header<>;
 
 /// Every request: a Host this server answers to.
-Verdict check_host(const Policy& p, const RequestHead& head);
+[[nodiscard]] Verdict check_host(const Policy& p, const RequestHead& head);
 /// POST /api/logs?name=N[&token=T]: origin, token, name, a declared Content-Length within the limit.
-Verdict check_upload(const Policy& p, const RequestHead& head);
+[[nodiscard]] Verdict check_upload(const Policy& p, const RequestHead& head);
 /// The WebSocket upgrade: the endpoint and the origin.
-Verdict check_upgrade(const Policy& p, const RequestHead& head);
+[[nodiscard]] Verdict check_upgrade(const Policy& p, const RequestHead& head);
 
 /// The file of the dashboard a GET target maps to, or empty: the path is split first (empty segments dropped,
 /// "." and ".." refused), then only index.html's siblings of known types and /vendor/uplot/ (uPlot's

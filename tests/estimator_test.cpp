@@ -27,16 +27,15 @@ TEST(KalmanEstimator, StaticTargetsConvergeAndTheCovarianceStaysBounded) {
   Scenario s = test::paper_scenario_with(R"([{"start": [1, 0, 0.5]}, {"start": [2, 0, 0.5]}, {"start": [3, 0, 0.5]}])",
                                          R"({"estimator": "kalman"})");
   Simulator sim(s);
-  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()});
   for (int k = 0; k < 100000; ++k) {
-    const StepResult r = loop.step(sim.frame());
+    const StepResult& r = closed.step(sim);
     ASSERT_TRUE(r.center_estimate.allFinite() && r.covariance.allFinite()) << "k = " << k;
     if (k > 200) {
       ASSERT_LT(r.center_error.norm(), 1e-3) << "k = " << k;
     }
-    sim.apply(r.commands);
   }
-  Eigen::SelfAdjointEigenSolver<Mat3> eig(loop.covariance());
+  Eigen::SelfAdjointEigenSolver<Mat3> eig(closed.loop().covariance());
   EXPECT_GE(eig.eigenvalues().minCoeff(), -1e-12);
   EXPECT_LE(eig.eigenvalues().maxCoeff(), s.gains.covariance_max * (1 + 1e-9));
 }

@@ -143,12 +143,9 @@ TEST(Log, RecordedInputReproducesTheRecordingExactlyWithTheSameGains) {
   auto reader = std::make_shared<const LogReader>(path);
   auto rerun = [&](const Gains& g, const std::function<void(const StepResult&, const StepResult&)>& each) {
     RecordedSource source(reader);
-    EncirclementLoop loop(g, reader->header().setup);
-    for (std::int64_t k = 0; k < source.length(); ++k) {
-      const StepResult r = loop.step(source.frame());
-      each(r, source.recorded().result);
-      source.apply(r.commands);
-    }
+    ClosedLoop closed(g, reader->header().setup);
+    for (std::int64_t k = 0; k < source.length(); ++k)
+      closed.step(source, [&](const Frame&, const StepResult& r) { each(r, source.recorded().result); });
   };
   int compared = 0;
   rerun(reader->header().gains, [&](const StepResult& now, const StepResult& then) {

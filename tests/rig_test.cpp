@@ -165,10 +165,9 @@ TEST(CommandOutput, ARigSendsEachStepsCommandsOut) {
   json doc = load_rig(test::source_dir() + "/rigs/recorded-poses.json").document;
   doc["commands"] = {{"format", "json"}, {"to", "127.0.0.1:" + std::to_string(flight_stack.port())}};
   RigSource source(rig_from(doc, test::source_dir() + "/rigs"));
-  EncirclementLoop loop(Gains{}, {Vec3(0.5, 1.5, 1.0), {1.0}});
+  ClosedLoop closed(Gains{}, {Vec3(0.5, 1.5, 1.0), {1.0}});
   for (int k = 0; k < 5; ++k) {
-    const StepResult r = loop.step(source.frame());
-    source.apply(r.commands);
+    const StepResult& r = closed.step(source);
     const json line = json::parse(flight_stack.receive());
     EXPECT_EQ(line["k"], k);
     EXPECT_NEAR(line["u1"][0].get<double>(), r.commands[0].x(), 1e-9);

@@ -26,7 +26,7 @@
   const trails = { a1x: new Ring(TRAIL_POINTS), a1y: new Ring(TRAIL_POINTS), a2x: new Ring(TRAIL_POINTS), a2y: new Ring(TRAIL_POINTS),
                    cx: new Ring(TRAIL_POINTS), cy: new Ring(TRAIL_POINTS) };
 
-  let ws = null, retries = 0, nextId = 1, dirty = true;
+  let ws = null, retries = 0, nextId = 1, dirty = true, gainsDirty = true;
   let hello = null, latest = null, runId = null, lastK = null, canControl = false;
   let gains = {}, ranges = {}, outside = [];
   const pending = new Map();
@@ -173,7 +173,7 @@
   function onState(m) {
     if (m.run !== undefined && m.run !== runId) clearRun(m.run);
     latest = m;
-    if (m.gains) { gains = m.gains; outside = m.gains_outside_proof || []; }
+    if (m.gains && gainsChanged(m)) { gains = m.gains; outside = m.gains_outside_proof || []; gainsDirty = true; }
     if (m.k === null) { dirty = true; return; }
     // Back in time, or a jump in a replay (a seek): the plots start again at the new position.
     if (lastK !== null && (m.k < lastK || (m.replay && m.replay.mode === 'replay' && m.k - lastK > 50))) clearRun(m.run);
@@ -246,7 +246,7 @@
         }
         setGain(f.name, v);
       });
-      gainInputs[f.name] = { wrap, input, slider, kind: f.kind };
+      gainInputs[f.name] = { wrap, input, slider, kind: f.kind, range: wrap.querySelector('.range') };
     }
     renderGains();
   }
@@ -269,9 +269,19 @@
       if (g.slider) g.slider.disabled = !tunable;
       const flagged = outside.includes(name);
       g.wrap.classList.toggle('outside', flagged);
-      const rangeEl = g.wrap.querySelector('.range');
-      if (rangeEl) rangeEl.textContent = ranges[name] ? (flagged ? 'outside the proven range ' : 'proven for ') + ranges[name].text : '';
+      if (g.range) g.range.textContent = ranges[name] ? (flagged ? 'outside the proven range ' : 'proven for ') + ranges[name].text : '';
     }
+    shownGains = { gains, outside, tunable };
+  }
+
+  /// The panel is drawn again only when what it shows changed (hello, a gains event, a replay's recorded change,
+  /// a refused value put back), not on every state.
+  let shownGains = null;
+  function gainsChanged(m) {
+    if (!shownGains || shownGains.tunable !== gainsTunable()) return true;
+    if ((m.gains_outside_proof || []).join() !== shownGains.outside.join()) return true;
+    for (const [name, v] of Object.entries(m.gains)) if (shownGains.gains[name] !== v) return true;
+    return false;
   }
 
   // ---- top and side views ----
@@ -541,7 +551,8 @@
   function frame() {
     if (dirty) {
       dirty = false;
-      drawTop(); drawSide(); drawPlots(); drawReadout(); renderGains();
+      drawTop(); drawSide(); drawPlots(); drawReadout();
+      if (gainsDirty) { gainsDirty = false; renderGains(); }
     }
     requestAnimationFrame(frame);
   }
