@@ -15,3 +15,6 @@ target_link_libraries(encircle_camera_bench PRIVATE encircle_sensors benchmark::
 
 add_executable(encircle_abuse abuse.cpp)
 target_link_libraries(encircle_abuse PRIVATE Boost::boost Threads::Threads)
+
+add_executable(encircle_run_cost run_cost.cpp)
+target_link_libraries(encircle_run_cost PRIVATE encircle_core encircle_sensors)

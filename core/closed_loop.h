@@ -26,11 +26,11 @@ class ClosedLoop {
   template <class Observe>
   const StepResult& step(LoopPort& port, Observe&& observe) {
     const Frame& frame = port.frame();
-    result_ = loop_.step(frame);
-    statistics_.add(result_);
-    observe(frame, result_);
-    port.apply(result_.commands);
-    return result_;
+    const StepResult& result = loop_.step(frame);
+    statistics_.add(result);
+    observe(frame, result);
+    port.apply(result.commands);
+    return result;
   }
   const StepResult& step(LoopPort& port) {
     return step(port, [](const Frame&, const StepResult&) {});
@@ -39,12 +39,11 @@ class ClosedLoop {
   EncirclementLoop& loop() { return loop_; }
   const EncirclementLoop& loop() const { return loop_; }
   const RunStatistics& statistics() const { return statistics_; }
-  const StepResult& last() const { return result_; }
+  const StepResult& last() const { return loop_.last(); }
 
  private:
   EncirclementLoop loop_;
   RunStatistics statistics_;
-  StepResult result_;
 };
 
 }  // namespace encircle

@@ -10,11 +10,6 @@
 
 namespace encircle {
 
-bool Frame::range_ok(int agent, std::size_t target) const {
-  const std::size_t idx = agent * target_count() + target;
-  return range_valid[idx] != 0 && ranges[idx] >= 0.0 && ranges[idx] <= kMaxMetres;  // false for NaN
-}
-
 EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
     : gains_(gains), gamma_(setup.target_weights),
       estimator_(make_estimator(gains, setup.center_estimate, Vec3::Zero())), radius_(gains), screen_(gains) {
@@ -31,21 +26,22 @@ void EncirclementLoop::set_gains(const Gains& gains) {
   screen_.set_gains(gains);
 }
 
-StepResult EncirclementLoop::step(const Frame& f) {
-  StepResult out;
-  out.k = f.k;
-  out.t = f.t;
+const StepResult& EncirclementLoop::step(const Frame& f) {
+  // The result is written in place (the step's hot path copies no StepResult); every field is set below.
+  StepResult& out = last_;
   const std::size_t m = gamma_.size();
   auto sane = [](const Vec3& x) { return x.allFinite() && x.cwiseAbs().maxCoeff() <= kMaxMetres; };
   if (!sane(f.agents[0]) || !sane(f.agents[1]) || f.target_count() != m ||
       f.range_valid.size() != f.ranges.size()) {
     // Nothing trustworthy to compute with: repeat the last result, flagged, and keep the state untouched.
-    out = last_;
     out.k = f.k;
     out.t = f.t;
     out.flags |= kInputRejected;
     return out;
   }
+  out.k = f.k;
+  out.t = f.t;
+  out.flags = 0;
   const Vec3& x1 = f.agents[0];
   const Vec3& x2 = f.agents[1];
   const Vec3 p12 = x1 - x2;  // §2.1
@@ -109,14 +105,14 @@ StepResult EncirclementLoop::step(const Frame& f) {
     for (const Vec3& s : f.targets_true)
       for (const Vec3& x : xs) clearance = std::min(clearance, (x - s).norm());
   } else {
+    out.center_error.setZero();
+    out.displacement_error.setZero();
     for (std::size_t j = 0; j < m; ++j)
       for (int i = 0; i < 2; ++i)
         if (usable_[i * m + j]) clearance = std::min(clearance, f.range(i, j));
   }
   out.clearance = clearance;
   if (clearance < gains_.b) out.flags |= kClearanceUnderB;
-
-  last_ = out;
   return out;
 }
 

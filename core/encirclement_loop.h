@@ -28,7 +28,9 @@ class EncirclementLoop {
  public:
   EncirclementLoop(const Gains& gains, const LoopSetup& setup);
 
-  StepResult step(const Frame& frame);
+  /// One step; the result stays valid until the next step.
+  const StepResult& step(const Frame& frame);
+  const StepResult& last() const { return last_; }
 
   /// New gains from the next step on. Precondition: !has_errors(validate(gains)). A change of estimator starts
   /// the new one from the current C_hat and h_hat, so the agents do not jump.

@@ -28,6 +28,11 @@ double Fwnn::wavelet(double dpsi) const {
 
 void Fwnn::basis(double dpsi, std::vector<double>& out) const {
   out.resize(g_.rules);
+  if (g_.rules == 1) {
+    // One rule normalised over itself is exactly 1 (exp(e - e) / exp(e - e)), wherever dpsi is: the paper's l = 1.
+    out[0] = 1.0;
+    return;
+  }
   // Firing = product of Gaussians = exp(sum of exponents); work with the exponents so that an input far from
   // every centre does not underflow every rule to 0 and leave 0/0.
   const double inv_two_var = 1.0 / (2.0 * g_.spread * g_.spread);

@@ -76,10 +76,14 @@ double RadiusRule::level_for(double requirement) const {
 
 double RadiusRule::update(double requirement) {
   if (!std::isfinite(requirement)) return hold();
-  growth_[growth_at_] = started_ ? std::max(0.0, requirement - last_requirement_) : 0.0;
+  const double growth = started_ ? std::max(0.0, requirement - last_requirement_) : 0.0;
+  const double leaving = growth_[growth_at_];
+  growth_[growth_at_] = growth;
   growth_at_ = (growth_at_ + 1) % kGrowthWindow;
   last_requirement_ = requirement;
-  const double recent_growth = *std::max_element(growth_.begin(), growth_.end());
+  if (growth >= growth_max_) growth_max_ = growth;
+  else if (leaving == growth_max_) growth_max_ = *std::max_element(growth_.begin(), growth_.end());
+  const double recent_growth = growth_max_;
   const double wanted = level_for(requirement + g_.radius_lead * recent_growth);
   if (!started_) {
     started_ = true;

@@ -49,6 +49,7 @@ class RadiusRule {
   double last_requirement_ = 0.0;
   std::array<double, kGrowthWindow> growth_{};  ///< ring of recent one-step growths of D
   int growth_at_ = 0;
+  double growth_max_ = 0.0;  ///< the ring's largest entry, scanned again only when that entry leaves it
   int changes_ = 0;
 };
 

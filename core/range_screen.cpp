@@ -5,9 +5,13 @@
 namespace encircle {
 
 std::uint32_t RangeScreen::screen(const Frame& f, std::vector<std::uint8_t>& usable) {
-  const std::size_t m = f.target_count();
-  if (tracks_.size() != f.ranges.size()) tracks_.assign(f.ranges.size(), Track{});
-  usable.assign(f.ranges.size(), 0);
+  const std::size_t n = f.ranges.size(), m = n / 2;
+  if (tracks_.size() != n) tracks_.assign(n, Track{});
+  usable.resize(n);  // every entry is written below
+  const int frozen_after = g_.frozen_range_steps;
+  const double jump_limit = g_.range_jump_limit;
+  const double* ranges = f.ranges.data();
+  const std::uint8_t* valid = f.range_valid.data();
   std::uint32_t flags = 0;
   for (int i = 0; i < 2; ++i) {
     // w_i(k-1) (7): how far agent i moved since the last frame. A bit-identical range is only suspicious
@@ -16,30 +20,31 @@ std::uint32_t RangeScreen::screen(const Frame& f, std::vector<std::uint8_t>& usa
     for (std::size_t j = 0; j < m; ++j) {
       const std::size_t idx = i * m + j;
       Track& t = tracks_[idx];
-      if (!f.range_ok(i, j)) {
+      const double l = ranges[idx];
+      if (!(valid[idx] != 0 && l >= 0.0 && l <= kMaxMetres)) {  // Frame::range_ok
+        usable[idx] = 0;
         t.travel += moved;
         ++t.steps_since;
         continue;
       }
-      const double l = f.ranges[idx];
       bool ok = true;
-      if (g_.frozen_range_steps > 0) {
+      if (frozen_after > 0) {
         if (l == t.last && moved > 1e-6) ++t.repeats;
         else if (l != t.last) t.repeats = 0;
         t.last = l;
-        if (t.repeats >= g_.frozen_range_steps) {
+        if (t.repeats >= frozen_after) {
           ok = false;
           flags |= kRangeFrozen;
         }
       }
-      if (ok && g_.range_jump_limit > 0.0 && t.has_accepted) {
+      if (ok && jump_limit > 0.0 && t.has_accepted) {
         // |l(k) - l(k-n)| <= (agent's travel) + n * (a target's largest plausible step): triangle inequality.
-        const int n = t.steps_since + 1;
-        const double allowed = t.travel + moved + n * g_.range_jump_limit;
+        const int steps = t.steps_since + 1;
+        const double allowed = t.travel + moved + steps * jump_limit;
         if (std::fabs(l - t.accepted) > allowed) {
           // A value that agrees with the rejected one before it is a real jump (a target that moved fast or a
           // re-acquired sensor), not an outlier: accept it so that the screen never locks a range out.
-          const bool confirmed = t.has_candidate && std::fabs(l - t.candidate) <= moved + g_.range_jump_limit;
+          const bool confirmed = t.has_candidate && std::fabs(l - t.candidate) <= moved + jump_limit;
           if (!confirmed) {
             ok = false;
             flags |= kRangeJump;
@@ -48,8 +53,8 @@ std::uint32_t RangeScreen::screen(const Frame& f, std::vector<std::uint8_t>& usa
           }
         }
       }
+      usable[idx] = ok ? 1 : 0;
       if (ok) {
-        usable[idx] = 1;
         t.accepted = l;
         t.has_accepted = true;
         t.steps_since = 0;

@@ -38,7 +38,10 @@ struct Frame {
 
   std::size_t target_count() const { return ranges.size() / 2; }
   double range(int agent, std::size_t target) const { return ranges[agent * target_count() + target]; }
-  bool range_ok(int agent, std::size_t target) const;
+  bool range_ok(int agent, std::size_t target) const {
+    const std::size_t idx = agent * target_count() + target;
+    return range_valid[idx] != 0 && ranges[idx] >= 0.0 && ranges[idx] <= kMaxMetres;  // false for NaN
+  }
 };
 
 /// Bits of StepResult::flags.

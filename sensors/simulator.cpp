@@ -81,6 +81,7 @@ Simulator::Simulator(const Scenario& s, std::uint64_t seed)
 
 Vec3 Simulator::target_at(std::size_t j, std::int64_t k) {
   Vec3 p = motions_[j].advance_to(k);
+  if (faults_.empty()) return p;
   for (const FaultSpec& f : faults_)
     if (f.kind == FaultSpec::Kind::target_jump && f.target == j && k >= f.at_step) p += f.offset;
   return p;
@@ -102,6 +103,7 @@ void Simulator::measure() {
   f.center_true = c;
   f.center_displacement_true = c_next - c;  // h(k) (3)
   const bool noisy = noise_.range_sigma > 0 || noise_.dropout > 0 || noise_.outlier_probability > 0 || noise_.range_residuals;
+  const std::size_t fault_count = faults_.size();
   for (int i = 0; i < 2; ++i) {
     for (std::size_t j = 0; j < m; ++j) {
       const std::size_t idx = i * m + j;
@@ -117,7 +119,7 @@ void Simulator::measure() {
       l = std::max(0.0, l);
       // Injected faults (scenario "faults"). Draws happen only when a burst fault exists, so a scenario
       // without faults keeps its noise stream.
-      for (std::size_t n = 0; n < faults_.size(); ++n) {
+      for (std::size_t n = 0; n < fault_count; ++n) {
         const FaultSpec& fault = faults_[n];
         if (fault.kind == FaultSpec::Kind::dropout_burst) {
           if (burst_left_[idx] > 0) {
