@@ -37,6 +37,7 @@ void ComputedRun::step() {
     frozen_steps_ += r.has(kRangeFrozen);
     jump_steps_ += r.has(kRangeJump);
     on_step();
+    history_.add(step_row(f, r, estimate_difference()));
     if (observer_) observer_(f, r);
   });
   ++steps_;
@@ -132,6 +133,24 @@ protocol::PlayView ComputedRun::play(const Pace& pace, bool recording) const {
 
 void ComputedRun::describe(protocol::StateView& v) const {
   v.sensor_faults = protocol::StateView::Faults{frozen_steps_, jump_steps_};
+}
+
+}  // namespace encircle
+
+namespace encircle {
+
+std::optional<std::int64_t> ComputedRun::history(std::int64_t from, std::int64_t to, std::size_t max_rows, Clock::time_point,
+                                  std::vector<StepRow>& out) const {
+  std::size_t i = history_.lower_bound(from);
+  for (; i < history_.size() && history_[i].k <= to && max_rows > 0; ++i, --max_rows) out.push_back(history_[i]);
+  if (i < history_.size() && history_[i].k <= to) return history_[i].k;
+  return std::nullopt;
+}
+
+void ComputedRun::rows_since(std::int64_t after_k, std::size_t max_rows, std::vector<StepRow>& out) const {
+  std::size_t i = history_.lower_bound(after_k + 1);
+  if (history_.size() - i > max_rows) i = history_.size() - max_rows;
+  for (; i < history_.size(); ++i) out.push_back(history_[i]);
 }
 
 }  // namespace encircle

@@ -6,6 +6,7 @@
 #include "sensors/range_source.h"
 #include "server/run.h"
 
+#include <cmath>
 #include <memory>
 
 namespace encircle {
@@ -21,6 +22,9 @@ class ComputedRun : public Run {
   protocol::PlayView play(const Pace& pace, bool recording) const override;
   void end(Pace& pace) override { pace.playing = false; }
   void describe(protocol::StateView& v) const override;
+  std::optional<std::int64_t> history(std::int64_t from, std::int64_t to, std::size_t max_rows, Clock::time_point deadline,
+                       std::vector<StepRow>& out) const override;
+  void rows_since(std::int64_t after_k, std::size_t max_rows, std::vector<StepRow>& out) const override;
 
  protected:
   /// `silence_wait`: how long a step waits for a live source that is not ready before it goes ahead [s].
@@ -30,6 +34,8 @@ class ComputedRun : public Run {
   virtual std::string seek_refusal(const std::string& action) const = 0;
   /// Called within each step, after the loop and before the source moves on.
   virtual void on_step() {}
+  /// What the step's row says of a recorded run (recorded input: |C_hat now - recorded|); NaN: nothing.
+  virtual double estimate_difference() const { return std::nan(""); }
   std::int64_t steps() const { return steps_; }
 
   std::unique_ptr<RangeSource> source_;
@@ -39,6 +45,7 @@ class ComputedRun : public Run {
   void step();
 
   ClosedLoop closed_;
+  StepHistory history_;            ///< every step of this run, for states and history requests
   double silence_wait_ = 0;
   std::int64_t steps_ = 0;         ///< steps computed in this run
   std::int64_t frozen_steps_ = 0;  ///< steps with a range caught frozen (range_screen.h)

@@ -4,6 +4,7 @@
 #include "json/json_read.h"
 #include "replay/log_format.h"
 
+#include <charconv>
 #include <cmath>
 #include <initializer_list>
 
@@ -17,7 +18,34 @@ std::string dump(const json& j) { return j.dump(-1, ' ', false, json::error_hand
 
 Parsed fail(json id, std::string reason) { return Parsed{std::nullopt, std::move(id), std::move(reason)}; }
 
-const char* kTypes = "set_gains, control, select_source, list, auth";
+const char* kTypes = "set_gains, control, select_source, list, auth, history";
+
+struct SeriesName { const char* name; std::uint32_t bit; };
+constexpr SeriesName kSeriesNames[] = {
+    {"t", kSeriesT}, {"as_error_norm", kSeriesAsError}, {"agent_error_norms", kSeriesAgentErrors},
+    {"radius", kSeriesRadius}, {"radius_requirement", kSeriesRadiusRequirement}, {"clearance", kSeriesClearance},
+    {"center_error_norm", kSeriesCenterError}, {"estimate_difference", kSeriesEstimateDifference},
+    {"flags", kSeriesFlags}};
+
+std::string series_list() {
+  std::string out;
+  for (const auto& s : kSeriesNames) out += (out.empty() ? "" : ", ") + std::string(s.name);
+  return out;
+}
+
+/// A whole step number from a command: an integer >= 0 (a float such as 1e300 is not one).
+bool read_step(const json& j, std::int64_t& out) {
+  if (j.is_number_unsigned()) {
+    if (j.get<std::uint64_t>() > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max())) return false;
+    out = static_cast<std::int64_t>(j.get<std::uint64_t>());
+    return true;
+  }
+  if (j.is_number_integer() && j.get<std::int64_t>() >= 0) {
+    out = j.get<std::int64_t>();
+    return true;
+  }
+  return false;
+}
 const char* kActions = "play, pause, step, reset, speed, seek, loop, record";
 
 /// The unknown-key rule of every file and message (json_read::Object), as a reason instead of a throw.
@@ -52,6 +80,86 @@ std::string parse_source(const json& j, SourceRef& out) {
 }
 
 json number_or_null(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
+
+// ---- the series as columns, written by hand: a history of 10^5 steps is a few MB, and nlohmann would build a
+// tree of a million values first ----
+
+void put(std::string& out, float x) {
+  if (!std::isfinite(x)) {
+    out += "null";
+    return;
+  }
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, x, std::chars_format::general, 6);
+  out.append(buf, r.ptr);
+}
+void put(std::string& out, double x) {
+  char buf[40];
+  const auto r = std::to_chars(buf, buf + sizeof buf, x, std::chars_format::general, 10);
+  out.append(buf, r.ptr);
+}
+void put(std::string& out, std::int64_t x) {
+  char buf[24];
+  const auto r = std::to_chars(buf, buf + sizeof buf, x);
+  out.append(buf, r.ptr);
+}
+void put(std::string& out, std::uint32_t x) { put(out, static_cast<std::int64_t>(x)); }
+
+template <class Get>
+void column(std::string& out, const char* name, const std::vector<StepRow>& rows, Get get) {
+  out += ",\"";
+  out += name;
+  out += "\":[";
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    if (i) out += ',';
+    put(out, get(rows[i]));
+  }
+  out += ']';
+}
+
+void k_column(std::string& out, const std::vector<StepRow>& rows) {
+  out += '[';
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    if (i) out += ',';
+    put(out, rows[i].k);
+  }
+  out += ']';
+}
+
+/// ,"<series>":[...] for each of `fields`; agent_error_norms is two columns, one per agent.
+void series_columns(std::string& out, const std::vector<StepRow>& rows, std::uint32_t fields) {
+  if (fields & kSeriesT) column(out, "t", rows, [](const StepRow& r) { return r.t; });
+  if (fields & kSeriesAsError) column(out, "as_error_norm", rows, [](const StepRow& r) { return r.as_error_norm; });
+  if (fields & kSeriesAgentErrors) {
+    out += ",\"agent_error_norms\":[";
+    for (int a = 0; a < 2; ++a) {
+      out += a ? ",[" : "[";
+      for (std::size_t i = 0; i < rows.size(); ++i) {
+        if (i) out += ',';
+        put(out, rows[i].agent_error_norms[a]);
+      }
+      out += ']';
+    }
+    out += ']';
+  }
+  if (fields & kSeriesRadius) column(out, "radius", rows, [](const StepRow& r) { return r.radius; });
+  if (fields & kSeriesRadiusRequirement)
+    column(out, "radius_requirement", rows, [](const StepRow& r) { return r.radius_requirement; });
+  if (fields & kSeriesClearance) column(out, "clearance", rows, [](const StepRow& r) { return r.clearance; });
+  if (fields & kSeriesCenterError) column(out, "center_error_norm", rows, [](const StepRow& r) { return r.center_error_norm; });
+  if (fields & kSeriesEstimateDifference)
+    column(out, "estimate_difference", rows, [](const StepRow& r) { return r.estimate_difference; });
+  if (fields & kSeriesFlags) column(out, "flags", rows, [](const StepRow& r) { return r.flags; });
+}
+
+/// {"<series>": [...], ...}
+void series_object(std::string& out, const std::vector<StepRow>& rows, std::uint32_t fields) {
+  const std::size_t start = out.size();
+  series_columns(out, rows, fields);
+  if (out.size() > start) out[start] = '{';  // the first column's comma
+  else out += '{';
+  out += '}';
+}
 
 }  // namespace
 
@@ -141,6 +249,27 @@ Parsed parse_command(std::string_view text) {
     if (!j.contains("token") || !j["token"].is_string()) return fail(id, "auth needs \"token\": a string");
     c.type = Command::Type::auth;
     c.token = j["token"];
+  } else if (type == "history") {
+    if (auto e = unknown_key(j, type, {"type", "id", "from", "to", "fields"}); !e.empty()) return fail(id, e);
+    c.type = Command::Type::history;
+    if (!j.contains("from") || !read_step(j["from"], c.history_from))
+      return fail(id, "history needs \"from\": the first step wanted, an integer >= 0");
+    if (j.contains("to") && (!read_step(j["to"], c.history_to) || c.history_to < c.history_from))
+      return fail(id, "history \"to\" is the last step wanted, an integer >= \"from\" (leave it out for the newest)");
+    if (j.contains("fields")) {
+      const json& f = j["fields"];
+      if (!f.is_array() || f.empty() || f.size() > std::size(kSeriesNames))
+        return fail(id, "history \"fields\" is a list of series names: " + series_list());
+      c.history_fields = 0;
+      for (const json& name : f) {
+        const SeriesName* found = nullptr;
+        for (const auto& s : kSeriesNames)
+          if (name.is_string() && name.get_ref<const std::string&>() == s.name) found = &s;
+        if (!found)
+          return fail(id, "history fields: unknown series " + dump(name).substr(0, 40) + " (available: " + series_list() + ")");
+        c.history_fields |= found->bit;
+      }
+    }
   } else {
     return fail(id, "unknown type \"" + type + "\" (one of " + kTypes + ")");
   }
@@ -151,7 +280,8 @@ double command_cost(const Parsed& parsed) {
   if (!parsed.command) return 1.0;
   switch (parsed.command->type) {
     case Command::Type::list:
-    case Command::Type::auth: return 5.0;
+    case Command::Type::auth:
+    case Command::Type::history: return 5.0;
     case Command::Type::select_source: return 10.0;
     case Command::Type::set_gains:
     case Command::Type::control: return 1.0;
@@ -390,7 +520,29 @@ std::string state(const StateView& v) {
                      {"as_error_norm", v.recorded->as_error_norm}, {"estimate_difference", v.recorded->estimate_difference}};
   if (v.sensor_faults)
     j["sensor_faults"] = {{"range_frozen_steps", v.sensor_faults->frozen_steps}, {"range_jump_steps", v.sensor_faults->jump_steps}};
-  return dump(j);
+  std::string text = dump(j);
+  if (v.steps) {
+    // Spliced in as text: the columns are written by hand (above), and "steps" goes last.
+    text.pop_back();
+    text += ",\"steps\":{\"k\":";
+    k_column(text, *v.steps);
+    series_columns(text, *v.steps, kSeriesAll);
+    text += "}}";
+  }
+  return text;
+}
+
+std::string history(const json& id, std::int64_t run, const std::vector<StepRow>& rows, std::uint32_t fields, bool done) {
+  std::string out = "{\"type\":\"history\",\"id\":" + dump(id) + ",\"run\":";
+  put(out, run);
+  out += ",\"done\":";
+  out += done ? "true" : "false";
+  out += ",\"k\":";
+  k_column(out, rows);
+  out += ",\"series\":";
+  series_object(out, rows, fields);
+  out += '}';
+  return out;
 }
 
 }  // namespace encircle::protocol

@@ -4,11 +4,13 @@
 // documented message by message in docs/protocol.md.
 #include "core/gains.h"
 #include "core/types.h"
+#include "server/step_history.h"
 
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
 #include <deque>
+#include <limits>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -28,8 +30,22 @@ struct SourceRef {
 };
 const char* kind_name(SourceRef::Kind k);
 
+/// The series of a history answer and of a state's "steps", as bits (docs/protocol.md, "history").
+enum SeriesField : std::uint32_t {
+  kSeriesT = 1u << 0,
+  kSeriesAsError = 1u << 1,
+  kSeriesAgentErrors = 1u << 2,
+  kSeriesRadius = 1u << 3,
+  kSeriesRadiusRequirement = 1u << 4,
+  kSeriesClearance = 1u << 5,
+  kSeriesCenterError = 1u << 6,
+  kSeriesEstimateDifference = 1u << 7,
+  kSeriesFlags = 1u << 8,
+  kSeriesAll = (1u << 9) - 1,
+};
+
 struct Command {
-  enum class Type { set_gains, control, select_source, list, auth };
+  enum class Type { set_gains, control, select_source, list, auth, history };
   enum class Action { play, pause, step, reset, speed, seek, loop, record };
   Type type = Type::list;
   nlohmann::json id;          ///< echoed in the ack or error; an integer or a string
@@ -41,6 +57,9 @@ struct Command {
   bool on = false;            ///< control loop / record: on or off
   SourceRef source;           ///< select_source
   std::string token;          ///< auth
+  std::int64_t history_from = 0;  ///< history: steps from ...
+  std::int64_t history_to = std::numeric_limits<std::int64_t>::max();  ///< ... to (inclusive); max: the newest
+  std::uint32_t history_fields = kSeriesAll;  ///< history: which series (SeriesField bits)
 };
 
 struct Parsed {
@@ -53,7 +72,8 @@ struct Parsed {
 Parsed parse_command(std::string_view text);
 
 /// What a command costs from its client's budget (ServerOptions::commands_per_second): a control or a gain change
-/// 1, a list or an auth 5, a source switch (files read, a log indexed) 10. A message that does not parse costs 1.
+/// 1, a list, an auth or a history 5, a source switch (files read, a log indexed) 10. A message that does not
+/// parse costs 1.
 double command_cost(const Parsed& parsed);
 
 /// The name of a control action in acks and events: "play", "speed", "loop on", "record stop", ...
@@ -125,6 +145,7 @@ struct StateView {
   nlohmann::json source_status;      ///< null, or what a rig's inputs and outputs counted (RangeSource::status)
   std::optional<Faults> sensor_faults;  ///< computed runs: steps this run with a frozen or jumping range
   std::optional<Recorded> recorded;  ///< recorded input: what the recording computed at this frame
+  const std::vector<StepRow>* steps = nullptr;  ///< every step since the previous state, newest last
 };
 
 /// The parts of hello that describe gains: every field with its help and kind, and the proven ranges.
@@ -152,6 +173,13 @@ std::string gains_ack(const nlohmann::json& id, std::int64_t applied_at_step, co
                       const std::vector<GainProblem>& problems);
 std::string source_ack(const nlohmann::json& id, const nlohmann::json& source, std::int64_t run);
 std::string auth_ack(const nlohmann::json& id);
+/// One part of a history answer: the rows' `fields`, as columns; `done` on the last part.
+std::string history(const nlohmann::json& id, std::int64_t run, const std::vector<StepRow>& rows, std::uint32_t fields,
+                    bool done);
+/// Steps of a history answer's part: at most this many rows each (about 60 bytes a row with every series).
+constexpr std::size_t kHistoryRowsPerMessage = 5000;
+/// A state carries at most this many rows in "steps" (the newest); a client that sees a gap asks history for it.
+constexpr std::size_t kMaxStepsPerState = 1000;
 
 /// An event body as text for the wire: "type" added.
 std::string event(const nlohmann::json& body);

@@ -28,6 +28,10 @@ RecordedInputRun::RecordedInputRun(std::shared_ptr<const LogReader> log, const G
 
 void RecordedInputRun::on_step() { recorded_result_ = recorded_->recorded().result; }
 
+double RecordedInputRun::estimate_difference() const {
+  return (result_.center_estimate - recorded_result_.center_estimate).norm();
+}
+
 std::unique_ptr<Run> RecordedInputRun::restart(const Gains& gains, StepObserver observer) {
   return std::make_unique<RecordedInputRun>(log_, gains, std::move(observer));
 }
@@ -50,7 +54,7 @@ void RecordedInputRun::describe(protocol::StateView& v) const {
   v.replay = r;
   const StepResult& rec = recorded_result_;
   v.recorded = protocol::StateView::Recorded{rec.center_estimate, rec.radius, rec.as_error.norm(),
-                                             (result_.center_estimate - rec.center_estimate).norm()};
+                                             estimate_difference()};
 }
 
 std::string RecordedInputRun::seek_refusal(const std::string& action) const {

@@ -21,6 +21,7 @@ class RecordedInputRun final : public ComputedRun {
  private:
   std::string seek_refusal(const std::string& action) const override;
   void on_step() override;
+  double estimate_difference() const override;
 
   std::shared_ptr<const LogReader> log_;
   RecordedSource* recorded_;   ///< source_, as what it is

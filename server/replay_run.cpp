@@ -136,4 +136,25 @@ void ReplayRun::describe(protocol::StateView& v) const {
   v.replay = r;
 }
 
+std::optional<std::int64_t> ReplayRun::history(std::int64_t from, std::int64_t to, std::size_t max_rows, Clock::time_point deadline,
+                                std::vector<StepRow>& out) const {
+  // From the log, frame by frame (about 20 us each): bounded by the row count and the deadline, checked every 16.
+  log_format::Record rec;
+  std::size_t i = log_->index_of_step(from);
+  for (std::size_t n = 0; i < log_->frame_count() && log_->step_of(i) <= to; ++i, ++n) {
+    if (n == max_rows || (n % 16 == 15 && Clock::now() >= deadline)) return log_->step_of(i);
+    try {
+      log_->read(i, rec);
+    } catch (const LogError&) {
+      continue;  // told as a warning when shown; a gap in the series meanwhile
+    }
+    out.push_back(step_row(rec.frame, rec.result));
+  }
+  return std::nullopt;
+}
+
+void ReplayRun::rows_since(std::int64_t after_k, std::size_t max_rows, std::vector<StepRow>& out) const {
+  if (max_rows > 0 && result_.k != after_k) out.push_back(step_row(frame_, result_));
+}
+
 }  // namespace encircle

@@ -23,6 +23,9 @@ class ReplayRun final : public Run {
   protocol::PlayView play(const Pace& pace, bool recording) const override;
   void describe(protocol::StateView& v) const override;
   std::string warning() const override { return log_->warning(); }
+  std::optional<std::int64_t> history(std::int64_t from, std::int64_t to, std::size_t max_rows, Clock::time_point deadline,
+                       std::vector<StepRow>& out) const override;
+  void rows_since(std::int64_t after_k, std::size_t max_rows, std::vector<StepRow>& out) const override;
 
  private:
   /// Shows recorded frame `index`; a frame that does not decode is skipped with a warning.

@@ -5,6 +5,7 @@
 #include "core/types.h"
 #include "replay/log_format.h"
 #include "server/protocol.h"
+#include "server/step_history.h"
 
 #include <nlohmann/json.hpp>
 
@@ -87,6 +88,15 @@ class Run {
   /// The run reached its end and is not repeated: a computed run pauses the session (its clock has nothing left
   /// to show); a replay's clock has stopped by itself.
   virtual void end(Pace&) {}
+
+  /// The plotted series of steps `from` to `to` (inclusive), appended to `out` in order: at most `max_rows` rows,
+  /// and no longer than until `deadline` (a replay reads them from its log). Returns the step to go on from, or
+  /// nothing when the range is done.
+  virtual std::optional<std::int64_t> history(std::int64_t from, std::int64_t to, std::size_t max_rows, Clock::time_point deadline,
+                               std::vector<StepRow>& out) const = 0;
+  /// For a state: the rows of the steps after `after_k` up to the one on screen, at most the newest `max_rows`. A
+  /// replay gives the frame on screen only (its page has the whole log from history).
+  virtual void rows_since(std::int64_t after_k, std::size_t max_rows, std::vector<StepRow>& out) const = 0;
 
   /// The header of a recording of this run; none for a replay, which is a recording already.
   virtual std::optional<log_format::Header> recording_header() const = 0;

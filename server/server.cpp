@@ -161,6 +161,17 @@ Server::Server(ServerOptions options) : context_(std::make_shared<Context>(std::
     }
     if (client) client->send(std::move(text));
   };
+  handlers.backlog = [weak](ClientId of) -> std::size_t {
+    auto c = weak.lock();
+    if (!c) return SIZE_MAX;
+    std::shared_ptr<WebSocketSession> client;
+    {
+      // The last reference may go here; its destructor takes this lock, so it must go after the lock does.
+      std::lock_guard lock(c->clients_mutex);
+      if (auto it = c->clients.find(of); it != c->clients.end()) client = it->second.lock();
+    }
+    return client ? client->backlog() : SIZE_MAX;
+  };
   context_->session = std::make_unique<Session>(context_->options.session, std::move(handlers));
 }
 

@@ -191,6 +191,7 @@ void Session::begin(std::unique_ptr<Run> run) {
   recorder_.close();
   run_ = std::move(run);
   ++run_id_;
+  steps_sent_through_ = std::numeric_limits<std::int64_t>::min();
   if (record_ && run_->recording_header()) {
     // Said once, not once per run of a fast --repeat that the quota or the rate keeps from recording.
     const std::string refusal = start_recording();
@@ -267,6 +268,12 @@ void Session::publish_state() {
   v.server_time_us = wall_us();
   if (recorder_.is_open()) v.recording = protocol::StateView::Recording{recorder_.file_name(), recorder_.lines()};
   r.describe(v);
+  if (v.frame) {
+    rows_.clear();
+    r.rows_since(steps_sent_through_, protocol::kMaxStepsPerState, rows_);
+    if (!rows_.empty()) steps_sent_through_ = rows_.back().k;
+    v.steps = &rows_;
+  }
   auto shared = std::make_shared<const std::string>(protocol::state(v));
   {
     std::lock_guard lock(snapshot_mutex_);
@@ -300,7 +307,56 @@ void Session::handle(ClientId from, const protocol::Command& c) {
     case T::select_source: handle_select_source(from, c); break;
     case T::list: reply(from, protocol::ack_with_json(c.id, "sources", catalog_.entries_text())); break;
     case T::auth: reply(from, protocol::error(c.id, "auth is answered by the connection, not the session")); break;
+    case T::history: handle_history(from, c); break;
   }
+}
+
+void Session::handle_history(ClientId from, const protocol::Command& c) {
+  HistoryJob job;
+  job.client = from;
+  job.id = c.id;
+  job.run = run_id_;
+  job.next = c.history_from;
+  // "to" left out: up to the step on screen (a replay: its last frame, the whole log).
+  const bool replay = std::string_view(run_->mode()) == "replay";
+  job.to = replay ? c.history_to : std::min(c.history_to, run_->result().k);
+  job.fields = c.history_fields;
+  for (auto& j : history_jobs_)
+    if (j.client == from) {
+      reply(from, protocol::error(j.id, "history " + j.id.dump() + " was replaced by history " + c.id.dump()));
+      j = std::move(job);
+      return;
+    }
+  history_jobs_.push_back(std::move(job));
+}
+
+bool Session::serve_history(Clock::time_point until) {
+  for (std::size_t i = 0; i < history_jobs_.size() && Clock::now() < until;) {
+    HistoryJob& job = history_jobs_[i];
+    if (job.run != run_id_) {
+      reply(job.client, protocol::error(job.id, "the run changed before this history was sent whole; ask again for run " +
+                                                    std::to_string(run_id_)));
+      history_jobs_.erase(history_jobs_.begin() + i);
+      continue;
+    }
+    const std::size_t backlog = handlers_.backlog ? handlers_.backlog(job.client) : 0;
+    if (backlog == SIZE_MAX) {  // the client is gone
+      history_jobs_.erase(history_jobs_.begin() + i);
+      continue;
+    }
+    if (backlog > kHistoryBacklogBytes) {
+      ++i;
+      continue;
+    }
+    rows_.clear();
+    const auto next = run_->history(job.next, job.to, protocol::kHistoryRowsPerMessage, until, rows_);
+    const bool done = !next;
+    if (next) job.next = *next;
+    reply(job.client, protocol::history(job.id, job.run, rows_, job.fields, done));
+    if (done) history_jobs_.erase(history_jobs_.begin() + i);
+    else ++i;
+  }
+  return !history_jobs_.empty();
 }
 
 void Session::handle_control(ClientId from, const protocol::Command& c) {
@@ -468,6 +524,8 @@ void Session::thread_main() {
       next_publish += publish_interval;
       if (next_publish <= now) next_publish = now + publish_interval;
     }
+    // History answers take what is left of a slice after the step, a part per client per turn.
+    const bool history_left = !history_jobs_.empty() && serve_history(now + kCommandSlice);
     if (recorder_.is_open() && now - last_flush > std::chrono::milliseconds(200)) {
       last_flush = now;
       // Flushed, still linked into its folder, within the quota and the free space.
@@ -477,6 +535,7 @@ void Session::thread_main() {
     auto wake_at = now + std::chrono::milliseconds(200);
     if (!failed_) wake_at = std::min(wake_at, run_->wake_at(now, pace_, next_publish));
     if (dirty_) wake_at = std::min(wake_at, next_publish);
+    if (history_left) wake_at = std::min(wake_at, Clock::now() + std::chrono::milliseconds(2));
     lock.lock();
     if (inbox_.empty() && !stopping_) wake_.wait_until(lock, wake_at);
   }

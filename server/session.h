@@ -19,6 +19,7 @@
 #include <deque>
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -54,6 +55,9 @@ struct SessionHandlers {
   std::function<void(SharedText)> state;               ///< the newest state; may be coalesced per client
   std::function<void(SharedText)> broadcast;           ///< events: to every client, never dropped
   std::function<void(ClientId, SharedText)> reply;     ///< an ack or error for one client
+  /// Bytes replied to a client and not yet written (SIZE_MAX: gone); long answers (history) wait on it. Unset:
+  /// nothing waits.
+  std::function<std::size_t(ClientId)> backlog;
 };
 
 class Session {
@@ -86,6 +90,7 @@ class Session {
   static constexpr std::size_t kMaxPendingPerClient = 128;
   static constexpr std::chrono::milliseconds kCommandSlice{5};
   static constexpr std::size_t kRecentEvents = 50;
+  static constexpr std::size_t kHistoryBacklogBytes = 1u << 20;
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -96,6 +101,9 @@ class Session {
   void handle_record(ClientId from, const protocol::Command& c);
   void handle_set_gains(ClientId from, const protocol::Command& c);
   void handle_select_source(ClientId from, const protocol::Command& c);
+  void handle_history(ClientId from, const protocol::Command& c);
+  /// The next part of each history answer whose client has room for it, until `until`; true while any is left.
+  bool serve_history(Clock::time_point until);
   /// The first run, or the run a client picked: throws what loading and opening it throws.
   std::unique_ptr<Run> open(const protocol::SourceRef& ref, const std::filesystem::path& file);
   /// Makes `run` the session's run: closes the recording of the last one, records this one if recording is on,
@@ -136,6 +144,18 @@ class Session {
   std::int64_t run_id_ = 0;
   bool failed_ = false;            ///< the run threw: it is stopped until a reset or another source
   bool dirty_ = false;
+  /// The newest step whose row went out in a state ("steps"); the lowest int64 before a run's first state.
+  std::int64_t steps_sent_through_ = std::numeric_limits<std::int64_t>::min();
+  /// A history answer under way: one per client (a new request replaces the last), sent a part at a time while
+  /// the client's backlog is under kHistoryBacklogBytes, so a long answer never piles up in its queue.
+  struct HistoryJob {
+    ClientId client = 0;
+    nlohmann::json id;
+    std::int64_t run = 0, next = 0, to = 0;
+    std::uint32_t fields = 0;
+  };
+  std::vector<HistoryJob> history_jobs_;
+  std::vector<StepRow> rows_;  ///< scratch for states and history parts
 
   // Shared with network threads.
   mutable std::mutex inbox_mutex_;

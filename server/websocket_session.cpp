@@ -62,6 +62,7 @@ void WebSocketSession::do_read() {
 void WebSocketSession::on_read(beast::error_code ec, std::size_t) {
   if (ec) {
     open_ = false;
+    gone_ = true;
     // message_too_big and invalid UTF-8 are answered by Beast with a close frame and its code (1009, 1007).
     return report_failure(ec, "websocket read");
   }
@@ -103,7 +104,7 @@ void WebSocketSession::handle_text(const std::string& text) {
     can_control_ = true;
     return reply(protocol::auth_ack(c.id));
   }
-  if (!can_control_ && c.type != protocol::Command::Type::list)
+  if (!can_control_ && c.type != protocol::Command::Type::list && c.type != protocol::Command::Type::history)
     return reply(protocol::error(c.id, "this connection may watch but not command: the server was started with "
                                        "--control-token; send {\"type\": \"auth\", \"id\": 1, \"token\": ...} first"));
   context_.session->submit(id_, std::move(c));
@@ -125,18 +126,27 @@ void WebSocketSession::deliver_state(SharedText state) {
 }
 
 void WebSocketSession::send(SharedText message) {
+  posted_bytes_ += message->size();
   net::post(ws_.get_executor(), [self = shared_from_this(), message = std::move(message)]() mutable {
+    self->posted_bytes_ -= message->size();
     self->enqueue(std::move(message));
   });
+}
+
+std::size_t WebSocketSession::backlog() const {
+  if (gone_.load()) return SIZE_MAX;
+  return posted_bytes_.load() + queued_mirror_.load();
 }
 
 void WebSocketSession::enqueue(SharedText message) {
   if (!open_ || closing_) return;
   queued_bytes_ += message->size();
+  queued_mirror_ = queued_bytes_;
   queue_.push_back(std::move(message));
   if (queue_.size() > context_.options.max_queued_messages || queued_bytes_ > context_.options.max_queued_bytes) {
     queue_.clear();
     queued_bytes_ = 0;
+    queued_mirror_ = 0;
     return close_with(websocket::close_code::policy_error, "too far behind: replies and events piled up unread");
   }
   write_next();
@@ -150,6 +160,7 @@ void WebSocketSession::write_next() {
                     [self = shared_from_this()](beast::error_code ec) {
                       self->writing_ = false;
                       self->open_ = false;
+                      self->gone_ = true;
                       if (ec) report_failure(ec, "websocket close");
                     });
     return;
@@ -158,6 +169,7 @@ void WebSocketSession::write_next() {
     in_flight_ = std::move(queue_.front());
     queue_.pop_front();
     queued_bytes_ -= in_flight_->size();
+    queued_mirror_ = queued_bytes_;
   } else if (pending_state_) {
     in_flight_ = std::move(pending_state_);
     pending_state_.reset();
@@ -174,6 +186,7 @@ void WebSocketSession::on_write(beast::error_code ec, std::size_t) {
   in_flight_.reset();
   if (ec) {
     open_ = false;
+    gone_ = true;
     return report_failure(ec, "websocket write");
   }
   write_next();
@@ -182,6 +195,7 @@ void WebSocketSession::on_write(beast::error_code ec, std::size_t) {
 void WebSocketSession::close_with(websocket::close_code code, const std::string& reason) {
   if (closing_) return;
   closing_ = true;
+  gone_ = true;
   close_code_ = code;
   close_reason_ = reason.substr(0, 120);  // a close reason must fit in a control frame
   pending_state_.reset();
@@ -191,6 +205,7 @@ void WebSocketSession::close_with(websocket::close_code code, const std::string&
 void WebSocketSession::drop(const char* why) {
   std::fprintf(stderr, "encircle: closing client %llu: %s\n", static_cast<unsigned long long>(id_), why);
   open_ = false;
+  gone_ = true;
   pending_state_.reset();
   queue_.clear();
   beast::get_lowest_layer(ws_).close();  // the client is not reading: a close frame would never be sent

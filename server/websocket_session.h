@@ -8,6 +8,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
+#include <atomic>
 #include <deque>
 
 namespace encircle {
@@ -26,6 +27,9 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   void send(SharedText message);
 
   ClientId id() const { return id_; }
+  /// Thread-safe: bytes handed to send() and not yet written (an estimate the session paces long answers by);
+  /// SIZE_MAX once the connection is closing or closed.
+  std::size_t backlog() const;
 
  private:
   void on_accept(boost::system::error_code ec);
@@ -46,6 +50,9 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   boost::beast::flat_buffer buffer_;
   std::deque<SharedText> queue_;
   std::size_t queued_bytes_ = 0;
+  std::atomic<std::size_t> posted_bytes_{0};   ///< in send() and not yet queued
+  std::atomic<std::size_t> queued_mirror_{0};  ///< queued_bytes_, for backlog() on other threads
+  std::atomic<bool> gone_{false};
   SharedText pending_state_;
   // The last state taken for this client: a client that joins while a state is being published gets it both as
   // its first state and from the broadcast; held (not just its address) so a new state cannot reuse the address.

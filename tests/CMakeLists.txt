@@ -17,6 +17,7 @@ encircle_test(scenario_test LIBS encircle_sensors SOURCES scenario_test.cpp)
 encircle_test(cli_test LIBS nlohmann_json::nlohmann_json SOURCES cli_test.cpp)
 encircle_test(server_test LIBS encircle_server SOURCES server_test.cpp)
 encircle_test(security_test LIBS encircle_server SOURCES security_test.cpp)
+encircle_test(history_test LIBS encircle_server SOURCES history_test.cpp)
 
 # Browser end to end (needs Debian's chromium and web/node_modules, both installed by scripts/dev).
 find_program(NODE node)

@@ -5,7 +5,8 @@
     beta: [-1.99, -0.01, 0.01], rho: [0.005, 0.5, 0.005], b: [0.1, 3, 0.05],
     forgetting: [0.01, 1, 0.01], information: [0.01, 1, 0.01], alpha: [0, 0.99, 0.001],
   };
-  const PLOT_POINTS = 1500;  // points kept per plotted series
+  const HISTORY_FIELDS = ['as_error_norm', 'agent_error_norms', 'radius', 'radius_requirement', 'clearance',
+                          'center_error_norm', 'estimate_difference'];
   const TRAIL_POINTS = 600;  // positions kept per trail
   const PLOT_HEIGHT = 150;
   const COLORS = { a1: '#1f6feb', a2: '#d1242f', tg: '#57606a', ce: '#e36209', ct: '#1a7f37', grid: '#e6e6ea', axis: '#8c8c94' };
@@ -21,8 +22,15 @@
     clear() { this.len = 0; this.head = 0; }
   }
 
+  // The plotted series: every step of the run, from the server's history and then each state's "steps". Gaps
+  // (no value) are null, which uPlot draws as a break; NaN would break its y range and leave the plot blank.
   const series = {};
-  for (const name of ['k', 'e', 'e1', 'e2', 'r', 'req', 'clr', 'b', 'es', 'diff']) series[name] = new Ring(PLOT_POINTS);
+  const SERIES = ['k', 'e', 'e1', 'e2', 'r', 'req', 'clr', 'es', 'diff'];
+  for (const name of SERIES) series[name] = [];
+  let historyId = null;      // the history request under way for this run, if any
+  let historyRows = null;    // its parts so far
+  let bufferedSteps = [];    // "steps" that came while it was under way
+  let dataVersion = 0, plottedVersion = -1, plottedK = null;  // what the plots show, to redraw only on change
   const trails = { a1x: new Ring(TRAIL_POINTS), a1y: new Ring(TRAIL_POINTS), a2x: new Ring(TRAIL_POINTS), a2y: new Ring(TRAIL_POINTS),
                    cx: new Ring(TRAIL_POINTS), cy: new Ring(TRAIL_POINTS) };
 
@@ -89,11 +97,16 @@
       }
       case 'error': {
         const c = pending.get(m.id); pending.delete(m.id);
+        if (c && c.type === 'history') {
+          if (m.id === historyId) { historyId = null; for (const st of bufferedSteps) appendRows(st.k, st); bufferedSteps = []; }
+          break;  // replaced by a newer request, or the run changed: that run's hello asks again
+        }
         showMessage((c ? `${c.type}${c.action ? ' ' + c.action : ''}: ` : '') + m.reason);
         if (c && c.type === 'set_gains') renderGains();  // put the sliders back to the gains in force
         break;
       }
       case 'event': onEvent(m); break;
+      case 'history': onHistory(m); break;
     }
   }
 
@@ -109,7 +122,8 @@
     $('source').value = sourceValue(m.source);
     for (const el of document.querySelectorAll('.controls button, .controls select, #source, #loop')) el.disabled = !canControl;
     buildGains(m.gain_catalogue.fields);
-    if (m.run !== runId) clearRun(m.run);
+    // A new run, or the same run after a reconnect: either way the plots are fetched whole.
+    clearRun(m.run);
   }
 
   // A source is one option of the picker: "scenario:NAME", "rig:NAME", "log:replay:NAME" or "log:recorded_input:NAME".
@@ -163,11 +177,74 @@
   function clearRun(id) {
     runId = id;
     lastK = null;
-    for (const s of Object.values(series)) s.clear();
+    for (const name of SERIES) series[name] = [];
+    dataVersion++;
     for (const t of Object.values(trails)) t.clear();
     view.auto = true;
     view.box = null;
     dirty = true;
+    requestHistory();
+  }
+
+  // The whole run so far (a replay: the whole log), in parts; states' steps wait until it is in.
+  function requestHistory() {
+    historyRows = { k: [] };
+    bufferedSteps = [];
+    historyId = ws && ws.readyState === WebSocket.OPEN ? send({ type: 'history', from: 0, fields: HISTORY_FIELDS }) : null;
+  }
+
+  const num = (v) => (v === null || v === undefined ? null : v);
+  function appendRows(k, s) {
+    // Rows in order of k, after what is plotted; a replay's states come back in time after a loop (cursor only).
+    const last = series.k.length ? series.k[series.k.length - 1] : -Infinity;
+    for (let i = 0; i < k.length; i++) {
+      if (k[i] <= last) continue;
+      series.k.push(k[i]);
+      series.e.push(num(s.as_error_norm[i]));
+      series.e1.push(num(s.agent_error_norms[0][i])); series.e2.push(num(s.agent_error_norms[1][i]));
+      series.r.push(num(s.radius[i])); series.req.push(num(s.radius_requirement[i]));
+      series.clr.push(num(s.clearance[i])); series.es.push(num(s.center_error_norm[i]));
+      series.diff.push(num(s.estimate_difference[i]));
+    }
+    dataVersion++;
+    dirty = true;
+  }
+
+  function onHistory(m) {
+    if (m.id !== historyId || m.run !== runId) return;  // an answer for a run or request no longer shown
+    const parts = historyRows;
+    parts.k.push(...m.k);
+    for (const [name, col] of Object.entries(m.series)) {
+      if (name === 'agent_error_norms') {
+        parts.agent_error_norms = parts.agent_error_norms || [[], []];
+        parts.agent_error_norms[0].push(...col[0]); parts.agent_error_norms[1].push(...col[1]);
+      } else {
+        (parts[name] = parts[name] || []).push(...col);
+      }
+    }
+    if (!m.done) return;
+    pending.delete(m.id);
+    historyId = null;
+    for (const name of SERIES) series[name] = [];
+    appendRows(parts.k, parts);
+    for (const st of bufferedSteps) appendRows(st.k, st);
+    bufferedSteps = [];
+    historyRows = null;
+  }
+
+  function onSteps(st) {
+    if (!st || !st.k.length) return;
+    if (historyId !== null) {
+      bufferedSteps.push(st);
+      if (bufferedSteps.length > 600) requestHistory();  // the answer is slow to come: ask for the newer whole
+      return;
+    }
+    const last = series.k.length ? series.k[series.k.length - 1] : null;
+    const isReplay = latest && latest.replay && latest.replay.mode === 'replay';
+    // A computed run sends every step; a first row beyond the next step means states were skipped (a slow page):
+    // fetch the whole run again rather than plot a gap that did not happen.
+    if (!isReplay && last !== null && st.k[0] > last + 1) return requestHistory();
+    appendRows(st.k, st);
   }
 
   function onState(m) {
@@ -175,16 +252,16 @@
     latest = m;
     if (m.gains && gainsChanged(m)) { gains = m.gains; outside = m.gains_outside_proof || []; gainsDirty = true; }
     if (m.k === null) { dirty = true; return; }
-    // Back in time, or a jump in a replay (a seek): the plots start again at the new position.
-    if (lastK !== null && (m.k < lastK || (m.replay && m.replay.mode === 'replay' && m.k - lastK > 50))) clearRun(m.run);
+    const isReplay = m.replay && m.replay.mode === 'replay';
+    // A replay's plots hold the whole log and keep it through seeks and loops; its trails start again at a jump.
+    if (lastK !== null && (m.k < lastK || (isReplay && m.k - lastK > 50))) {
+      for (const t of Object.values(trails)) t.clear();
+      view.auto = true;
+    }
+    if (!isReplay && lastK !== null && m.k < lastK) clearRun(m.run);  // a computed run went back: a new run
+    onSteps(m.steps);
     if (m.k !== lastK) {
       lastK = m.k;
-      series.k.push(m.k); series.e.push(m.as_error_norm);
-      series.e1.push(m.agent_error_norms[0]); series.e2.push(m.agent_error_norms[1]);
-      series.r.push(m.radius); series.req.push(m.radius_requirement);
-      series.clr.push(m.clearance === null ? NaN : m.clearance); series.b.push(m.gains.b);
-      series.es.push(m.center_error_norm === null ? NaN : m.center_error_norm);
-      series.diff.push(m.recorded ? m.recorded.estimate_difference : NaN);
       const a = m.agents_true || m.agents;
       trails.a1x.push(a[0][0]); trails.a1y.push(a[0][1]); trails.a2x.push(a[1][0]); trails.a2y.push(a[1][1]);
       trails.cx.push(m.center_estimate[0]); trails.cy.push(m.center_estimate[1]);
@@ -448,18 +525,39 @@
     const opts = {
       title, width: Math.max(300, el.clientWidth), height: PLOT_HEIGHT,
       scales: { x: { time: false } }, legend: { live: false },
+      hooks: { draw: [drawCursor] },
       axes: [{ label: 'k (step)' }, { label: 'm', size: 50 }],
       series: [{ label: 'k' }, ...names.map((n, i) => ({ label: n, stroke: colors[i], width: 1.5, dash: dashes[i] || undefined, spanGaps: false }))],
     };
     plots[id] = new uPlot(opts, [[], ...names.map(() => [])], el);
   }
 
+  // The step on screen, as a line across each plot (a replay's plots hold the whole log around it).
+  function drawCursor(u) {
+    if (!latest || latest.k === null || !u.data[0].length) return;
+    const x = Math.round(u.valToPos(latest.k, 'x', true));
+    if (x < u.bbox.left || x > u.bbox.left + u.bbox.width) return;
+    const ctx = u.ctx;
+    ctx.save();
+    ctx.strokeStyle = '#8250df';
+    ctx.lineWidth = 1;
+    ctx.setLineDash([3, 3]);
+    ctx.beginPath(); ctx.moveTo(x, u.bbox.top); ctx.lineTo(x, u.bbox.top + u.bbox.height); ctx.stroke();
+    ctx.restore();
+  }
+
   function drawPlots() {
-    if (series.k.len === 0) return;
-    const k = series.k.toArray();
-    plots['plot-as'].setData([k, series.e.toArray(), series.e1.toArray(), series.e2.toArray()]);
-    plots['plot-radius'].setData([k, series.r.toArray(), series.req.toArray(), series.clr.toArray(), series.b.toArray()]);
-    plots['plot-center'].setData([k, series.es.toArray(), series.diff.toArray()]);
+    if (dataVersion === plottedVersion) {  // nothing new to plot: only the cursor moved (a replay)
+      if (latest && latest.k !== plottedK) { plottedK = latest.k; for (const p of Object.values(plots)) p.redraw(false, false); }
+      return;
+    }
+    plottedVersion = dataVersion;
+    plottedK = latest ? latest.k : null;
+    const k = series.k;
+    const b = latest && latest.gains ? latest.gains.b : null;
+    plots['plot-as'].setData([k, series.e, series.e1, series.e2]);
+    plots['plot-radius'].setData([k, series.r, series.req, series.clr, k.map(() => b)]);
+    plots['plot-center'].setData([k, series.es, series.diff]);
   }
 
   // Text from the network (a refused pose's reason, a camera's name) goes into markup escaped.
@@ -614,6 +712,6 @@
   connect();
   requestAnimationFrame(frame);
   // For tests and the curious: the latest state as received.
-  window.encircle = { latest: () => latest, hello: () => hello, send, plotted: () => series.k.len,
+  window.encircle = { latest: () => latest, hello: () => hello, send, plotted: () => series.k.length,
                       plotData: (id) => plots[id].data };
 })();

@@ -48,6 +48,24 @@ function startServer() {
   });
 }
 
+// Coloured pixels per canvas of the page (grey axes, grid and text do not count): a plot that draws no line fails.
+// Keyed by the plot's container id (or the canvas id for the views).
+function colouredPixels(p) {
+  return p.evaluate(() => {
+    const out = {};
+    for (const c of document.querySelectorAll('canvas')) {
+      const owner = c.closest('[id]');
+      const key = c.id || (owner ? owner.id : '?');
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      let n = 0;
+      for (let i = 0; i < d.length; i += 4)
+        if (d[i + 3] > 0 && Math.max(d[i], d[i + 1], d[i + 2]) - Math.min(d[i], d[i + 1], d[i + 2]) > 60) n++;
+      out[key] = (out[key] || 0) + n;
+    }
+    return out;
+  });
+}
+
 async function until(what, fn, ms = 15000) {
   const t0 = Date.now();
   for (;;) {
@@ -93,6 +111,16 @@ test('the plots\' values change over time', async () => {
   assert.match(await page.textContent('#readout'), /k \d+/);
   // The picture in the README: the paper's scenario once the agents circle.
   await until('k >= 80', () => page.evaluate(() => window.encircle.latest().k >= 80));
+  // Every plot and view draws data in a simulated run, the centre estimation error included (it was blank: a
+  // NaN series broke uPlot's y range).
+  await page.waitForTimeout(300);
+  const pixels = await colouredPixels(page);
+  for (const id of ['plot-as', 'plot-radius', 'plot-center', 'top', 'side'])
+    assert.ok((pixels[id] || 0) > 200, `${id} draws data: ${JSON.stringify(pixels)}`);
+  // Every step is plotted, not one per state: the AS error plot's steps are consecutive from 0.
+  const ks = await page.evaluate(() => window.encircle.plotData('plot-as')[0]);
+  assert.strictEqual(ks[0], 0);
+  assert.ok(ks.every((k, i) => i === 0 || k === ks[i - 1] + 1), 'no step missing between two states');
   fs.mkdirSync(screenshotDir, { recursive: true });
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard.png') });
 });
@@ -130,6 +158,28 @@ test('switching the source to another scenario restarts the view', async () => {
   assert.deepStrictEqual(pageErrors, []);
 });
 
+test('a page opened late plots the run from step 0', async () => {
+  await page.selectOption('#source', 'scenario:paper');
+  await until('paper again', () => page.evaluate(() => window.encircle.hello().source.name === 'paper'));
+  await until('k >= 150', () => page.evaluate(() => window.encircle.latest().k >= 150), 60000);
+  const late = await browser.newPage({ viewport: { width: 800, height: 900 } });
+  late.on('pageerror', (e) => pageErrors.push(String(e)));
+  await late.goto(`http://127.0.0.1:${port}/`);
+  await until('history plotted', () => late.evaluate(() => {
+    const xs = window.encircle.plotData('plot-as')[0];
+    return xs.length > 150 && xs[0] === 0;
+  }));
+  const xs = await late.evaluate(() => window.encircle.plotData('plot-as')[0]);
+  assert.ok(xs.every((k, i) => i === 0 || k === xs[i - 1] + 1), 'every step from 0, none missing');
+  await late.waitForTimeout(300);
+  const pixels = await colouredPixels(late);
+  for (const id of ['plot-as', 'plot-radius', 'plot-center'])
+    assert.ok((pixels[id] || 0) > 200, `${id} draws data on the late page: ${JSON.stringify(pixels)}`);
+  await late.screenshot({ path: path.join(screenshotDir, 'dashboard-late-join.png') });
+  await late.close();
+  assert.deepStrictEqual(pageErrors, []);
+});
+
 test('a log uploaded from the browser appears among the sources', async () => {
   const file = path.join(os.tmpdir(), `uploaded-${process.pid}.jsonl`);
   fs.copyFileSync(path.join(logsDir, 'flight.jsonl'), file);
@@ -151,9 +201,10 @@ test('a logged flight replays, and a seek makes the plots jump to that step', as
   await page.click('#pause');
   await page.locator('#scrub').evaluate((el) => { el.value = '250'; el.dispatchEvent(new Event('change', { bubbles: true })); });
   await until('k = 250', () => page.evaluate(() => window.encircle.latest().k === 250));
-  await until('plot at 250', () => page.evaluate(() => {
+  // The plots hold the whole log, before and after the seek; the cursor is at the step on screen.
+  await until('the whole log plotted', () => page.evaluate(() => {
     const xs = window.encircle.plotData('plot-as')[0];
-    return xs.length > 0 && xs[xs.length - 1] === 250 && xs[0] >= 200;
+    return xs.length === 400 && xs[0] === 0 && xs[399] === 399;
   }));
   assert.match(await page.textContent('#scrub-label'), /k 250 · frame 251 \/ 400/);
   assert.strictEqual(await page.isDisabled('[aria-label="beta"]'), true, 'recorded gains are not tunable in a replay');

@@ -1,0 +1,210 @@
+// Every step reaches every client (the states' "steps"), and the whole run on demand ("history"): live, replay and
+// recorded input, with the errors bad arguments get (docs/protocol.md, "history").
+#include "server_support.h"
+
+#include <gtest/gtest.h>
+
+#include <set>
+
+namespace encircle {
+namespace {
+
+using namespace test::server;
+
+/// Reads a history answer whole: every part of `id`, in order, until done; the k and one series concatenated.
+struct History {
+  std::vector<std::int64_t> k;
+  std::vector<json> as_error, radius, center_error, estimate_difference, agent1;
+  int parts = 0;
+  std::int64_t run = -1;
+  json error;
+};
+
+History read_history(Client& c, int id) {
+  History h;
+  for (;;) {
+    const json m = c.reply_to(id);
+    if (m["type"] == "error") {
+      h.error = m;
+      return h;
+    }
+    EXPECT_EQ(m["type"], "history") << m.dump().substr(0, 300);
+    if (m["type"] != "history") return h;
+    ++h.parts;
+    h.run = m["run"];
+    const json& s = m["series"];
+    EXPECT_EQ(m["k"].size(), s["as_error_norm"].size());
+    for (const auto& k : m["k"]) h.k.push_back(k.get<std::int64_t>());
+    for (const auto& v : s["as_error_norm"]) h.as_error.push_back(v);
+    for (const auto& v : s["radius"]) h.radius.push_back(v);
+    for (const auto& v : s["center_error_norm"]) h.center_error.push_back(v);
+    for (const auto& v : s["estimate_difference"]) h.estimate_difference.push_back(v);
+    for (const auto& v : s["agent_error_norms"][0]) h.agent1.push_back(v);
+    if (m["done"] == true) return h;
+  }
+}
+
+void expect_consecutive(const std::vector<std::int64_t>& k, std::int64_t first, std::int64_t last) {
+  ASSERT_FALSE(k.empty());
+  EXPECT_EQ(k.front(), first);
+  EXPECT_EQ(k.back(), last);
+  ASSERT_EQ(k.size(), static_cast<std::size_t>(last - first + 1));
+  for (std::size_t i = 1; i < k.size(); ++i) ASSERT_EQ(k[i], k[i - 1] + 1) << "at " << i;
+}
+
+TEST_F(ServerTest, AtTenTimesEveryStepReachesTheClientInTheStatesSteps) {
+  const auto port = start(options());
+  Client c(port);
+  c.read();  // hello
+  std::set<std::int64_t> seen;
+  std::int64_t run = -1, newest = 0;
+  for (int n = 0; n < 60; ++n) {  // about 2 s: some 200 steps at 10x
+    const json s = c.next_state();
+    if (run < 0) run = s["run"];
+    if (s["run"] != run) break;  // a repeat: another run
+    ASSERT_TRUE(s.contains("steps")) << s.dump().substr(0, 200);
+    const json& st = s["steps"];
+    ASSERT_EQ(st["k"].size(), st["as_error_norm"].size());
+    ASSERT_EQ(st["k"].size(), st["agent_error_norms"][1].size());
+    ASSERT_FALSE(st["k"].empty());
+    EXPECT_EQ(st["k"].back(), s["k"]) << "the newest row is the state's own step";
+    EXPECT_NEAR(st["as_error_norm"].back().get<double>(), s["as_error_norm"].get<double>(), 1e-5);
+    EXPECT_NEAR(st["radius"].back().get<double>(), s["radius"].get<double>(), 1e-5);
+    for (const auto& k : st["k"]) seen.insert(k.get<std::int64_t>());
+    seen.insert(s["k"].get<std::int64_t>());
+    newest = s["k"];
+  }
+  ASSERT_GT(newest, 100);
+  EXPECT_EQ(*seen.begin(), 0);
+  EXPECT_EQ(seen.size(), static_cast<std::size_t>(newest + 1)) << "a step between two states was never sent";
+}
+
+TEST_F(ServerTest, HistoryOfALiveRunGivesEveryStepFromZero) {
+  const auto port = start(options());
+  Client c(port);
+  c.read();
+  json s;
+  do s = c.next_state(); while (s["k"].get<int>() < 150);
+  const json watched = s;
+  Client late(port);  // a page that joins at k >= 150
+  late.read();
+  late.send({{"type", "history"}, {"id", 7}, {"from", 0}});
+  const History h = read_history(late, 7);
+  ASSERT_TRUE(h.error.is_null()) << h.error.dump();
+  EXPECT_EQ(h.run, watched["run"]);
+  ASSERT_GE(h.k.size(), 151u);
+  expect_consecutive(h.k, 0, h.k.back());
+  ASSERT_EQ(h.as_error.size(), h.k.size());
+  ASSERT_EQ(h.agent1.size(), h.k.size());
+  // The simulator knows the truth, so the centre error is a number at every step (the plot that drew nothing).
+  for (const auto& v : h.center_error) ASSERT_TRUE(v.is_number());
+  for (const auto& v : h.estimate_difference) ASSERT_TRUE(v.is_null());
+  const std::size_t at = static_cast<std::size_t>(watched["k"].get<int>());
+  EXPECT_NEAR(h.as_error[at].get<double>(), watched["as_error_norm"].get<double>(), 1e-5 * (1 + watched["as_error_norm"].get<double>()));
+  EXPECT_NEAR(h.radius[at].get<double>(), watched["radius"].get<double>(), 1e-5 * watched["radius"].get<double>());
+
+  // A window, and only some series.
+  late.send({{"type", "history"}, {"id", 8}, {"from", 10}, {"to", 19}, {"fields", {"radius"}}});
+  const json part = late.reply_to(8);
+  ASSERT_EQ(part["type"], "history") << part.dump();
+  EXPECT_EQ(part["done"], true);
+  EXPECT_EQ(part["k"], json({10, 11, 12, 13, 14, 15, 16, 17, 18, 19}));
+  EXPECT_EQ(part["series"].size(), 1u);
+  EXPECT_EQ(part["series"]["radius"].size(), 10u);
+}
+
+TEST_F(ServerTest, HistoryOfAReplayIsTheWholeLogInParts) {
+  const auto dir = make_logs("history");
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  o.session.log = dir / "good.jsonl";
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  c.send({{"type", "history"}, {"id", 1}, {"from", 0}});
+  const History h = read_history(c, 1);
+  ASSERT_TRUE(h.error.is_null()) << h.error.dump();
+  expect_consecutive(h.k, 0, 399);
+  LogReader log(dir / "good.jsonl");
+  log_format::Record rec;
+  log.read(250, rec);
+  EXPECT_NEAR(h.as_error[250].get<double>(), rec.result.as_error.norm(), 1e-5 * (1 + rec.result.as_error.norm()));
+  EXPECT_NEAR(h.radius[250].get<double>(), rec.result.radius, 1e-5 * rec.result.radius);
+  // After a seek, the history still holds the whole log.
+  c.send({{"type", "control"}, {"id", 2}, {"action", "seek"}, {"value", 300}});
+  ASSERT_EQ(c.reply_to(2)["type"], "ack");
+  c.send({{"type", "history"}, {"id", 3}, {"from", 0}, {"to", 399}});
+  const History again = read_history(c, 3);
+  expect_consecutive(again.k, 0, 399);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, HistoryOfRecordedInputHoldsTheDifferenceFromTheRecording) {
+  const auto dir = make_logs("history_input");
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  c.send({{"type", "select_source"}, {"id", 1}, {"source", {{"kind", "log"}, {"name", "good.jsonl"}, {"mode", "recorded_input"}}}});
+  ASSERT_EQ(c.reply_to(1)["type"], "ack");
+  c.send({{"type", "control"}, {"id", 2}, {"action", "play"}});
+  json s;
+  do s = c.next_state(); while (s["k"].is_null() || s["k"].get<int>() < 60);
+  c.send({{"type", "history"}, {"id", 3}, {"from", 0}});
+  const History h = read_history(c, 3);
+  ASSERT_TRUE(h.error.is_null()) << h.error.dump();
+  ASSERT_GE(h.k.size(), 61u);
+  expect_consecutive(h.k, 0, h.k.back());
+  // The same gains on the same measurements: the recomputation agrees with the recording.
+  for (const auto& v : h.estimate_difference) {
+    ASSERT_TRUE(v.is_number());
+    EXPECT_LT(v.get<double>(), 1e-6);
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, BadHistoryArgumentsGetErrorsThatSayWhatIsWrong) {
+  const auto port = start(options());
+  Client c(port);
+  c.read();
+  auto reason = [&](json cmd, int id) {
+    cmd["type"] = "history";
+    cmd["id"] = id;
+    c.send(cmd);
+    const json e = c.reply_to(id);
+    EXPECT_EQ(e["type"], "error") << e.dump();
+    return e.value("reason", std::string());
+  };
+  EXPECT_NE(reason(json::object(), 1).find("history needs \"from\""), std::string::npos);
+  EXPECT_NE(reason({{"from", -1}}, 2).find("\"from\""), std::string::npos);
+  EXPECT_NE(reason({{"from", 1.5}}, 3).find("\"from\""), std::string::npos);
+  EXPECT_NE(reason({{"from", 10}, {"to", 5}}, 4).find("\"to\""), std::string::npos);
+  EXPECT_NE(reason({{"from", 0}, {"fields", {"radius", "bogus"}}}, 5).find("unknown series \"bogus\""), std::string::npos);
+  EXPECT_NE(reason({{"from", 0}, {"fields", json::array()}}, 6).find("fields"), std::string::npos);
+  EXPECT_NE(reason({{"from", 0}, {"extra", 1}}, 7).find("extra"), std::string::npos);
+  // Beyond the run: an empty answer, done.
+  c.send({{"type", "history"}, {"id", 8}, {"from", 1000000}});
+  const json empty = c.reply_to(8);
+  EXPECT_EQ(empty["type"], "history");
+  EXPECT_EQ(empty["done"], true);
+  EXPECT_TRUE(empty["k"].empty());
+  // The server goes on.
+  EXPECT_TRUE(c.next_state().is_object());
+}
+
+TEST_F(ServerTest, AWatcherWithoutTheTokenMayAskHistory) {
+  ServerOptions o = options();
+  o.control_token = "secret";
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  c.next_state();
+  c.send({{"type", "history"}, {"id", 1}, {"from", 0}, {"to", 0}});
+  const json m = c.reply_to(1);
+  EXPECT_EQ(m["type"], "history") << m.dump();
+  EXPECT_EQ(m["k"], json({0}));
+}
+
+}  // namespace
+}  // namespace encircle
