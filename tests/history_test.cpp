@@ -52,6 +52,42 @@ void expect_consecutive(const std::vector<std::int64_t>& k, std::int64_t first, 
   for (std::size_t i = 1; i < k.size(); ++i) ASSERT_EQ(k[i], k[i - 1] + 1) << "at " << i;
 }
 
+TEST(StepHistory, StaysBoundedKeepsTheRecentPastWholeAndThinsTheOlder) {
+  StepHistory h(1000);
+  for (std::int64_t k = 0; k < 10'000; ++k) {
+    StepRow r;
+    r.k = k;
+    h.add(r);
+    ASSERT_LE(h.size(), 1000u);
+  }
+  EXPECT_TRUE(h.thinned());
+  EXPECT_EQ(h[h.size() - 1].k, 9999);
+  for (std::size_t i = 1; i < h.size(); ++i) ASSERT_LT(h[i - 1].k, h[i].k);  // in order, no repeats
+  // The newest quarter of the capacity is every step.
+  const std::size_t from = h.lower_bound(9999 - 249);
+  EXPECT_EQ(h.size() - from, 250u);
+  EXPECT_EQ(h[0].k, 0) << "the start of the run stays in the outline";
+  // A step that does not go forward is ignored.
+  StepRow old;
+  old.k = 5;
+  h.add(old);
+  EXPECT_EQ(h[h.size() - 1].k, 9999);
+}
+
+TEST(StepHistory, RowsSayNoneWhereThereIsNoValue) {
+  Frame f;
+  f.has_truth = false;
+  StepResult r;
+  r.k = 3;
+  r.clearance = std::numeric_limits<double>::infinity();
+  r.radius = 2.0;
+  const StepRow row = step_row(f, r);
+  EXPECT_TRUE(std::isnan(row.clearance));
+  EXPECT_TRUE(std::isnan(row.center_error_norm));
+  EXPECT_TRUE(std::isnan(row.estimate_difference));
+  EXPECT_FLOAT_EQ(row.radius, 2.0f);
+}
+
 TEST_F(ServerTest, AtTenTimesEveryStepReachesTheClientInTheStatesSteps) {
   const auto port = start(options());
   Client c(port);
