@@ -532,6 +532,10 @@ std::string state(const StateView& v) {
   return text;
 }
 
+std::string sources_event(const std::string& entries_text) {
+  return "{\"type\":\"event\",\"event\":\"sources\",\"sources\":" + entries_text + "}";
+}
+
 std::string history(const json& id, std::int64_t run, const std::vector<StepRow>& rows, std::uint32_t fields, bool done) {
   std::string out = "{\"type\":\"history\",\"id\":" + dump(id) + ",\"run\":";
   put(out, run);

@@ -181,6 +181,9 @@ constexpr std::size_t kHistoryRowsPerMessage = 5000;
 /// A state carries at most this many rows in "steps" (the newest); a client that sees a gap asks history for it.
 constexpr std::size_t kMaxStepsPerState = 1000;
 
+/// {"type": "event", "event": "sources", "sources": [...]}: the source list changed (a recording, an upload, a file
+/// put in a folder). Not recorded and not kept for late clients, whose hello has the list.
+std::string sources_event(const std::string& entries_text);
 /// An event body as text for the wire: "type" added.
 std::string event(const nlohmann::json& body);
 nlohmann::json control_event(const std::string& action, std::int64_t k, std::uint64_t by, const PlayView& play, std::int64_t run);

@@ -228,6 +228,7 @@ std::string Session::start_recording() {
   const std::string refusal = recorder_.start(run_->name(), *header);
   if (!refusal.empty()) return refusal;
   catalog_.changed();  // the new log is listed from the next hello or list
+  sources_dirty_ = true;
   emit_event(protocol::recording_started(run_->result().k, recorder_.file_name()));
   return "";
 }
@@ -250,6 +251,19 @@ void Session::stop_run_on_failure(const std::string& what) {
                                    "the run on " + run_->name() + " stopped: " + what + "; pick a source or reset to go on"));
   refresh_hello();
   dirty_ = true;
+}
+
+void Session::announce_sources() {
+  // Names (and whether each reads) only: a recording's growing size is not news.
+  std::string names;
+  for (const json& e : catalog_.entries())
+    names += e.value("kind", "") + ":" + e.value("name", "") + (e.contains("error") ? "!" : "") + "\n";
+  if (names == announced_sources_) return;
+  const bool first = announced_sources_.empty();
+  announced_sources_ = std::move(names);
+  if (first) return;  // the list every hello already has
+  refresh_hello();
+  handlers_.broadcast(std::make_shared<const std::string>(protocol::sources_event(catalog_.entries_text())));
 }
 
 void Session::publish_state() {
@@ -300,7 +314,10 @@ void Session::reply(ClientId to, std::string text) {
 
 void Session::handle(ClientId from, const protocol::Command& c) {
   using T = protocol::Command::Type;
-  if (sources_changed_.exchange(false)) catalog_.changed();
+  if (sources_changed_.exchange(false)) {
+    catalog_.changed();
+    sources_dirty_ = true;
+  }
   switch (c.type) {
     case T::control: handle_control(from, c); break;
     case T::set_gains: handle_set_gains(from, c); break;
@@ -482,6 +499,8 @@ void Session::thread_main() {
   const auto publish_interval = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(1.0 / std::max(0.1, options_.display_rate_hz)));
   auto last_flush = Clock::now();
+  auto last_sources_check = Clock::now();
+  announce_sources();
   publish_state();
   auto next_publish = Clock::now() + publish_interval;
   std::unique_lock lock(inbox_mutex_);
@@ -523,6 +542,15 @@ void Session::thread_main() {
       publish_state();
       next_publish += publish_interval;
       if (next_publish <= now) next_publish = now + publish_interval;
+    }
+    if (sources_changed_.exchange(false)) {
+      catalog_.changed();
+      sources_dirty_ = true;
+    }
+    if (sources_dirty_ || now - last_sources_check > kSourcesCheck) {
+      sources_dirty_ = false;
+      last_sources_check = now;
+      announce_sources();
     }
     // History answers take what is left of a slice after the step, a part per client per turn.
     const bool history_left = !history_jobs_.empty() && serve_history(now + kCommandSlice);

@@ -91,6 +91,7 @@ class Session {
   static constexpr std::chrono::milliseconds kCommandSlice{5};
   static constexpr std::size_t kRecentEvents = 50;
   static constexpr std::size_t kHistoryBacklogBytes = 1u << 20;
+  static constexpr std::chrono::seconds kSourcesCheck{2};
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -129,6 +130,8 @@ class Session {
   /// Why a client may not start `rig` from `path` (empty: it may): it reaches beyond this machine.
   std::string network_refusal(const Rig& rig, const std::filesystem::path& path) const;
   void refresh_hello();
+  /// Tells every client when the source list's names changed (checked on a change and every kSourcesCheck).
+  void announce_sources();
 
   SessionOptions options_;
   SessionHandlers handlers_;
@@ -156,6 +159,8 @@ class Session {
   };
   std::vector<HistoryJob> history_jobs_;
   std::vector<StepRow> rows_;  ///< scratch for states and history parts
+  std::string announced_sources_;  ///< the names of the list clients were last told of
+  bool sources_dirty_ = false;     ///< a recording began: look at the folders again on this turn
 
   // Shared with network threads.
   mutable std::mutex inbox_mutex_;

@@ -5,11 +5,28 @@
     beta: [-1.99, -0.01, 0.01], rho: [0.005, 0.5, 0.005], b: [0.1, 3, 0.05],
     forgetting: [0.01, 1, 0.01], information: [0.01, 1, 0.01], alpha: [0, 0.99, 0.001],
   };
-  const HISTORY_FIELDS = ['as_error_norm', 'agent_error_norms', 'radius', 'radius_requirement', 'clearance',
+  const HISTORY_FIELDS = ['t', 'flags', 'as_error_norm', 'agent_error_norms', 'radius', 'radius_requirement', 'clearance',
                           'center_error_norm', 'estimate_difference'];
   const TRAIL_POINTS = 600;  // positions kept per trail
   const PLOT_HEIGHT = 150;
-  const COLORS = { a1: '#1f6feb', a2: '#d1242f', tg: '#57606a', ce: '#e36209', ct: '#1a7f37', grid: '#e6e6ea', axis: '#8c8c94' };
+  // The palette is the page's CSS variables (light or dark), read again when the theme changes.
+  const COLORS = {};
+  function readColors() {
+    const css = getComputedStyle(document.documentElement);
+    for (const [key, name] of [['a1', '--a1'], ['a2', '--a2'], ['tg', '--tg'], ['ce', '--ce'], ['ct', '--ct'], ['grid', '--grid'],
+      ['axis', '--axis'], ['ink', '--ink'], ['line', '--line'], ['panel', '--panel']]) COLORS[key] = css.getPropertyValue(name).trim();
+  }
+  // Theme: "auto" follows the system (prefers-color-scheme), or the person's choice, kept in local storage.
+  const THEMES = ['auto', 'light', 'dark'];
+  function applyTheme(theme) {
+    if (theme === 'auto') delete document.documentElement.dataset.theme; else document.documentElement.dataset.theme = theme;
+    try { localStorage.setItem('encircle.theme', theme); } catch (e) { /* storage may be off */ }
+    readColors();
+  }
+  let theme = 'auto';
+  try { theme = localStorage.getItem('encircle.theme') || 'auto'; } catch (e) { /* storage may be off */ }
+  if (!THEMES.includes(theme)) theme = 'auto';
+  applyTheme(theme);
 
   const $ = (id) => document.getElementById(id);
 
@@ -25,7 +42,7 @@
   // The plotted series: every step of the run, from the server's history and then each state's "steps". Gaps
   // (no value) are null, which uPlot draws as a break; NaN would break its y range and leave the plot blank.
   const series = {};
-  const SERIES = ['k', 'e', 'e1', 'e2', 'r', 'req', 'clr', 'es', 'diff'];
+  const SERIES = ['k', 't', 'e', 'e1', 'e2', 'r', 'req', 'clr', 'es', 'diff', 'flags'];
   for (const name of SERIES) series[name] = [];
   let historyId = null;      // the history request under way for this run, if any
   let historyRows = null;    // its parts so far
@@ -34,6 +51,7 @@
   const trails = { a1x: new Ring(TRAIL_POINTS), a1y: new Ring(TRAIL_POINTS), a2x: new Ring(TRAIL_POINTS), a2y: new Ring(TRAIL_POINTS),
                    cx: new Ring(TRAIL_POINTS), cy: new Ring(TRAIL_POINTS) };
 
+  let retryTimer = null;
   let ws = null, retries = 0, nextId = 1, dirty = true, gainsDirty = true;
   let hello = null, latest = null, runId = null, lastK = null, canControl = false;
   let gains = {}, ranges = {}, outside = [];
@@ -53,6 +71,15 @@
     const el = $('connection');
     el.className = 'conn ' + kind;
     el.textContent = text;
+    // Disconnected: nothing can be commanded and nothing shown is current; the page says so.
+    const offline = kind !== 'connected';
+    document.body.classList.toggle('offline', offline);
+    $('retry').hidden = kind !== 'disconnected';
+    if (offline) {
+      for (const c of document.querySelectorAll('.controls button, .controls select, #source, #loop, #scrub, .gain input, .gain select'))
+        c.disabled = true;
+      $('status').textContent = kind === 'disconnected' ? 'not connected: what is shown is the last state received' : 'connecting…';
+    }
   }
 
   // ---- connection ----
@@ -72,7 +99,7 @@
       const delay = Math.min(10000, 500 * 2 ** retries++);
       setConnection('disconnected', `disconnected, retrying in ${Math.round(delay / 1000)} s`);
       if (ev.reason) showMessage('Connection closed by the server: ' + ev.reason);
-      setTimeout(connect, delay);
+      retryTimer = setTimeout(connect, delay);
     };
   }
 
@@ -111,6 +138,14 @@
   }
 
   function onHello(m) {
+    // After a reconnect, say what changed while the page was away: a new run, other gains (a restarted server).
+    if (hello) {
+      const changed = Object.keys(m.gains).filter((n) => gains[n] !== m.gains[n]);
+      if (changed.length)
+        showMessage(`Reconnected: the gains in force changed while disconnected (${changed.slice(0, 4).map((n) => `${n} ${fmt(gains[n])} → ${fmt(m.gains[n])}`).join(', ')}` +
+                    `${changed.length > 4 ? ', …' : ''}); the server may have restarted with the scenario's gains`, 'info', 10000);
+      else if (m.run !== runId) showMessage(`Reconnected to another run (run ${m.run}, ${m.source.name})`, 'info');
+    }
     hello = m;
     canControl = m.can_control;
     $('gain-role').textContent = canControl ? '' : '(watching only: this server needs a control token)';
@@ -120,7 +155,8 @@
     outside = m.gains_outside_proof || [];
     buildSources(m.sources);
     $('source').value = sourceValue(m.source);
-    for (const el of document.querySelectorAll('.controls button, .controls select, #source, #loop')) el.disabled = !canControl;
+    for (const el of document.querySelectorAll('.controls button, .controls select, #source, #loop, #scrub')) el.disabled = !canControl;
+    gainsDirty = true;
     buildGains(m.gain_catalogue.fields);
     // A new run, or the same run after a reconnect: either way the plots are fetched whole.
     clearRun(m.run);
@@ -158,6 +194,12 @@
   }
 
   function onEvent(m) {
+    if (m.event === 'sources') {
+      // A new recording or upload, or a file put in a folder: listed at once, the picker keeping its choice.
+      buildSources(m.sources);
+      if (hello) { hello.sources = m.sources; $('source').value = sourceValue(hello.source); }
+      return;
+    }
     if (m.event === 'gains') { gains = m.gains; outside = (m.problems || []).map((p) => p.field); renderGains(); }
     else if (m.event === 'finished') showMessage(`The run finished at step ${m.k}; Reset or pick a source to run again.`, 'info');
     else if (m.event === 'recording' && m.state === 'failed') showMessage('Not recording: ' + m.reason);
@@ -200,6 +242,8 @@
     for (let i = 0; i < k.length; i++) {
       if (k[i] <= last) continue;
       series.k.push(k[i]);
+      series.t.push(s.t[i]);
+      series.flags.push(s.flags[i]);
       series.e.push(num(s.as_error_norm[i]));
       series.e1.push(num(s.agent_error_norms[0][i])); series.e2.push(num(s.agent_error_norms[1][i]));
       series.r.push(num(s.radius[i])); series.req.push(num(s.radius_requirement[i]));
@@ -519,31 +563,161 @@
   }
 
   // ---- plots (uPlot) ----
+  // Every step of the run; x in steps or seconds; hover shows every series at the cursor; drag zooms x (and y when
+  // the drag is tall), and the zoom stays while playing until "follow" is ticked again (or double-click, or f).
   const plots = {};
-  function makePlot(id, title, names, colors, dashes = []) {
-    const el = $(id);
-    const opts = {
-      title, width: Math.max(300, el.clientWidth), height: PLOT_HEIGHT,
-      scales: { x: { time: false } }, legend: { live: false },
-      hooks: { draw: [drawCursor] },
-      axes: [{ label: 'k (step)' }, { label: 'm', size: 50 }],
-      series: [{ label: 'k' }, ...names.map((n, i) => ({ label: n, stroke: colors[i], width: 1.5, dash: dashes[i] || undefined, spanGaps: false }))],
-    };
-    plots[id] = new uPlot(opts, [[], ...names.map(() => [])], el);
+  const plotDefs = () => [
+    ['plot-as', 'AS error', ['|e|', '|e_1|', '|e_2|'], [COLORS.ink, COLORS.a1, COLORS.a2], []],
+    ['plot-radius', 'Radius and clearance', ['r(k)', 'max d_j', 'clearance', 'b'], [COLORS.ce, '#b08800', COLORS.ct, COLORS.tg],
+     [null, [4, 3], null, [2, 4]]],
+    ['plot-center', 'Centre estimation error', ['|e_s|', '|C_hat now - recorded|'], [COLORS.ct, '#8250df'], []],
+  ];
+  const FAULT_BITS = (1 << 5) | (1 << 7) | (1 << 8) | (1 << 9);  // clearance_under_b, input_rejected, range_frozen, range_jump
+  const plotOptions = { follow: true, skipStart: true, logY: false, xUnit: 'k' };
+  let zoom = null;         // {x: [min, max], y: {id: [min, max]}} while zoomed
+  let syncing = false;
+
+  function xs() { return plotOptions.xUnit === 't' ? series.t : series.k; }
+  const SKIP_STEPS = 50;
+
+  // y from the data in view, without the start transient when asked (and when there is more than it).
+  function yRange(u, min, max) {
+    const x = u.data[0];
+    const none = plotOptions.logY ? [1e-3, 1] : [0, 1];  // a log scale must never be given 0 (its ticks never end)
+    if (!x || !x.length) return none;
+    const lo = u.scales.x.min ?? -Infinity, hi = u.scales.x.max ?? Infinity;
+    let i0 = 0;
+    // Past the start transient, unless the view is all inside it (a zoom on the first steps).
+    if (plotOptions.skipStart && x.length > SKIP_STEPS + 10 && hi > x[SKIP_STEPS]) i0 = SKIP_STEPS;
+    let a = Infinity, b = -Infinity;
+    for (let s = 1; s < u.data.length; s++) {
+      if (u.series[s] && u.series[s].show === false) continue;
+      const col = u.data[s];
+      for (let i = i0; i < x.length; i++) {
+        if (x[i] < lo || x[i] > hi) continue;
+        const v = col[i];
+        if (v === null || v === undefined || !Number.isFinite(v)) continue;
+        if (plotOptions.logY && v <= 0) continue;
+        if (v < a) a = v;
+        if (v > b) b = v;
+      }
+    }
+    if (a === Infinity) return none;
+    if (plotOptions.logY) return [Math.max(a / 1.5, 1e-9), Math.max(b * 1.5, 1e-8)];
+    const pad = (b - a) * 0.08 || Math.abs(b) * 0.1 || 0.1;
+    return [Math.min(0, a) === 0 && a >= 0 ? Math.max(0, a - pad) : a - pad, b + pad];
   }
 
-  // The step on screen, as a line across each plot (a replay's plots hold the whole log around it).
-  function drawCursor(u) {
-    if (!latest || latest.k === null || !u.data[0].length) return;
-    const x = Math.round(u.valToPos(latest.k, 'x', true));
-    if (x < u.bbox.left || x > u.bbox.left + u.bbox.width) return;
-    const ctx = u.ctx;
+  function makePlot(id, title, names, colors, dashes) {
+    const el = $(id);
+    el.innerHTML = '';
+    const opts = {
+      title, width: Math.max(300, el.clientWidth), height: PLOT_HEIGHT,
+      scales: { x: { time: false }, y: { distr: plotOptions.logY ? 3 : 1, range: yRange } },
+      legend: { live: true },
+      cursor: { sync: { key: 'encircle-plots', setSeries: false }, drag: { x: true, y: true, uni: 40, setScale: false } },
+      hooks: { draw: [drawMarks], setSelect: [onZoom] },
+      axes: [{ label: plotOptions.xUnit === 't' ? 't (s)' : 'k (step)', stroke: COLORS.ink, grid: { stroke: COLORS.grid }, ticks: { stroke: COLORS.grid } },
+             { label: 'm', size: 56, stroke: COLORS.ink, grid: { stroke: COLORS.grid }, ticks: { stroke: COLORS.grid } }],
+      series: [{ label: plotOptions.xUnit === 't' ? 't' : 'k' },
+               ...names.map((n, i) => ({ label: n, stroke: colors[i], width: 1.5, dash: dashes[i] || undefined, spanGaps: false }))],
+    };
+    plots[id] = new uPlot(opts, [[], ...names.map(() => [])], el);
+    const u = plots[id];
+    u.over.addEventListener('dblclick', () => setFollow(true));
+    // A click (no drag) on a replay's plot seeks there.
+    u.over.addEventListener('click', () => {
+      if (u.select.width > 2 || u.cursor.idx === null || u.cursor.idx === undefined) return;
+      const k = series.k[u.cursor.idx];
+      if (k === undefined) return;
+      if (latest && latest.replay && latest.replay.mode === 'replay' && canControl) send({ type: 'control', action: 'seek', value: k });
+      inspectAt = k;
+      renderInspect(true);
+    });
+  }
+
+  function makePlots() {
+    for (const [id, title, names, colors, dashes] of plotDefs()) {
+      if (plots[id]) plots[id].destroy();
+      makePlot(id, title, names, colors, dashes);
+    }
+    plottedVersion = -1;
+    dirty = true;
+  }
+
+  // A drag on one plot zooms every plot's x (and its own y).
+  function onZoom(u) {
+    if (syncing || u.select.width < 3) return;
+    const x0 = u.posToVal(u.select.left, 'x'), x1 = u.posToVal(u.select.left + u.select.width, 'x');
+    zoom = zoom || { y: {} };
+    zoom.x = [Math.min(x0, x1), Math.max(x0, x1)];
+    if (u.select.height > 3 && u.select.height < u.bbox.height / devicePixelRatio - 3) {
+      const id = Object.keys(plots).find((k) => plots[k] === u);
+      const y0 = u.posToVal(u.select.top + u.select.height, 'y'), y1 = u.posToVal(u.select.top, 'y');
+      zoom.y[id] = [Math.min(y0, y1), Math.max(y0, y1)];
+    }
+    u.setSelect({ left: 0, top: 0, width: 0, height: 0 }, false);
+    setFollow(false);
+    applyZoom();
+  }
+
+  function applyZoom() {
+    if (!zoom) return;
+    syncing = true;
+    for (const [id, p] of Object.entries(plots)) {
+      p.batch(() => {
+        p.setScale('x', { min: zoom.x[0], max: zoom.x[1] });
+        if (zoom.y[id]) p.setScale('y', { min: zoom.y[id][0], max: zoom.y[id][1] });
+      });
+    }
+    syncing = false;
+  }
+
+  function setFollow(on) {
+    plotOptions.follow = on;
+    $('follow').checked = on;
+    if (on) zoom = null;
+    plottedVersion = -1;
+    dirty = true;
+  }
+
+  // The step on screen as a dashed line, and where faults were flagged as red ticks along the bottom.
+  function drawMarks(u) {
+    const x = u.data[0];
+    if (!x.length) return;
+    const ctx = u.ctx, top = u.bbox.top, bottom = u.bbox.top + u.bbox.height, left = u.bbox.left, right = left + u.bbox.width;
     ctx.save();
-    ctx.strokeStyle = '#8250df';
-    ctx.lineWidth = 1;
-    ctx.setLineDash([3, 3]);
-    ctx.beginPath(); ctx.moveTo(x, u.bbox.top); ctx.lineTo(x, u.bbox.top + u.bbox.height); ctx.stroke();
+    if (series.flags.length === x.length) {
+      ctx.strokeStyle = '#cf222e';
+      ctx.lineWidth = 2;
+      ctx.beginPath();
+      for (let i = 0; i < x.length; i++) {
+        if (!(series.flags[i] & FAULT_BITS)) continue;
+        const px = Math.round(u.valToPos(x[i], 'x', true));
+        if (px < left || px > right) continue;
+        ctx.moveTo(px, bottom); ctx.lineTo(px, bottom - 6 * devicePixelRatio);
+      }
+      ctx.stroke();
+    }
+    const k = inspectAt !== null ? inspectAt : latest && latest.k;
+    if (k !== null && k !== undefined) {
+      const at = plotOptions.xUnit === 't' ? series.t[indexOfK(k)] : k;
+      const px = Math.round(u.valToPos(at, 'x', true));
+      if (px >= left && px <= right) {
+        ctx.strokeStyle = inspectAt !== null ? '#9a6700' : '#8250df';
+        ctx.lineWidth = 1;
+        ctx.setLineDash([3, 3]);
+        ctx.beginPath(); ctx.moveTo(px, top); ctx.lineTo(px, bottom); ctx.stroke();
+      }
+    }
     ctx.restore();
+  }
+
+  function indexOfK(k) {
+    const a = series.k;
+    let lo = 0, hi = a.length - 1;
+    while (lo < hi) { const mid = (lo + hi) >> 1; if (a[mid] < k) lo = mid + 1; else hi = mid; }
+    return lo;
   }
 
   function drawPlots() {
@@ -553,12 +727,88 @@
     }
     plottedVersion = dataVersion;
     plottedK = latest ? latest.k : null;
-    const k = series.k;
+    const x = xs();
     const b = latest && latest.gains ? latest.gains.b : null;
-    plots['plot-as'].setData([k, series.e, series.e1, series.e2]);
-    plots['plot-radius'].setData([k, series.r, series.req, series.clr, k.map(() => b)]);
-    plots['plot-center'].setData([k, series.es, series.diff]);
+    const reset = plotOptions.follow || !zoom;
+    plots['plot-as'].setData([x, series.e, series.e1, series.e2], reset);
+    plots['plot-radius'].setData([x, series.r, series.req, series.clr, x.map(() => b)], reset);
+    plots['plot-center'].setData([x, series.es, series.diff], reset);
+    if (!reset) applyZoom();
   }
+
+  // ---- export ----
+  function download(name, href) {
+    const a = Object.assign(document.createElement('a'), { href, download: name });
+    document.body.appendChild(a); a.click(); a.remove();
+  }
+  function baseName() { return (hello ? hello.source.name.replace(/\.jsonl$/, '') : 'encircle') + `-run${runId}`; }
+
+  function exportPng() {
+    const canvases = Object.values(plots).map((p) => p.ctx.canvas);
+    const w = Math.max(...canvases.map((c) => c.width)), titleH = 22 * devicePixelRatio;
+    const out = document.createElement('canvas');
+    out.width = w; out.height = canvases.reduce((h, c) => h + c.height + titleH, 0);
+    const ctx = out.getContext('2d');
+    ctx.fillStyle = COLORS.panel; ctx.fillRect(0, 0, out.width, out.height);
+    ctx.fillStyle = COLORS.ink; ctx.font = `${13 * devicePixelRatio}px system-ui, sans-serif`;
+    let y = 0;
+    plotDefs().forEach(([id, title], i) => {
+      ctx.fillText(title + (i === 0 && hello ? ` · ${hello.source.name} · run ${runId}` : ''), 8, y + titleH - 6);
+      ctx.drawImage(canvases[i], 0, y + titleH);
+      y += titleH + canvases[i].height;
+    });
+    const url = out.toDataURL('image/png');
+    window.encircle.lastExport = { kind: 'png', url };
+    download(baseName() + '.png', url);
+  }
+
+  function exportCsv() {
+    const cols = [['k', series.k], ['t', series.t], ['as_error_norm', series.e], ['agent1_error_norm', series.e1],
+                  ['agent2_error_norm', series.e2], ['radius', series.r], ['radius_requirement', series.req],
+                  ['clearance', series.clr], ['center_error_norm', series.es], ['estimate_difference', series.diff],
+                  ['flags', series.flags]];
+    const lines = [cols.map((c) => c[0]).join(',')];
+    for (let i = 0; i < series.k.length; i++) lines.push(cols.map(([, c]) => (c[i] === null || c[i] === undefined ? '' : c[i])).join(','));
+    const text = lines.join('\n') + '\n';
+    window.encircle.lastExport = { kind: 'csv', text };
+    download(baseName() + '.csv', URL.createObjectURL(new Blob([text], { type: 'text/csv' })));
+  }
+
+  // ---- inspect: the raw values of the step on screen, or of the one clicked in a plot ----
+  let inspectAt = null, inspectShown = 0;
+  function renderInspect(force = false) {
+    const el = $('inspect-body');
+    if (!el || !latest || latest.k === null) return;
+    const now = performance.now();
+    if (!force && (now - inspectShown < 250 || !$('inspect').open)) return;  // at most 4 times a second
+    inspectShown = now;
+    const v3 = (a) => (a ? '[' + a.map((x) => (+x).toFixed(3)).join(', ') + ']' : '–');
+    const rows = [];
+    if (inspectAt !== null && inspectAt !== latest.k) {
+      const i = indexOfK(inspectAt);
+      rows.push(['viewing', `k = ${series.k[i]} (click the live edge or press f to return)`]);
+      const val = (a) => (a[i] === null || a[i] === undefined ? '–' : (+a[i]).toPrecision(4));
+      rows.push(['|e|, |e_1|, |e_2|', `${val(series.e)}, ${val(series.e1)}, ${val(series.e2)} m`]);
+      rows.push(['r, max d_j, clearance', `${val(series.r)}, ${val(series.req)}, ${val(series.clr)} m`]);
+      rows.push(['|e_s|', `${val(series.es)} m`]);
+      rows.push(['flags', flagNames(series.flags[i]).join(', ') || 'none']);
+    } else {
+      const m = latest;
+      rows.push(['k, t', `${m.k}, ${m.t.toFixed(2)} s`]);
+      rows.push(['flags', m.flags.join(', ') || 'none']);
+      rows.push(['upsilon', v3(m.upsilon)]);
+      rows.push(['agents', `${v3(m.agents[0])} ${v3(m.agents[1])}`]);
+      rows.push(['C_hat, h_hat', `${v3(m.center_estimate)} ${v3(m.displacement_prediction)}`]);
+      if (m.center_true) rows.push(['C (truth)', v3(m.center_true)]);
+      rows.push(['AS error e', v3(m.as_error)]);
+      rows.push(['gains', Object.entries(m.gains).map(([n, x]) => `${n} ${typeof x === 'number' ? fmt(x) : x}`).join(' · ')]);
+      if (m.source_status) rows.push(['source', JSON.stringify(m.source_status)]);
+    }
+    el.innerHTML = rows.map(([a, b]) => `<tr><th>${esc(a)}</th><td>${esc(b)}</td></tr>`).join('');
+  }
+  const FLAG_NAMES = ['measurement_used', 'fwnn_trained', 'radius_held', 'agent1_saturated', 'agent2_saturated',
+                      'clearance_under_b', 'fwnn_step_condition_violated', 'input_rejected', 'range_frozen', 'range_jump'];
+  const flagNames = (bits) => FLAG_NAMES.filter((_, i) => bits & (1 << i));
 
   // Text from the network (a refused pose's reason, a camera's name) goes into markup escaped.
   const esc = (s) => String(s).replace(/[&<>"']/g, (ch) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' }[ch]));
@@ -649,7 +899,7 @@
   function frame() {
     if (dirty) {
       dirty = false;
-      drawTop(); drawSide(); drawPlots(); drawReadout();
+      drawTop(); drawSide(); drawPlots(); drawReadout(); renderInspect();
       if (gainsDirty) { gainsDirty = false; renderGains(); }
     }
     requestAnimationFrame(frame);
@@ -697,21 +947,50 @@
     };
     scrub.addEventListener('input', () => { scrubbing = true; clearTimeout(seekTimer); seekTimer = setTimeout(seekTo, 120); });
     scrub.addEventListener('change', () => { clearTimeout(seekTimer); seekTo(); scrubbing = false; });
+    const themeButton = $('theme');
+    const showTheme = () => { themeButton.textContent = `theme: ${theme}`; };
+    showTheme();
+    themeButton.addEventListener('click', () => {
+      theme = THEMES[(THEMES.indexOf(theme) + 1) % THEMES.length];
+      applyTheme(theme); showTheme(); makePlots();
+    });
+    matchMedia('(prefers-color-scheme: dark)').addEventListener('change', () => { if (theme === 'auto') { readColors(); makePlots(); } });
+    $('retry').addEventListener('click', () => { clearTimeout(retryTimer); retries = 0; connect(); });
+    $('follow').addEventListener('change', () => setFollow($('follow').checked));
+    $('skip-start').addEventListener('change', () => { plotOptions.skipStart = $('skip-start').checked; plottedVersion = -1; dirty = true; });
+    $('log-y').addEventListener('change', () => { plotOptions.logY = $('log-y').checked; zoom = null; makePlots(); });
+    $('x-unit').addEventListener('change', () => { plotOptions.xUnit = $('x-unit').value; zoom = null; makePlots(); });
+    $('export-png').addEventListener('click', exportPng);
+    $('export-csv').addEventListener('click', exportCsv);
+    $('inspect').addEventListener('toggle', () => renderInspect(true));
+    // Keyboard: space play/pause, right arrow one step (a frame in a replay), left arrow a frame back (replays),
+    // r reset, f fit (the top view and the plots back to following the run).
+    document.addEventListener('keydown', (ev) => {
+      const t = ev.target;
+      if (ev.ctrlKey || ev.metaKey || ev.altKey || (t && (t.tagName === 'INPUT' || t.tagName === 'SELECT' || t.tagName === 'TEXTAREA'))) return;
+      const isReplay = latest && latest.replay && latest.replay.mode === 'replay';
+      if (ev.key === ' ') send({ type: 'control', action: latest && latest.playing ? 'pause' : 'play' });
+      else if (ev.key === 'ArrowRight') send({ type: 'control', action: 'step' });
+      else if (ev.key === 'ArrowLeft' && isReplay && latest.k > latest.replay.first_k) send({ type: 'control', action: 'seek', value: latest.k - 1 });
+      else if (ev.key === 'r') send({ type: 'control', action: 'reset' });
+      else if (ev.key === 'f') { view.auto = true; view.box = null; inspectAt = null; setFollow(true); }
+      else return;
+      ev.preventDefault();
+    });
     window.addEventListener('resize', () => {
       for (const [id, p] of Object.entries(plots)) p.setSize({ width: Math.max(300, $(id).clientWidth), height: PLOT_HEIGHT });
       dirty = true;
     });
   }
 
-  makePlot('plot-as', 'AS error', ['|e|', '|e_1|', '|e_2|'], ['#24292f', COLORS.a1, COLORS.a2]);
-  makePlot('plot-radius', 'Radius and clearance', ['r(k)', 'max d_j', 'clearance', 'b'],
-           [COLORS.ce, '#b08800', COLORS.ct, COLORS.tg], [null, [4, 3], null, [2, 4]]);
-  makePlot('plot-center', 'Centre estimation error', ['|e_s|', '|C_hat now - recorded|'], [COLORS.ct, '#8250df']);
+  makePlots();
   installPanZoom();
   wireControls();
   connect();
   requestAnimationFrame(frame);
   // For tests and the curious: the latest state as received.
   window.encircle = { latest: () => latest, hello: () => hello, send, plotted: () => series.k.length,
-                      plotData: (id) => plots[id].data };
+                      plotData: (id) => plots[id].data,
+                      scale: (id, key = 'x') => ({ min: plots[id].scales[key].min, max: plots[id].scales[key].max }),
+                      lastExport: null };
 })();

@@ -279,3 +279,113 @@ test('a live rig waits for a pose from every body, then steps on what arrives', 
   await until('the readout shows the step', async () => /k \d+.*poses 75/.test(await page.textContent('#readout')));
   assert.deepStrictEqual(pageErrors, []);
 });
+
+test('the plots: hover values, a zoom that survives playing, CSV and PNG export, keys', async () => {
+  await page.selectOption('#source', 'scenario:paper');
+  await until('paper', () => page.evaluate(() => window.encircle.hello().source.name === 'paper'));
+  if (!(await page.evaluate(() => window.encircle.latest().playing))) await page.click('#play');
+  await until('k >= 60', () => page.evaluate(() => window.encircle.latest().k >= 60), 30000);
+  const over = await page.locator('#plot-as .u-over').boundingBox();
+  // Hover: the legend shows each series' value at the cursor.
+  await page.mouse.move(over.x + over.width * 0.5, over.y + over.height * 0.5);
+  await until('hover values', async () => {
+    const values = await page.$$eval('#plot-as .u-legend .u-value', (els) => els.map((e) => e.textContent.trim()));
+    return values.length >= 3 && values.slice(1).some((v) => /\d/.test(v));
+  });
+  // Drag to zoom x on one plot: every plot takes the zoom, and it stays while the run plays.
+  await page.mouse.move(over.x + over.width * 0.2, over.y + over.height * 0.5);
+  await page.mouse.down();
+  await page.mouse.move(over.x + over.width * 0.5, over.y + over.height * 0.52, { steps: 5 });
+  await page.mouse.up();
+  const zoomed = await page.evaluate(() => window.encircle.scale('plot-as'));
+  assert.strictEqual(await page.isChecked('#follow'), false, 'a zoom stops following');
+  const k0 = await page.evaluate(() => window.encircle.latest().k);
+  await page.waitForTimeout(2000);
+  assert.ok(await page.evaluate(() => window.encircle.latest().k) > k0 + 3, 'the run played on');
+  const after2s = await page.evaluate(() => window.encircle.scale('plot-as'));
+  assert.deepStrictEqual(after2s, zoomed, 'the zoom survives 2 s of playing');
+  assert.deepStrictEqual(await page.evaluate(() => window.encircle.scale('plot-radius')), zoomed, 'linked x across plots');
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-zoomed.png') });
+  // f: back to following the whole run.
+  await page.mouse.move(5, 5);
+  await page.keyboard.press('f');
+  await until('following', () => page.isChecked('#follow'));
+  await until('whole run in view', () => page.evaluate(() => window.encircle.scale('plot-as').min <= 0));
+  // Export: a CSV whose rows are the run's steps, and a PNG of the plots.
+  await page.click('#pause');
+  await page.waitForTimeout(300);
+  await page.click('#export-csv');
+  const csv = await page.evaluate(() => window.encircle.lastExport);
+  const lines = csv.text.trim().split('\n');
+  assert.strictEqual(lines[0].split(',')[0], 'k');
+  const plottedSteps = await page.evaluate(() => window.encircle.plotData('plot-as')[0]);
+  assert.strictEqual(lines.length - 1, plottedSteps.length, 'one CSV row per step');
+  assert.strictEqual(Number(lines[1].split(',')[0]), 0);
+  assert.strictEqual(Number(lines[lines.length - 1].split(',')[0]), plottedSteps[plottedSteps.length - 1]);
+  await page.click('#export-png');
+  const png = await page.evaluate(() => window.encircle.lastExport.url);
+  assert.match(png, /^data:image\/png;base64,/);
+  assert.ok(Buffer.from(png.split(',')[1], 'base64').length > 10000, 'the PNG holds the plots');
+  // Keys: space plays and pauses, the right arrow steps.
+  const kPaused = await page.evaluate(() => window.encircle.latest().k);
+  await page.keyboard.press('ArrowRight');
+  await until('one step', () => page.evaluate((k) => window.encircle.latest().k === k + 1, kPaused));
+  await page.keyboard.press(' ');
+  await until('playing', () => page.evaluate(() => window.encircle.latest().playing));
+  await page.keyboard.press(' ');
+  await until('paused', () => page.evaluate(() => !window.encircle.latest().playing));
+  // Log y and seconds on x redraw the plots with data.
+  await page.check('#log-y');
+  await page.selectOption('#x-unit', 't');
+  await page.waitForTimeout(300);
+  const xsT = await page.evaluate(() => window.encircle.plotData('plot-as')[0]);
+  assert.ok(Math.abs(xsT[10] - 10 * 0.1) < 1e-6, `x in seconds: ${xsT[10]}`);
+  const pixels = await colouredPixels(page);
+  for (const id of ['plot-as', 'plot-radius', 'plot-center']) assert.ok((pixels[id] || 0) > 200, `${id} in log y: ${JSON.stringify(pixels)}`);
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-log-seconds.png') });
+  await page.uncheck('#log-y');
+  await page.selectOption('#x-unit', 'k');
+  assert.deepStrictEqual(pageErrors, []);
+});
+
+test('dark mode: from the system, and from the toggle', async () => {
+  await page.emulateMedia({ colorScheme: 'dark' });
+  await page.waitForTimeout(400);
+  const bg = await page.evaluate(() => getComputedStyle(document.body).backgroundColor);
+  const [r, g, b] = bg.match(/\d+/g).map(Number);
+  assert.ok(r + g + b < 150, `a dark page: ${bg}`);
+  const pixels = await colouredPixels(page);
+  for (const id of ['plot-as', 'plot-radius', 'plot-center', 'top']) assert.ok((pixels[id] || 0) > 200, `${id} draws in the dark: ${JSON.stringify(pixels)}`);
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-dark.png') });
+  await page.click('#theme');  // auto -> light, whatever the system says
+  assert.match(await page.textContent('#theme'), /light/);
+  const light = await page.evaluate(() => getComputedStyle(document.body).backgroundColor);
+  assert.ok(light.match(/\d+/g).map(Number).reduce((a, x) => a + x, 0) > 600, `light again: ${light}`);
+  await page.click('#theme');  // dark
+  await page.click('#theme');  // auto
+  await page.emulateMedia({ colorScheme: 'light' });
+  assert.deepStrictEqual(pageErrors, []);
+});
+
+test('a new recording is listed without a reload', async () => {
+  const before = await page.$$eval('#source option', (os) => os.map((o) => o.value));
+  await page.click('#record');
+  await until('recording', () => page.evaluate(() => !!window.encircle.latest().recording));
+  const file = await page.evaluate(() => window.encircle.latest().recording.file);
+  await until('listed', () => page.evaluate((f) => [...document.querySelectorAll('#source option')].some((o) => o.value === `log:replay:${f}`), file));
+  assert.ok(!before.includes(`log:replay:${file}`));
+  await page.click('#record');
+  await until('stopped', () => page.evaluate(() => !window.encircle.latest().recording));
+});
+
+test('disconnected: controls disabled, the page greyed, retry offered', async () => {
+  server.kill('SIGTERM');
+  await until('disconnected', () => page.evaluate(() => document.body.classList.contains('offline') &&
+    document.getElementById('connection').textContent.startsWith('disconnected')));
+  assert.strictEqual(await page.isDisabled('#play'), true);
+  assert.strictEqual(await page.isDisabled('[aria-label="beta"]'), true);
+  assert.strictEqual(await page.isVisible('#retry'), true);
+  assert.match(await page.textContent('#status'), /not connected/);
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-disconnected.png') });
+  server = null;
+});
