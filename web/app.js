@@ -76,6 +76,8 @@
     document.body.classList.toggle('offline', offline);
     $('retry').hidden = kind !== 'disconnected';
     if (offline) {
+      canControl = false;  // until the next hello says again
+      gainsDirty = true;
       for (const c of document.querySelectorAll('.controls button, .controls select, #source, #loop, #scrub, .gain input, .gain select'))
         c.disabled = true;
       $('status').textContent = kind === 'disconnected' ? 'not connected: what is shown is the last state received' : 'connecting…';
@@ -836,7 +838,7 @@
     if (document.activeElement !== speedSelect && [...speedSelect.options].some((o) => o.value === speedValue))
       speedSelect.value = speedValue;
     const play = m.finished ? 'finished' : m.playing ? `playing ${m.speed === 0 ? 'max' : m.speed + '×'}` : 'paused';
-    $('status').textContent = `${hello ? hello.source.name : ''} · ${play}` + (m.recording ? ` · recording ${m.recording.file}` : '');
+    if (!document.body.classList.contains('offline')) $('status').textContent = `${hello ? hello.source.name : ''} · ${play}` + (m.recording ? ` · recording ${m.recording.file}` : '');
   }
 
   // A live rig before step 0: nothing computed yet, only what has arrived.

@@ -385,7 +385,9 @@ test('disconnected: controls disabled, the page greyed, retry offered', async ()
   assert.strictEqual(await page.isDisabled('#play'), true);
   assert.strictEqual(await page.isDisabled('[aria-label="beta"]'), true);
   assert.strictEqual(await page.isVisible('#retry'), true);
+  await page.waitForTimeout(500);  // a few animation frames: nothing may put the old status back
   assert.match(await page.textContent('#status'), /not connected/);
+  assert.strictEqual(await page.isDisabled('#play'), true);
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-disconnected.png') });
   server = null;
 });
