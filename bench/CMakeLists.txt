@@ -18,3 +18,7 @@ target_link_libraries(encircle_abuse PRIVATE Boost::boost Threads::Threads)
 
 add_executable(encircle_run_cost run_cost.cpp)
 target_link_libraries(encircle_run_cost PRIVATE encircle_core encircle_sensors)
+
+add_executable(encircle_history_bench history_bench.cpp)
+target_link_libraries(encircle_history_bench PRIVATE encircle_server benchmark::benchmark)
+target_compile_definitions(encircle_history_bench PRIVATE ENCIRCLE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
