@@ -171,6 +171,26 @@ Verdict check_upgrade(const Policy& p, const RequestHead& head) {
   return {};
 }
 
+Verdict check_log_download(const Policy& p, const RequestHead& head, const std::filesystem::path& logs_dir,
+                           std::filesystem::path& file) {
+  const std::string_view target = sv(head.target());
+  if (!token_in_query(p, target)) return {403, "this server needs the control token (?token=...) to download a log"};
+  const std::string_view path = target.substr(0, target.find_first_of("?#"));
+  constexpr std::string_view prefix = "/api/logs/";
+  const auto name = percent_decode(path.substr(std::min(path.size(), prefix.size())));
+  if (!path.starts_with(prefix) || !name || !is_plain_file_name(*name) || !name->ends_with(".jsonl"))
+    return {404, "a log is /api/logs/NAME.jsonl, NAME a plain file name of the logs folder"};
+  std::error_code ec;
+  const auto root = std::filesystem::canonical(logs_dir, ec);
+  if (ec) return {404, "no logs folder"};
+  const auto real = std::filesystem::canonical(root / *name, ec);
+  if (ec || !std::filesystem::is_regular_file(real, ec)) return {404, *name + ": no such log"};
+  const auto rel = real.lexically_relative(root);
+  if (rel.empty() || *rel.begin() == "..") return {404, *name + ": no such log"};  // a link out of the folder
+  file = real;
+  return {};
+}
+
 std::string_view content_type(const std::filesystem::path& file) {
   const std::string ext = file.extension().string();
   if (ext == ".html") return "text/html; charset=utf-8";
@@ -181,6 +201,7 @@ std::string_view content_type(const std::filesystem::path& file) {
   if (ext == ".svg") return "image/svg+xml";
   if (ext == ".ico") return "image/x-icon";
   if (ext == ".txt" || ext == ".md") return "text/plain; charset=utf-8";
+  if (ext == ".jsonl") return "application/x-ndjson";
   return "application/octet-stream";
 }
 

@@ -67,4 +67,10 @@ using RequestHead = boost::beast::http::request_header<>;
 std::filesystem::path resolve_static(const std::filesystem::path& web_root, std::string_view target);
 std::string_view content_type(const std::filesystem::path& file);
 
+/// GET /api/logs/NAME[?token=T]: a log of the logs folder to download (the dashboard's "log" export). The token
+/// when the server has one (a log's header can name files of the server's machine); NAME plain and ending in
+/// .jsonl, a regular file inside `logs_dir` (no link out of it). `file` is set when the verdict allows it.
+[[nodiscard]] Verdict check_log_download(const Policy& p, const RequestHead& head, const std::filesystem::path& logs_dir,
+                                         std::filesystem::path& file);
+
 }  // namespace encircle::http_policy

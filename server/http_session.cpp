@@ -104,7 +104,14 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
   if (beast::websocket::is_upgrade(req)) return upgrade();
   if (req.method() != http::verb::get && req.method() != http::verb::head)
     return send(text_response(http::status::method_not_allowed, req.version(), req.keep_alive(), "only GET and HEAD"));
-  const auto file = http_policy::resolve_static(context_.web_root, target);
+  std::filesystem::path file;
+  const bool log_download = target.starts_with("/api/logs/");
+  if (log_download) {
+    if (const Verdict v = http_policy::check_log_download(context_.policy, req, context_.options.session.logs_dir, file))
+      return send(text_response(static_cast<http::status>(v.status), req.version(), req.keep_alive(), v.reason));
+  } else {
+    file = http_policy::resolve_static(context_.web_root, target);
+  }
   if (file.empty()) return send(text_response(http::status::not_found, req.version(), req.keep_alive(), "not found"));
   http::file_body::value_type body;
   body.open(file.c_str(), beast::file_mode::scan, ec);
@@ -115,6 +122,7 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
     res.set(http::field::content_type, std::string(http_policy::content_type(file)));
     res.set(http::field::cache_control, "no-cache");
     res.set("X-Content-Type-Options", "nosniff");
+    if (log_download) res.set(http::field::content_disposition, "attachment; filename=\"" + file.filename().string() + "\"");
     res.content_length(size);
     res.keep_alive(req.keep_alive());
   };

@@ -489,6 +489,9 @@ void Session::handle_select_source(ClientId from, const protocol::Command& c) {
     return;
   }
   failed_ = false;
+  // Recorded input starts paused: it is picked to try other gains on a flight, and its first steps should not run
+  // away before they are set.
+  if (c.source.kind == protocol::SourceRef::Kind::log && c.source.recorded_input) pace_.playing = false;
   begin(std::move(next));
   reply(from, protocol::source_ack(c.id, run_->source(), run_id_));
   emit_event(protocol::source_event(run_->result().k, run_->source(), run_id_, from));

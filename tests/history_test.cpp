@@ -244,3 +244,41 @@ TEST_F(ServerTest, AWatcherWithoutTheTokenMayAskHistory) {
 
 }  // namespace
 }  // namespace encircle
+
+namespace encircle {
+namespace {
+
+using namespace test::server;
+
+TEST_F(ServerTest, ALogOfTheLogsFolderDownloadsWholeAndNothingElseDoes) {
+  const auto dir = make_logs("download");
+  std::filesystem::create_symlink("/etc/hostname", dir / "outside.jsonl");
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  const auto port = start(o);
+  const HttpResult got = http_get(port, "/api/logs/good.jsonl");
+  ASSERT_EQ(got.status, 200) << got.body;
+  EXPECT_EQ(got.content_type, "application/x-ndjson");
+  std::ifstream in(dir / "good.jsonl", std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(got.body, bytes);
+  for (const char* bad : {"/api/logs/notalog.txt", "/api/logs/..%2Fgood.jsonl", "/api/logs/%2Fetc%2Fpasswd",
+                          "/api/logs/outside.jsonl", "/api/logs/missing.jsonl", "/api/logs/", "/api/logs/a/b.jsonl"})
+    EXPECT_EQ(http_get(port, bad).status, 404) << bad;
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, ALogDownloadNeedsTheTokenWhenTheServerHasOne) {
+  const auto dir = make_logs("download_token");
+  ServerOptions o = options();
+  o.session.logs_dir = dir;
+  o.control_token = "secret";
+  const auto port = start(o);
+  EXPECT_EQ(http_get(port, "/api/logs/good.jsonl").status, 403);
+  EXPECT_EQ(http_get(port, "/api/logs/good.jsonl?token=wrong").status, 403);
+  EXPECT_EQ(http_get(port, "/api/logs/good.jsonl?token=secret").status, 200);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace encircle

@@ -383,6 +383,12 @@ TEST_F(ServerTest, RecordedInputRecomputesWithTheGainsSetNow) {
   c.send({{"type", "select_source"}, {"id", 1}, {"source", {{"kind", "log"}, {"name", "good.jsonl"}, {"mode", "recorded_input"}}}});
   const json ack = c.reply_to(1);
   ASSERT_EQ(ack["type"], "ack") << ack.dump();
+  // It starts paused at step 0, so that gains can be set before it runs.
+  const json first = c.read_until([&](const json& m) { return m["type"] == "state" && m["run"] == ack["run"]; });
+  EXPECT_EQ(first["playing"], false);
+  EXPECT_EQ(first["k"], 0);
+  c.send({{"type", "control"}, {"id", 9}, {"action", "play"}});
+  ASSERT_EQ(c.reply_to(9)["type"], "ack");
   // Same gains as recorded: the recomputation matches the recording exactly.
   const json same = c.read_until([](const json& m) { return m["type"] == "state" && m["k"].get<int>() >= 20; });
   ASSERT_TRUE(same.contains("recorded")) << same.dump();

@@ -157,6 +157,7 @@
     outside = m.gains_outside_proof || [];
     buildSources(m.sources);
     $('source').value = sourceValue(m.source);
+    updateLogLink(m.source);
     for (const el of document.querySelectorAll('.controls button, .controls select, #source, #loop, #scrub')) el.disabled = !canControl;
     gainsDirty = true;
     buildGains(m.gain_catalogue.fields);
@@ -178,7 +179,7 @@
                       : s.may_start === false ? `${s.name} (${s.network.join(', ')}: the operator starts it)`
                       : `${s.name} (${s.type === 'camera' ? 'cameras' : 'poses'}, M = ${s.targets})`]]],
                     ['Logs: replay', (s) => s.kind === 'log', (s) => [[`log:replay:${s.name}`, s.name]]],
-                    ['Logs: recorded range input', (s) => s.kind === 'log', (s) => [[`log:recorded_input:${s.name}`, s.name]]]];
+                    ['Logs: recorded range input (recomputed with your gains; starts paused)', (s) => s.kind === 'log', (s) => [[`log:recorded_input:${s.name}`, s.name]]]];
     for (const [label, keep, options] of groups) {
       const list = sources.filter(keep);
       if (!list.length) continue;
@@ -211,6 +212,7 @@
     else if (m.event === 'source') {
       if (hello) hello.source = m.source;
       $('source').value = sourceValue(m.source);
+      updateLogLink(m.source);
       showMessage(`Source: ${m.source.name}${m.source.mode ? ' (' + m.source.mode.replace('_', ' ') + ')' : ''}`, 'info', 2500);
       if (m.source.warning) showMessage(m.source.warning);
     }
@@ -739,6 +741,15 @@
   }
 
   // ---- export ----
+  // A log source can be downloaded whole from the server (GET /api/logs/NAME, with the token when one is needed).
+  function updateLogLink(source) {
+    const a = $('export-log');
+    a.hidden = !(source && source.kind === 'log');
+    if (a.hidden) return;
+    const token = new URLSearchParams(location.search).get('token');
+    a.href = `/api/logs/${encodeURIComponent(source.name)}` + (token ? `?token=${encodeURIComponent(token)}` : '');
+    a.download = source.name;
+  }
   function download(name, href) {
     const a = Object.assign(document.createElement('a'), { href, download: name });
     document.body.appendChild(a); a.click(); a.remove();

@@ -207,6 +207,11 @@ test('a logged flight replays, and a seek makes the plots jump to that step', as
     return xs.length === 400 && xs[0] === 0 && xs[399] === 399;
   }));
   assert.match(await page.textContent('#scrub-label'), /k 250 · frame 251 \/ 400/);
+  // The log itself can be downloaded from the page.
+  assert.ok(await page.isVisible('#export-log'), 'a log source offers its file');
+  const href = await page.getAttribute('#export-log', 'href');
+  const bytes = await page.evaluate(async (u) => (await (await fetch(u)).arrayBuffer()).byteLength, href);
+  assert.strictEqual(bytes, fs.statSync(path.join(logsDir, 'flight.jsonl')).size);
   assert.strictEqual(await page.isDisabled('[aria-label="beta"]'), true, 'recorded gains are not tunable in a replay');
 });
 
