@@ -36,9 +36,14 @@ echo "{\"state_bytes\": $(wc -c <"$tmp/state.json")}"
 NODE_PATH="$root/web/node_modules" node "$root/bench/node_broadcaster.js" "$tmp/state.json" >"$tmp/node.out" 2>&1 &
 pids+=($!); node_pid=$!
 node_port=$(wait_port "$tmp/node.out")
+# ... and each of the 100 steps a second as its own message, the state without its batch of steps.
+NODE_PATH="$root/web/node_modules" node "$root/bench/node_broadcaster.js" "$tmp/state.json" 100 >"$tmp/node100.out" 2>&1 &
+pids+=($!); node100_pid=$!
+node100_port=$(wait_port "$tmp/node100.out")
 
 "$build/bench/ws_load" --port "$enc_port" --clients 1 --seconds "$seconds" --pid "$enc_pid" --label "encircle, 1 client (loop rate reference)"
 for n in "${counts[@]}"; do
   "$build/bench/ws_load" --port "$enc_port" --clients "$n" --seconds "$seconds" --pid "$enc_pid" --label encircle
   "$build/bench/ws_load" --port "$node_port" --clients "$n" --seconds "$seconds" --pid "$node_pid" --label "node ws baseline"
+  "$build/bench/ws_load" --port "$node100_port" --clients "$n" --seconds "$seconds" --pid "$node100_pid" --label "node ws, a message per step"
 done

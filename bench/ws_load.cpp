@@ -130,12 +130,18 @@ int main(int argc, char** argv) {
   std::vector<std::shared_ptr<LoadClient>> all;
   int connected = 0, failed = 0;
   const tcp::endpoint ep{net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)};
-  for (int i = 0; i < clients; ++i) {
-    auto c = std::make_shared<LoadClient>(ioc, latencies, measuring);
-    c->start(ep, [&](bool ok) { ok ? ++connected : ++failed; });
-    all.push_back(c);
+  // Clients arrive at most 256 at a time, as people's pages do: the server takes at most 512 connections in their
+  // HTTP phase at once (ServerOptions::max_http_connections) and closes the rest at once.
+  int started = 0;
+  while (connected + failed < clients) {
+    while (started < clients && started - (connected + failed) < 256) {
+      auto c = std::make_shared<LoadClient>(ioc, latencies, measuring);
+      c->start(ep, [&](bool ok) { ok ? ++connected : ++failed; });
+      all.push_back(c);
+      ++started;
+    }
+    ioc.run_one_for(std::chrono::seconds(5));
   }
-  while (connected + failed < clients) ioc.run_one_for(std::chrono::seconds(5));
   ioc.run_for(std::chrono::seconds(1));  // settle: hellos and first states
   measuring = true;
   const Cpu cpu0 = pid ? process_cpu(pid) : Cpu{};
