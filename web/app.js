@@ -724,6 +724,7 @@
     return lo;
   }
 
+  let bLine = [];  // the b line of the radius plot, rebuilt when the run grows or b changes
   function drawPlots() {
     if (dataVersion === plottedVersion) {  // nothing new to plot: only the cursor moved (a replay)
       if (latest && latest.k !== plottedK) { plottedK = latest.k; for (const p of Object.values(plots)) p.redraw(false, false); }
@@ -733,9 +734,10 @@
     plottedK = latest ? latest.k : null;
     const x = xs();
     const b = latest && latest.gains ? latest.gains.b : null;
+    if (bLine.length !== x.length || bLine.b !== b) { bLine = x.map(() => b); bLine.b = b; }
     const reset = plotOptions.follow || !zoom;
     plots['plot-as'].setData([x, series.e, series.e1, series.e2], reset);
-    plots['plot-radius'].setData([x, series.r, series.req, series.clr, x.map(() => b)], reset);
+    plots['plot-radius'].setData([x, series.r, series.req, series.clr, bLine], reset);
     plots['plot-center'].setData([x, series.es, series.diff], reset);
     if (!reset) applyZoom();
   }
@@ -909,11 +911,21 @@
     $('scrub-label').textContent = `k ${m.k} · frame ${m.replay.position + 1} / ${m.replay.frames} · ${m.replay.log}`;
   }
 
-  function frame() {
+  // The views follow every state; the plots and the text at most 10 times a second (a plot of the whole run
+  // redrawn 30 times a second is most of the page's work, and the eye does not read faster).
+  const SLOW_MS = 100;
+  let slowDrawn = 0, slowDirty = false;
+  function frame(now) {
     if (dirty) {
       dirty = false;
-      drawTop(); drawSide(); drawPlots(); drawReadout(); renderInspect();
+      slowDirty = true;
+      drawTop(); drawSide();
       if (gainsDirty) { gainsDirty = false; renderGains(); }
+    }
+    if (slowDirty && (now - slowDrawn >= SLOW_MS || plottedVersion === -1)) {
+      slowDirty = false;
+      slowDrawn = now;
+      drawPlots(); drawReadout(); renderInspect();
     }
     requestAnimationFrame(frame);
   }
