@@ -7,12 +7,31 @@
 
 #include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <string_view>
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace encircle;
   const protocol::Parsed p = protocol::parse_command(std::string_view(reinterpret_cast<const char*>(data), size));
   if (p.command.has_value() == !p.error.empty()) std::abort();  // exactly one of command and error
+  if (p.command && p.command->type == protocol::Command::Type::history) {
+    const protocol::Command& c = *p.command;
+    if (c.history_from < 0 || c.history_to < c.history_from || c.history_fields == 0 ||
+        (c.history_fields & ~protocol::kSeriesAll) != 0)
+      std::abort();
+    // The answer's text, with the input's bytes as values (NaN, infinities, huge and tiny numbers included), is
+    // JSON whatever they are.
+    StepRow row;
+    if (size >= sizeof(float) * 4) {
+      std::memcpy(&row.as_error_norm, data, sizeof(float));
+      std::memcpy(&row.radius, data + 4, sizeof(float));
+      std::memcpy(&row.clearance, data + 8, sizeof(float));
+      std::memcpy(&row.center_error_norm, data + 12, sizeof(float));
+    }
+    row.k = c.history_from;
+    const std::string text = protocol::history(c.id, 1, {row, row}, c.history_fields, true);
+    if (nlohmann::json::parse(text, nullptr, false).is_discarded()) std::abort();
+  }
   if (p.command && p.command->type == protocol::Command::Type::set_gains) {
     try {
       const Gains g = parse_gains(p.command->gains, "gains", Gains{});
