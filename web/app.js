@@ -577,7 +577,7 @@
     ['plot-center', 'Centre estimation error', ['|e_s|', '|C_hat now - recorded|'], [COLORS.ct, '#8250df'], []],
   ];
   const FAULT_BITS = (1 << 5) | (1 << 7) | (1 << 8) | (1 << 9);  // clearance_under_b, input_rejected, range_frozen, range_jump
-  const plotOptions = { follow: true, skipStart: true, logY: false, xUnit: 'k' };
+  const plotOptions = { follow: true, skipStart: false, logY: false, xUnit: 'k' };
   let zoom = null;         // {x: [min, max], y: {id: [min, max]}} while zoomed
   let syncing = false;
 
@@ -1002,10 +1002,23 @@
       else return;
       ev.preventDefault();
     });
-    window.addEventListener('resize', () => {
+    const resizePlots = () => {
       for (const [id, p] of Object.entries(plots)) p.setSize({ width: Math.max(300, $(id).clientWidth), height: PLOT_HEIGHT });
       dirty = true;
-    });
+    };
+    window.addEventListener('resize', resizePlots);
+    // The views panel is resizable (its corner); the width a person gives it is kept in local storage.
+    const views = document.querySelector('section.views'), main = document.querySelector('main');
+    const setViewsWidth = (w) => { main.style.setProperty('--views-width', w); views.style.width = w; };
+    try { const w = localStorage.getItem('encircle.viewsWidth'); if (w && /^\d+px$/.test(w)) setViewsWidth(w); } catch (e) { /* storage off */ }
+    let resizeTimer = null;
+    new ResizeObserver(() => {
+      if (!views.style.width) return;  // only a width the person set, not the window's
+      main.style.setProperty('--views-width', views.style.width);
+      try { localStorage.setItem('encircle.viewsWidth', views.style.width); } catch (e) { /* storage off */ }
+      clearTimeout(resizeTimer);
+      resizeTimer = setTimeout(resizePlots, 50);
+    }).observe(views);
   }
 
   makePlots();

@@ -108,7 +108,7 @@ test('the plots\' values change over time', async () => {
   assert.ok(later > first);
   const xs = await page.evaluate(() => window.encircle.plotData('plot-as')[0]);
   assert.ok(xs.length >= 5 && xs[xs.length - 1] > xs[0], 'the AS error plot has advancing steps');
-  assert.match(await page.textContent('#readout'), /k \d+/);
+  await until('readout', async () => /k \d+/.test(await page.textContent('#readout')));
   // The picture in the README: the paper's scenario once the agents circle.
   await until('k >= 80', () => page.evaluate(() => window.encircle.latest().k >= 80));
   // Every plot and view draws data in a simulated run, the centre estimation error included (it was blank: a
@@ -206,7 +206,7 @@ test('a logged flight replays, and a seek makes the plots jump to that step', as
     const xs = window.encircle.plotData('plot-as')[0];
     return xs.length === 400 && xs[0] === 0 && xs[399] === 399;
   }));
-  assert.match(await page.textContent('#scrub-label'), /k 250 · frame 251 \/ 400/);
+  await until('the bar at 250', async () => /k 250 · frame 251 \/ 400/.test(await page.textContent('#scrub-label')));
   // The log itself can be downloaded from the page.
   assert.ok(await page.isVisible('#export-log'), 'a log source offers its file');
   const href = await page.getAttribute('#export-log', 'href');
@@ -229,7 +229,7 @@ test('the same flight as recorded range input recomputes beside the recording', 
   await page.fill('[aria-label="forgetting"]', '0.4');
   await page.press('[aria-label="forgetting"]', 'Enter');
   await until('recomputation differs', () => page.evaluate(() => window.encircle.latest().recorded.estimate_difference > 1e-6));
-  assert.match(await page.textContent('#readout'), /C_hat now − recorded/);
+  await until('recorded readout', async () => /C_hat now − recorded/.test(await page.textContent('#readout')));
   await page.waitForTimeout(1500);
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-recorded-input.png') });
   assert.deepStrictEqual(pageErrors, []);
@@ -251,7 +251,7 @@ test('a rig of recorded poses runs from the picker and shows its pose counts', a
   }));
   const status = await page.evaluate(() => window.encircle.latest().source_status.poses);
   assert.ok(status.used > 20000, `files preloaded: ${status.used} poses`);
-  assert.match(await page.textContent('#readout'), /poses \d+/);
+  await until('pose counts shown', async () => /poses \d+/.test(await page.textContent('#readout')));
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-rig.png') });
   assert.deepStrictEqual(pageErrors, []);
 });
@@ -270,7 +270,7 @@ test('a live rig waits for a pose from every body, then steps on what arrives', 
   assert.deepStrictEqual(s.source_status.poses.silent, ['agent1', 'agent2', 'target1']);
   assert.match(await page.textContent('#readout'), /waiting for poses from agent1, agent2, target1.*poses 0/);
   assert.ok(await page.isHidden('#replay-bar'), 'the page follows the new run before its first step');
-  assert.match(await page.textContent('#status'), /^live · playing/);
+  await until('live status', async () => /^live · playing/.test(await page.textContent('#status')));
   // A motion-capture stand-in on loopback: both agents and the target, half a second at 50 Hz.
   const udpPort = await page.evaluate(() => window.encircle.hello().source.listen_port);
   const sock = dgram.createSocket('udp4');
@@ -316,6 +316,11 @@ test('the plots: hover values, a zoom that survives playing, CSV and PNG export,
   await page.keyboard.press('f');
   await until('following', () => page.isChecked('#follow'));
   await until('whole run in view', () => page.evaluate(() => window.encircle.scale('plot-as').min <= 0));
+  // y past the start transient: the AS error's y range shrinks to the settled errors.
+  const yAll = await page.evaluate(() => window.encircle.scale('plot-as', 'y').max);
+  await page.check('#skip-start');
+  await until('y from k = 50', () => page.evaluate((y) => window.encircle.scale('plot-as', 'y').max < y / 2, yAll));
+  await page.uncheck('#skip-start');
   // Export: a CSV whose rows are the run's steps, and a PNG of the plots.
   await page.click('#pause');
   await page.waitForTimeout(300);
@@ -351,6 +356,18 @@ test('the plots: hover values, a zoom that survives playing, CSV and PNG export,
   await page.uncheck('#log-y');
   await page.selectOption('#x-unit', 'k');
   assert.deepStrictEqual(pageErrors, []);
+});
+
+test('the views panel keeps the width it was given across a reload', async () => {
+  await page.evaluate(() => { document.querySelector('section.views').style.width = '700px'; });
+  await page.waitForTimeout(300);
+  await page.reload();
+  await until('connected again', () => page.evaluate(() => document.getElementById('connection').textContent === 'connected'));
+  const w = await page.evaluate(() => document.querySelector('section.views').getBoundingClientRect().width);
+  assert.ok(Math.abs(w - 700) < 2, `the views panel is 700 px wide after a reload: ${w}`);
+  await page.evaluate(() => { localStorage.removeItem('encircle.viewsWidth'); document.querySelector('section.views').style.width = ''; });
+  await page.reload();
+  await until('connected', () => page.evaluate(() => document.getElementById('connection').textContent === 'connected'));
 });
 
 test('dark mode: from the system, and from the toggle', async () => {
