@@ -47,7 +47,12 @@
   let historyId = null;      // the history request under way for this run, if any
   let historyRows = null;    // its parts so far
   let bufferedSteps = [];    // "steps" that came while it was under way
-  let dataVersion = 0, plottedVersion = -1, plottedK = null;  // what the plots show, to redraw only on change
+  let dataVersion = 0, plottedVersion = -1, plottedK = null;
+  // The states this page received (about 30 a second), so that a click on a live run's plot can show that moment
+  // in the views without stopping the run; the newest SEEN_STATES only.
+  const SEEN_STATES = 3000;
+  const seen = new Map();
+  let inspectState = null;  // the received state shown instead of the newest, while inspecting a live run  // what the plots show, to redraw only on change
   const trails = { a1x: new Ring(TRAIL_POINTS), a1y: new Ring(TRAIL_POINTS), a2x: new Ring(TRAIL_POINTS), a2y: new Ring(TRAIL_POINTS),
                    cx: new Ring(TRAIL_POINTS), cy: new Ring(TRAIL_POINTS) };
 
@@ -225,6 +230,9 @@
     lastK = null;
     for (const name of SERIES) series[name] = [];
     dataVersion++;
+    seen.clear();
+    inspectAt = null;
+    inspectState = null;
     for (const t of Object.values(trails)) t.clear();
     view.auto = true;
     view.box = null;
@@ -310,6 +318,8 @@
     onSteps(m.steps);
     if (m.k !== lastK) {
       lastK = m.k;
+      seen.set(m.k, m);
+      if (seen.size > SEEN_STATES) seen.delete(seen.keys().next().value);
       const a = m.agents_true || m.agents;
       trails.a1x.push(a[0][0]); trails.a1y.push(a[0][1]); trails.a2x.push(a[1][0]); trails.a2y.push(a[1][1]);
       trails.cx.push(m.center_estimate[0]); trails.cy.push(m.center_estimate[1]);
@@ -480,11 +490,14 @@
     ctx.stroke(); ctx.globalAlpha = 1;
   }
 
+  // What the views show: the newest state, or the one a person picked on a live run's plot.
+  function shownState() { return inspectState || latest; }
+
   function drawTop() {
     const canvas = $('top'), ctx = canvas.getContext('2d');
     const { w, h, dpr } = fitCanvas(canvas);
     ctx.clearRect(0, 0, w, h);
-    const m = latest;
+    const m = shownState();
     if (!m || m.k === null) return;
     if (view.auto || !view.box) updateAutoFit(m, w / h);
     const box = view.box, scale = w / (box.x1 - box.x0);
@@ -525,7 +538,7 @@
     const canvas = $('side'), ctx = canvas.getContext('2d');
     const { w, h, dpr } = fitCanvas(canvas);
     ctx.clearRect(0, 0, w, h);
-    const m = latest;
+    const m = shownState();
     if (!m || m.k === null || !view.box) return;
     const a = m.agents_true || m.agents;
     const zs = [a[0][2], a[1][2], m.center_estimate[2], ...(m.targets_true || []).map((s) => s[2])];
@@ -634,8 +647,13 @@
       if (u.select.width > 2 || u.cursor.idx === null || u.cursor.idx === undefined) return;
       const k = series.k[u.cursor.idx];
       if (k === undefined) return;
-      if (latest && latest.replay && latest.replay.mode === 'replay' && canControl) send({ type: 'control', action: 'seek', value: k });
-      inspectAt = k;
+      const isReplay = latest && latest.replay && latest.replay.mode === 'replay';
+      if (isReplay) {
+        if (canControl) send({ type: 'control', action: 'seek', value: k });
+        inspectAt = null;
+      } else {
+        inspect(k);
+      }
       renderInspect(true);
     });
   }
@@ -742,6 +760,26 @@
     if (!reset) applyZoom();
   }
 
+  // A live run's step k in the views and the Inspect panel, while the run goes on; the nearest state received.
+  function inspect(k) {
+    let best = null;
+    for (const [sk, st] of seen) if (best === null || Math.abs(sk - k) < Math.abs(best.k - k)) best = st;
+    if (!best || (latest && best.k === latest.k)) return stopInspecting();
+    inspectAt = k;
+    inspectState = best;
+    $('viewing').hidden = false;
+    $('viewing').textContent = `viewing k = ${best.k}${best.k !== k ? ` (the received state nearest ${k})` : ''} · the run goes on ` +
+      '(the readout shows its newest step) · press f or click here to return';
+    dirty = true;
+  }
+  function stopInspecting() {
+    inspectAt = null;
+    inspectState = null;
+    $('viewing').hidden = true;
+    dirty = true;
+    plottedVersion = -1;
+  }
+
   // ---- export ----
   // A log source can be downloaded whole from the server (GET /api/logs/NAME, with the token when one is needed).
   function updateLogLink(source) {
@@ -799,31 +837,19 @@
     inspectShown = now;
     const v3 = (a) => (a ? '[' + a.map((x) => (+x).toFixed(3)).join(', ') + ']' : '–');
     const rows = [];
-    if (inspectAt !== null && inspectAt !== latest.k) {
-      const i = indexOfK(inspectAt);
-      rows.push(['viewing', `k = ${series.k[i]} (click the live edge or press f to return)`]);
-      const val = (a) => (a[i] === null || a[i] === undefined ? '–' : (+a[i]).toPrecision(4));
-      rows.push(['|e|, |e_1|, |e_2|', `${val(series.e)}, ${val(series.e1)}, ${val(series.e2)} m`]);
-      rows.push(['r, max d_j, clearance', `${val(series.r)}, ${val(series.req)}, ${val(series.clr)} m`]);
-      rows.push(['|e_s|', `${val(series.es)} m`]);
-      rows.push(['flags', flagNames(series.flags[i]).join(', ') || 'none']);
-    } else {
-      const m = latest;
-      rows.push(['k, t', `${m.k}, ${m.t.toFixed(2)} s`]);
-      rows.push(['flags', m.flags.join(', ') || 'none']);
-      rows.push(['upsilon', v3(m.upsilon)]);
-      rows.push(['agents', `${v3(m.agents[0])} ${v3(m.agents[1])}`]);
-      rows.push(['C_hat, h_hat', `${v3(m.center_estimate)} ${v3(m.displacement_prediction)}`]);
-      if (m.center_true) rows.push(['C (truth)', v3(m.center_true)]);
-      rows.push(['AS error e', v3(m.as_error)]);
-      rows.push(['gains', Object.entries(m.gains).map(([n, x]) => `${n} ${typeof x === 'number' ? fmt(x) : x}`).join(' · ')]);
-      if (m.source_status) rows.push(['source', JSON.stringify(m.source_status)]);
-    }
+    const m = inspectState || latest;
+    if (inspectState) rows.push(['viewing', `k = ${m.k}, a received state (the run is at k = ${latest.k})`]);
+    rows.push(['k, t', `${m.k}, ${m.t.toFixed(2)} s`]);
+    rows.push(['flags', m.flags.join(', ') || 'none']);
+    rows.push(['upsilon', v3(m.upsilon)]);
+    rows.push(['agents', `${v3(m.agents[0])} ${v3(m.agents[1])}`]);
+    rows.push(['C_hat, h_hat', `${v3(m.center_estimate)} ${v3(m.displacement_prediction)}`]);
+    if (m.center_true) rows.push(['C (truth)', v3(m.center_true)]);
+    rows.push(['AS error e', v3(m.as_error)]);
+    rows.push(['gains', Object.entries(m.gains).map(([n, x]) => `${n} ${typeof x === 'number' ? fmt(x) : x}`).join(' · ')]);
+    if (m.source_status) rows.push(['source', JSON.stringify(m.source_status)]);
     el.innerHTML = rows.map(([a, b]) => `<tr><th>${esc(a)}</th><td>${esc(b)}</td></tr>`).join('');
   }
-  const FLAG_NAMES = ['measurement_used', 'fwnn_trained', 'radius_held', 'agent1_saturated', 'agent2_saturated',
-                      'clearance_under_b', 'fwnn_step_condition_violated', 'input_rejected', 'range_frozen', 'range_jump'];
-  const flagNames = (bits) => FLAG_NAMES.filter((_, i) => bits & (1 << i));
 
   // Text from the network (a refused pose's reason, a camera's name) goes into markup escaped.
   const esc = (s) => String(s).replace(/[&<>"']/g, (ch) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' }[ch]));
@@ -986,6 +1012,7 @@
     $('log-y').addEventListener('change', () => { plotOptions.logY = $('log-y').checked; zoom = null; makePlots(); });
     $('x-unit').addEventListener('change', () => { plotOptions.xUnit = $('x-unit').value; zoom = null; makePlots(); });
     $('export-png').addEventListener('click', exportPng);
+    $('viewing').addEventListener('click', stopInspecting);
     $('export-csv').addEventListener('click', exportCsv);
     $('inspect').addEventListener('toggle', () => renderInspect(true));
     // Keyboard: space play/pause, right arrow one step (a frame in a replay), left arrow a frame back (replays),
@@ -998,7 +1025,7 @@
       else if (ev.key === 'ArrowRight') send({ type: 'control', action: 'step' });
       else if (ev.key === 'ArrowLeft' && isReplay && latest.k > latest.replay.first_k) send({ type: 'control', action: 'seek', value: latest.k - 1 });
       else if (ev.key === 'r') send({ type: 'control', action: 'reset' });
-      else if (ev.key === 'f') { view.auto = true; view.box = null; inspectAt = null; setFollow(true); }
+      else if (ev.key === 'f') { view.auto = true; view.box = null; stopInspecting(); setFollow(true); }
       else return;
       ev.preventDefault();
     });
@@ -1030,5 +1057,5 @@
   window.encircle = { latest: () => latest, hello: () => hello, send, plotted: () => series.k.length,
                       plotData: (id) => plots[id].data,
                       scale: (id, key = 'x') => ({ min: plots[id].scales[key].min, max: plots[id].scales[key].max }),
-                      lastExport: null };
+                      shown: () => shownState(), lastExport: null };
 })();

@@ -291,6 +291,19 @@ test('the plots: hover values, a zoom that survives playing, CSV and PNG export,
   if (!(await page.evaluate(() => window.encircle.latest().playing))) await page.click('#play');
   await until('k >= 60', () => page.evaluate(() => window.encircle.latest().k >= 60), 30000);
   const over = await page.locator('#plot-as .u-over').boundingBox();
+  // A click on a live run's plot shows that moment in the views, marked, while the run goes on; f returns.
+  await page.mouse.click(over.x + over.width * 0.3, over.y + over.height * 0.5);
+  await until('viewing', () => page.isVisible('#viewing'));
+  assert.match(await page.textContent('#viewing'), /viewing k = \d+/);
+  const viewed = await page.evaluate(() => window.encircle.shown().k);
+  await page.waitForTimeout(500);
+  const live = await page.evaluate(() => window.encircle.latest().k);
+  assert.ok(viewed < live - 5, `the views show k = ${viewed} while the run is at ${live}`);
+  assert.strictEqual(await page.evaluate(() => window.encircle.shown().k), viewed, 'the viewed step stays');
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-viewing.png') });
+  await page.mouse.move(5, 5);
+  await page.keyboard.press('f');
+  await until('back to the live edge', async () => !(await page.isVisible('#viewing')));
   // Hover: the legend shows each series' value at the cursor.
   await page.mouse.move(over.x + over.width * 0.5, over.y + over.height * 0.5);
   await until('hover values', async () => {
