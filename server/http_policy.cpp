@@ -224,8 +224,9 @@ std::filesystem::path resolve_static(const std::filesystem::path& web_root, std:
   std::filesystem::path file;
   if (segments.empty()) {
     file = web_root / "index.html";
-  } else if (segments.size() >= 3 && segments[0] == "vendor" && segments[1] == "uplot") {
-    file = web_root / "node_modules" / "uplot" / "dist";
+  } else if (segments.size() >= 3 && segments[0] == "vendor" && (segments[1] == "uplot" || segments[1] == "three")) {
+    // The two vendored packages' built files only: uPlot's dist/ and three.js's build/.
+    file = web_root / "node_modules" / std::string(segments[1]) / (segments[1] == "uplot" ? "dist" : "build");
     for (std::size_t i = 2; i < segments.size(); ++i) file /= std::string(segments[i]);
   } else if (segments.size() == 1) {
     // The dashboard is index.html and the files beside it; package files and test tools are not part of it.

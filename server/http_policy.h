@@ -62,8 +62,8 @@ using RequestHead = boost::beast::http::request_header<>;
 [[nodiscard]] Verdict check_upgrade(const Policy& p, const RequestHead& head);
 
 /// The file of the dashboard a GET target maps to, or empty: the path is split first (empty segments dropped,
-/// "." and ".." refused), then only index.html's siblings of known types and /vendor/uplot/ (uPlot's
-/// dist folder) are served; never node_modules, package files, tests or dot files, nor a link out of web_root.
+/// "." and ".." refused), then only index.html's siblings of known types, /vendor/uplot/ (uPlot's
+/// dist folder) and /vendor/three/ (three.js's build folder) are served; never node_modules, package files, tests or dot files, nor a link out of web_root.
 std::filesystem::path resolve_static(const std::filesystem::path& web_root, std::string_view target);
 std::string_view content_type(const std::filesystem::path& file);
 

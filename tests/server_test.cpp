@@ -126,6 +126,11 @@ TEST_F(ServerTest, StaticFilesNoTraversalNoListing) {
   EXPECT_EQ(http_get(port, "/app.js").content_type, "text/javascript; charset=utf-8");
   EXPECT_EQ(http_get(port, "/style.css").content_type, "text/css; charset=utf-8");
   EXPECT_EQ(http_get(port, "/vendor/uplot/uPlot.iife.min.js").status, 200);
+  const HttpResult three = http_get(port, "/vendor/three/three.module.js");
+  EXPECT_EQ(three.status, 200);
+  EXPECT_EQ(three.content_type, "text/javascript; charset=utf-8");
+  for (const char* bad : {"/vendor/three/../package.json", "/vendor/three/../src/Three.js", "/vendor/ws/wrapper.mjs"})
+    EXPECT_EQ(http_get(port, bad).status, 404) << bad;
   for (const char* bad : {"/../CMakeLists.txt", "/../../etc/passwd", "/%2e%2e/CMakeLists.txt", "/vendor/uplot/../../../package.json",
                           "/vendor/", "/node_modules/ws/package.json", "/package.json", "/nope.html", "/.", "//etc/passwd"})
     EXPECT_EQ(http_get(port, bad).status, 404) << bad;

@@ -53,8 +53,8 @@
   const SEEN_STATES = 3000;
   const seen = new Map();
   let inspectState = null;  // the received state shown instead of the newest, while inspecting a live run  // what the plots show, to redraw only on change
-  const trails = { a1x: new Ring(TRAIL_POINTS), a1y: new Ring(TRAIL_POINTS), a2x: new Ring(TRAIL_POINTS), a2y: new Ring(TRAIL_POINTS),
-                   cx: new Ring(TRAIL_POINTS), cy: new Ring(TRAIL_POINTS) };
+  const trails = {};
+  for (const name of ['a1x', 'a1y', 'a1z', 'a2x', 'a2y', 'a2z', 'cx', 'cy', 'cz']) trails[name] = new Ring(TRAIL_POINTS);
 
   let retryTimer = null;
   let ws = null, retries = 0, nextId = 1, dirty = true, gainsDirty = true;
@@ -321,8 +321,9 @@
       seen.set(m.k, m);
       if (seen.size > SEEN_STATES) seen.delete(seen.keys().next().value);
       const a = m.agents_true || m.agents;
-      trails.a1x.push(a[0][0]); trails.a1y.push(a[0][1]); trails.a2x.push(a[1][0]); trails.a2y.push(a[1][1]);
-      trails.cx.push(m.center_estimate[0]); trails.cy.push(m.center_estimate[1]);
+      trails.a1x.push(a[0][0]); trails.a1y.push(a[0][1]); trails.a1z.push(a[0][2]);
+      trails.a2x.push(a[1][0]); trails.a2y.push(a[1][1]); trails.a2z.push(a[1][2]);
+      trails.cx.push(m.center_estimate[0]); trails.cy.push(m.center_estimate[1]); trails.cz.push(m.center_estimate[2]);
     }
     dirty = true;
   }
@@ -952,6 +953,7 @@
       slowDirty = false;
       slowDrawn = now;
       drawPlots(); drawReadout(); renderInspect();
+      if (window.encircleView3d) window.encircleView3d.draw(shownState(), trails);  // web/view3d.js, 10 times a second
     }
     requestAnimationFrame(frame);
   }

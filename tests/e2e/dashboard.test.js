@@ -56,7 +56,15 @@ function colouredPixels(p) {
     for (const c of document.querySelectorAll('canvas')) {
       const owner = c.closest('[id]');
       const key = c.id || (owner ? owner.id : '?');
-      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      // A WebGL canvas (the 3-D view, drawn with preserveDrawingBuffer) is read through a 2-D copy.
+      let ctx = c.getContext('2d');
+      if (!ctx) {
+        const copy = document.createElement('canvas');
+        copy.width = c.width; copy.height = c.height;
+        ctx = copy.getContext('2d');
+        ctx.drawImage(c, 0, 0);
+      }
+      const d = ctx.getImageData(0, 0, c.width, c.height).data;
       let n = 0;
       for (let i = 0; i < d.length; i += 4)
         if (d[i + 3] > 0 && Math.max(d[i], d[i + 1], d[i + 2]) - Math.min(d[i], d[i + 1], d[i + 2]) > 60) n++;
@@ -115,7 +123,7 @@ test('the plots\' values change over time', async () => {
   // NaN series broke uPlot's y range).
   await page.waitForTimeout(300);
   const pixels = await colouredPixels(page);
-  for (const id of ['plot-as', 'plot-radius', 'plot-center', 'top', 'side'])
+  for (const id of ['plot-as', 'plot-radius', 'plot-center', 'top', 'side', 'view3d'])
     assert.ok((pixels[id] || 0) > 200, `${id} draws data: ${JSON.stringify(pixels)}`);
   // Every step is plotted, not one per state: the AS error plot's steps are consecutive from 0.
   const ks = await page.evaluate(() => window.encircle.plotData('plot-as')[0]);
@@ -390,7 +398,7 @@ test('dark mode: from the system, and from the toggle', async () => {
   const [r, g, b] = bg.match(/\d+/g).map(Number);
   assert.ok(r + g + b < 150, `a dark page: ${bg}`);
   const pixels = await colouredPixels(page);
-  for (const id of ['plot-as', 'plot-radius', 'plot-center', 'top']) assert.ok((pixels[id] || 0) > 200, `${id} draws in the dark: ${JSON.stringify(pixels)}`);
+  for (const id of ['plot-as', 'plot-radius', 'plot-center', 'top', 'view3d']) assert.ok((pixels[id] || 0) > 200, `${id} draws in the dark: ${JSON.stringify(pixels)}`);
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-dark.png') });
   await page.click('#theme');  // auto -> light, whatever the system says
   assert.match(await page.textContent('#theme'), /light/);
