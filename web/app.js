@@ -643,6 +643,27 @@
     plots[id] = new uPlot(opts, [[], ...names.map(() => [])], el);
     const u = plots[id];
     u.over.addEventListener('dblclick', () => setFollow(true));
+    // The wheel zooms x around the cursor; shift + wheel (or a sideways wheel) pans. Either stops following.
+    u.over.addEventListener('wheel', (ev) => {
+      ev.preventDefault();
+      const x = u.data[0];
+      if (!x.length) return;
+      const min = u.scales.x.min, max = u.scales.x.max, span = max - min;
+      if (!(span > 0)) return;
+      const pan = ev.shiftKey || Math.abs(ev.deltaX) > Math.abs(ev.deltaY);
+      let lo, hi;
+      if (pan) {
+        const d = ((ev.shiftKey ? ev.deltaY : ev.deltaX) / 500) * span;
+        lo = min + d; hi = max + d;
+      } else {
+        const at = u.posToVal(ev.offsetX, 'x'), f = Math.exp(ev.deltaY * 0.002);
+        lo = at - (at - min) * f; hi = at + (max - at) * f;
+      }
+      zoom = zoom || { y: {} };
+      zoom.x = [lo, hi];
+      setFollow(false);
+      applyZoom();
+    }, { passive: false });
     // A click (no drag) on a replay's plot seeks there.
     u.over.addEventListener('click', () => {
       if (u.select.width > 2 || u.cursor.idx === null || u.cursor.idx === undefined) return;

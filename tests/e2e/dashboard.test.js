@@ -332,6 +332,18 @@ test('the plots: hover values, a zoom that survives playing, CSV and PNG export,
   assert.deepStrictEqual(after2s, zoomed, 'the zoom survives 2 s of playing');
   assert.deepStrictEqual(await page.evaluate(() => window.encircle.scale('plot-radius')), zoomed, 'linked x across plots');
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-zoomed.png') });
+  // Shift + wheel pans the zoomed window (every plot with it); the wheel zooms around the cursor.
+  await page.mouse.move(over.x + over.width * 0.5, over.y + over.height * 0.5);
+  await page.keyboard.down('Shift');
+  await page.mouse.wheel(0, 200);
+  await page.keyboard.up('Shift');
+  const panned = await page.evaluate(() => window.encircle.scale('plot-as'));
+  assert.ok(panned.min > zoomed.min && Math.abs((panned.max - panned.min) - (zoomed.max - zoomed.min)) < 1e-6 * (zoomed.max - zoomed.min) + 1e-9,
+            `panned right, same span: ${JSON.stringify(zoomed)} -> ${JSON.stringify(panned)}`);
+  assert.deepStrictEqual(await page.evaluate(() => window.encircle.scale('plot-center')), panned, 'the pan is linked');
+  await page.mouse.wheel(0, 300);
+  const wider = await page.evaluate(() => window.encircle.scale('plot-as'));
+  assert.ok(wider.max - wider.min > panned.max - panned.min, 'the wheel zooms out');
   // f: back to following the whole run.
   await page.mouse.move(5, 5);
   await page.keyboard.press('f');
