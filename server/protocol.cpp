@@ -504,6 +504,14 @@ std::string state(const StateView& v) {
   j["as_error_norm"] = r.as_error.norm();
   j["agent_error_norms"] = {r.agent_errors[0].norm(), r.agent_errors[1].norm()};
   j["clearance"] = number_or_null(r.clearance);
+  j["commands"] = {vec(r.commands[0]), vec(r.commands[1])};  // u_i(k) after saturation (18)
+  json ranges = json::array();
+  for (int i = 0; i < 2; ++i) {
+    json row = json::array();
+    for (std::size_t t = 0; t < f.target_count(); ++t) row.push_back(f.range_ok(i, t) ? json(f.range(i, t)) : json(nullptr));
+    ranges.push_back(std::move(row));
+  }
+  j["ranges"] = std::move(ranges);  // l_ij(k) as measured; null: missing or unusable
   j["flags"] = log_format::flag_names(r.flags);
   if (f.has_truth) {
     json targets = json::array();

@@ -104,6 +104,11 @@ TEST_F(ServerTest, AtTenTimesEveryStepReachesTheClientInTheStatesSteps) {
     ASSERT_EQ(st["k"].size(), st["agent_error_norms"][1].size());
     ASSERT_FALSE(st["k"].empty());
     EXPECT_EQ(st["k"].back(), s["k"]) << "the newest row is the state's own step";
+    ASSERT_EQ(s["commands"].size(), 2u);
+    ASSERT_EQ(s["ranges"].size(), 2u);
+    ASSERT_EQ(s["ranges"][0].size(), s["targets_true"].size());  // the paper's three targets
+    for (const auto& row : s["ranges"])
+      for (const auto& l : row) ASSERT_TRUE(l.is_number() && l.get<double>() > 0) << s["ranges"].dump();
     EXPECT_NEAR(st["as_error_norm"].back().get<double>(), s["as_error_norm"].get<double>(), 1e-5);
     EXPECT_NEAR(st["radius"].back().get<double>(), s["radius"].get<double>(), 1e-5);
     for (const auto& k : st["k"]) seen.insert(k.get<std::int64_t>());

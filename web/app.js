@@ -868,6 +868,8 @@
     rows.push(['C_hat, h_hat', `${v3(m.center_estimate)} ${v3(m.displacement_prediction)}`]);
     if (m.center_true) rows.push(['C (truth)', v3(m.center_true)]);
     rows.push(['AS error e', v3(m.as_error)]);
+    if (m.commands) rows.push(['commands u_1, u_2', `${v3(m.commands[0])} ${v3(m.commands[1])}`]);
+    if (m.ranges) rows.push(['ranges l_1j; l_2j', m.ranges.map((r) => r.map((l) => (l === null ? 'missing' : l.toFixed(3))).join(', ')).join('; ')]);
     rows.push(['gains', Object.entries(m.gains).map(([n, x]) => `${n} ${typeof x === 'number' ? fmt(x) : x}`).join(' · ')]);
     if (m.source_status) rows.push(['source', JSON.stringify(m.source_status)]);
     el.innerHTML = rows.map(([a, b]) => `<tr><th>${esc(a)}</th><td>${esc(b)}</td></tr>`).join('');

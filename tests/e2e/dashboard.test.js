@@ -74,6 +74,16 @@ function colouredPixels(p) {
   });
 }
 
+// Waits (the plots are drawn at most 10 times a second, slower on a loaded machine) until every canvas of `ids`
+// has more than 200 coloured pixels; fails naming the counts.
+async function expectDrawn(p, ids, what) {
+  let pixels = {};
+  await until(what, async () => {
+    pixels = await colouredPixels(p);
+    return ids.every((id) => (pixels[id] || 0) > 200);
+  }).catch(() => assert.fail(`${what}: coloured pixels per canvas ${JSON.stringify(pixels)}`));
+}
+
 async function until(what, fn, ms = 15000) {
   const t0 = Date.now();
   for (;;) {
@@ -121,10 +131,7 @@ test('the plots\' values change over time', async () => {
   await until('k >= 80', () => page.evaluate(() => window.encircle.latest().k >= 80));
   // Every plot and view draws data in a simulated run, the centre estimation error included (it was blank: a
   // NaN series broke uPlot's y range).
-  await page.waitForTimeout(300);
-  const pixels = await colouredPixels(page);
-  for (const id of ['plot-as', 'plot-radius', 'plot-center', 'top', 'side', 'view3d'])
-    assert.ok((pixels[id] || 0) > 200, `${id} draws data: ${JSON.stringify(pixels)}`);
+  await expectDrawn(page, ['plot-as', 'plot-radius', 'plot-center', 'top', 'side', 'view3d'], 'every plot and view draws data');
   // Every step is plotted, not one per state: the AS error plot's steps are consecutive from 0.
   const ks = await page.evaluate(() => window.encircle.plotData('plot-as')[0]);
   assert.strictEqual(ks[0], 0);
@@ -179,10 +186,7 @@ test('a page opened late plots the run from step 0', async () => {
   }));
   const xs = await late.evaluate(() => window.encircle.plotData('plot-as')[0]);
   assert.ok(xs.every((k, i) => i === 0 || k === xs[i - 1] + 1), 'every step from 0, none missing');
-  await late.waitForTimeout(300);
-  const pixels = await colouredPixels(late);
-  for (const id of ['plot-as', 'plot-radius', 'plot-center'])
-    assert.ok((pixels[id] || 0) > 200, `${id} draws data on the late page: ${JSON.stringify(pixels)}`);
+  await expectDrawn(late, ['plot-as', 'plot-radius', 'plot-center'], 'the late page\'s plots draw data');
   await late.screenshot({ path: path.join(screenshotDir, 'dashboard-late-join.png') });
   await late.close();
   assert.deepStrictEqual(pageErrors, []);
@@ -298,7 +302,7 @@ test('the plots: hover values, a zoom that survives playing, CSV and PNG export,
   await until('paper', () => page.evaluate(() => window.encircle.hello().source.name === 'paper'));
   if (!(await page.evaluate(() => window.encircle.latest().playing))) await page.click('#play');
   await until('k >= 60', () => page.evaluate(() => window.encircle.latest().k >= 60), 30000);
-  const over = await page.locator('#plot-as .u-over').boundingBox();
+  let over = await page.locator('#plot-as .u-over').boundingBox();
   // A click on a live run's plot shows that moment in the views, marked, while the run goes on; f returns.
   await page.mouse.click(over.x + over.width * 0.3, over.y + over.height * 0.5);
   await until('viewing', () => page.isVisible('#viewing'));
@@ -309,9 +313,15 @@ test('the plots: hover values, a zoom that survives playing, CSV and PNG export,
   assert.ok(viewed < live - 5, `the views show k = ${viewed} while the run is at ${live}`);
   assert.strictEqual(await page.evaluate(() => window.encircle.shown().k), viewed, 'the viewed step stays');
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-viewing.png') });
+  await page.click('#inspect summary');
+  await until('raw values', async () => /commands u_1, u_2.*ranges l_1j; l_2j/s.test(await page.textContent('#inspect-body')));
+  assert.match(await page.textContent('#inspect-body'), /viewing.*flags.*upsilon.*gains.*beta -0\.85/s);
+  await page.click('#inspect summary');
+  await page.evaluate(() => window.scrollTo(0, 0));  // the click scrolled the panel into view
   await page.mouse.move(5, 5);
   await page.keyboard.press('f');
   await until('back to the live edge', async () => !(await page.isVisible('#viewing')));
+  over = await page.locator('#plot-as .u-over').boundingBox();
   // Hover: the legend shows each series' value at the cursor.
   await page.mouse.move(over.x + over.width * 0.5, over.y + over.height * 0.5);
   await until('hover values', async () => {
@@ -325,9 +335,10 @@ test('the plots: hover values, a zoom that survives playing, CSV and PNG export,
   await page.mouse.up();
   const zoomed = await page.evaluate(() => window.encircle.scale('plot-as'));
   assert.strictEqual(await page.isChecked('#follow'), false, 'a zoom stops following');
-  const k0 = await page.evaluate(() => window.encircle.latest().k);
+  const at0 = await page.evaluate(() => ({ k: window.encircle.latest().k, run: window.encircle.latest().run }));
   await page.waitForTimeout(2000);
-  assert.ok(await page.evaluate(() => window.encircle.latest().k) > k0 + 3, 'the run played on');
+  const at2 = await page.evaluate(() => ({ k: window.encircle.latest().k, run: window.encircle.latest().run }));
+  assert.ok(at2.k > at0.k + 3 || at2.run !== at0.run, `the run played on (or began again, --repeat): ${JSON.stringify([at0, at2])}`);
   const after2s = await page.evaluate(() => window.encircle.scale('plot-as'));
   assert.deepStrictEqual(after2s, zoomed, 'the zoom survives 2 s of playing');
   assert.deepStrictEqual(await page.evaluate(() => window.encircle.scale('plot-radius')), zoomed, 'linked x across plots');
@@ -383,8 +394,7 @@ test('the plots: hover values, a zoom that survives playing, CSV and PNG export,
   await page.waitForTimeout(300);
   const xsT = await page.evaluate(() => window.encircle.plotData('plot-as')[0]);
   assert.ok(Math.abs(xsT[10] - 10 * 0.1) < 1e-6, `x in seconds: ${xsT[10]}`);
-  const pixels = await colouredPixels(page);
-  for (const id of ['plot-as', 'plot-radius', 'plot-center']) assert.ok((pixels[id] || 0) > 200, `${id} in log y: ${JSON.stringify(pixels)}`);
+  await expectDrawn(page, ['plot-as', 'plot-radius', 'plot-center'], 'the plots draw in log y and seconds');
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-log-seconds.png') });
   await page.uncheck('#log-y');
   await page.selectOption('#x-unit', 'k');
@@ -409,8 +419,7 @@ test('dark mode: from the system, and from the toggle', async () => {
   const bg = await page.evaluate(() => getComputedStyle(document.body).backgroundColor);
   const [r, g, b] = bg.match(/\d+/g).map(Number);
   assert.ok(r + g + b < 150, `a dark page: ${bg}`);
-  const pixels = await colouredPixels(page);
-  for (const id of ['plot-as', 'plot-radius', 'plot-center', 'top', 'view3d']) assert.ok((pixels[id] || 0) > 200, `${id} draws in the dark: ${JSON.stringify(pixels)}`);
+  await expectDrawn(page, ['plot-as', 'plot-radius', 'plot-center', 'top', 'view3d'], 'the plots and views draw in the dark');
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-dark.png') });
   await page.click('#theme');  // auto -> light, whatever the system says
   assert.match(await page.textContent('#theme'), /light/);
