@@ -508,7 +508,12 @@ std::string state(const StateView& v) {
   json ranges = json::array();
   for (int i = 0; i < 2; ++i) {
     json row = json::array();
-    for (std::size_t t = 0; t < f.target_count(); ++t) row.push_back(f.range_ok(i, t) ? json(f.range(i, t)) : json(nullptr));
+    for (std::size_t t = 0; t < f.target_count(); ++t) {
+      // Bounds checked here, not assumed: a frame read from a log may hold fewer validity flags than ranges.
+      const std::size_t at = i * f.target_count() + t;
+      const bool ok = at < f.range_valid.size() && f.range_valid[at] != 0 && std::isfinite(f.ranges[at]) && f.ranges[at] >= 0;
+      row.push_back(ok ? json(f.ranges[at]) : json(nullptr));
+    }
     ranges.push_back(std::move(row));
   }
   j["ranges"] = std::move(ranges);  // l_ij(k) as measured; null: missing or unusable
