@@ -2,6 +2,7 @@
 // while a run plays, for the page in web/ and, as the baseline in the same run, the page of another checkout's
 // web/ folder (an earlier commit), both against the same server. usage:
 //   node bench/page_bench.js BUILD_DIR BASELINE_WEB_DIR [SECONDS]
+// At 1280 x 720, and this page again at 1280 x 1100, where its 3-D view is on screen (it is not drawn otherwise).
 // Prints one JSON line per page and speed: ms of main-thread work per second.
 'use strict';
 const { spawn } = require('node:child_process');
@@ -26,9 +27,9 @@ function serve(web, speed) {
   });
 }
 
-async function measure(browser, label, web, speed) {
+async function measure(browser, label, web, speed, height = 720) {
   const { p, port } = await serve(web, speed);
-  const page = await browser.newPage({ viewport: { width: 1280, height: 720 } });
+  const page = await browser.newPage({ viewport: { width: 1280, height } });
   await page.goto(`http://127.0.0.1:${port}/`);
   await page.waitForTimeout(3000);  // connected, history in, a few hundred steps plotted
   const cdp = await page.context().newCDPSession(page);
@@ -41,7 +42,7 @@ async function measure(browser, label, web, speed) {
   await page.close();
   p.kill('SIGTERM');
   const msPerSecond = ((t1 - t0) * 1000) / ((w1 - w0) / 1000);
-  console.log(JSON.stringify({ page: label, speed, main_thread_ms_per_s: +msPerSecond.toFixed(1), points_plotted: plotted }));
+  console.log(JSON.stringify({ page: label, speed, viewport: `1280x${height}`, main_thread_ms_per_s: +msPerSecond.toFixed(1), points_plotted: plotted }));
 }
 
 (async () => {
@@ -54,5 +55,7 @@ async function measure(browser, label, web, speed) {
   await measure(browser, 'baseline', baselineWeb, 10);
   await measure(browser, 'this', path.join(root, 'web'), 1);
   await measure(browser, 'this', path.join(root, 'web'), 10);
+  await measure(browser, 'this', path.join(root, 'web'), 1, 1100);
+  await measure(browser, 'this', path.join(root, 'web'), 10, 1100);
   await browser.close();
 })().catch((e) => { console.error(e); process.exit(1); });

@@ -5,8 +5,10 @@
 import * as THREE from '/vendor/three/three.module.js';
 
 const canvas = document.getElementById('view3d');
-const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
-renderer.setPixelRatio(window.devicePixelRatio || 1);
+// No multisampling and one pixel per CSS pixel: without a GPU, WebGL is rasterised on the CPU, and these two cost
+// most of a frame there.
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, preserveDrawingBuffer: true });
+renderer.setPixelRatio(1);
 const scene = new THREE.Scene();
 const camera = new THREE.PerspectiveCamera(40, 2, 0.05, 500);
 scene.add(new THREE.AmbientLight(0xffffff, 1.2));
@@ -67,6 +69,12 @@ canvas.addEventListener('dblclick', () => { Object.assign(orbit, { azimuth: -Mat
 
 let last = null;
 function again() { if (last) draw(last.state, last.trails); }
+// WebGL here may be rasterised on the CPU (no GPU): a view scrolled out of sight is not drawn at all.
+let visible = true;
+new IntersectionObserver(([entry]) => {
+  visible = entry.isIntersecting;
+  if (visible) again();
+}).observe(canvas);
 
 function setTargets(n) {
   while (targets.length < n) {
@@ -89,8 +97,18 @@ function fill(line, xs, ys, zs) {
 
 /// Draws `m` (a state: agents, targets_true, center_estimate, radius, upsilon, gains.b) with `trails` (rings of
 /// x, y, z per agent and for C_hat).
+const MIN_INTERVAL_MS = 200;  // at most 5 frames a second from the states; orbiting and zooming draw at once
+let drawnAt = -Infinity, pendingFrame = null;
 export function draw(m, trails) {
   last = { state: m, trails };
+  if (!visible) return;
+  const now = performance.now();
+  if (now - drawnAt < MIN_INTERVAL_MS && !drag) {
+    // Too soon: draw the newest state when the interval is over, once.
+    if (!pendingFrame) pendingFrame = setTimeout(() => { pendingFrame = null; again(); }, MIN_INTERVAL_MS - (now - drawnAt));
+    return;
+  }
+  drawnAt = now;
   const w = canvas.clientWidth, h = canvas.clientHeight;
   if (!w || !h) return;
   if (canvas.width !== Math.round(w * renderer.getPixelRatio()) || canvas.height !== Math.round(h * renderer.getPixelRatio())) {

@@ -78,10 +78,13 @@ function colouredPixels(p) {
 // has more than 200 coloured pixels; fails naming the counts.
 async function expectDrawn(p, ids, what) {
   let pixels = {};
+  // The 3-D view is not drawn while scrolled out of sight: bring it in first.
+  if (ids.includes('view3d')) await p.locator('#view3d').scrollIntoViewIfNeeded();
   await until(what, async () => {
     pixels = await colouredPixels(p);
     return ids.every((id) => (pixels[id] || 0) > 200);
   }).catch(() => assert.fail(`${what}: coloured pixels per canvas ${JSON.stringify(pixels)}`));
+  await p.evaluate(() => window.scrollTo(0, 0));
 }
 
 async function until(what, fn, ms = 15000) {
