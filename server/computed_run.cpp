@@ -135,10 +135,6 @@ void ComputedRun::describe(protocol::StateView& v) const {
   v.sensor_faults = protocol::StateView::Faults{frozen_steps_, jump_steps_};
 }
 
-}  // namespace encircle
-
-namespace encircle {
-
 std::optional<std::int64_t> ComputedRun::history(std::int64_t from, std::int64_t to, std::size_t max_rows, Clock::time_point,
                                   std::vector<StepRow>& out) const {
   std::size_t i = history_.lower_bound(from);

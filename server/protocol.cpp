@@ -506,14 +506,13 @@ std::string state(const StateView& v) {
   j["clearance"] = number_or_null(r.clearance);
   j["commands"] = {vec(r.commands[0]), vec(r.commands[1])};  // u_i(k) after saturation (18)
   json ranges = json::array();
+  // Frame::range_ok indexes the validity flags like the ranges; a frame whose two disagree in size (which the loop
+  // rejects) shows no range rather than read past the flags.
+  const bool flags_match = f.range_valid.size() == f.ranges.size();
   for (int i = 0; i < 2; ++i) {
     json row = json::array();
-    for (std::size_t t = 0; t < f.target_count(); ++t) {
-      // Bounds checked here, not assumed: a frame read from a log may hold fewer validity flags than ranges.
-      const std::size_t at = i * f.target_count() + t;
-      const bool ok = at < f.range_valid.size() && f.range_valid[at] != 0 && std::isfinite(f.ranges[at]) && f.ranges[at] >= 0;
-      row.push_back(ok ? json(f.ranges[at]) : json(nullptr));
-    }
+    for (std::size_t t = 0; t < f.target_count(); ++t)
+      row.push_back(flags_match && f.range_ok(i, t) ? json(f.range(i, t)) : json(nullptr));
     ranges.push_back(std::move(row));
   }
   j["ranges"] = std::move(ranges);  // l_ij(k) as measured; null: missing or unusable

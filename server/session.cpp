@@ -253,6 +253,12 @@ void Session::stop_run_on_failure(const std::string& what) {
   dirty_ = true;
 }
 
+void Session::take_sources_changed() {
+  if (!sources_changed_.exchange(false)) return;
+  catalog_.changed();
+  sources_dirty_ = true;
+}
+
 void Session::announce_sources() {
   // Names (and whether each reads) only: a recording's growing size is not news.
   std::string names;
@@ -314,10 +320,7 @@ void Session::reply(ClientId to, std::string text) {
 
 void Session::handle(ClientId from, const protocol::Command& c) {
   using T = protocol::Command::Type;
-  if (sources_changed_.exchange(false)) {
-    catalog_.changed();
-    sources_dirty_ = true;
-  }
+  take_sources_changed();
   switch (c.type) {
     case T::control: handle_control(from, c); break;
     case T::set_gains: handle_set_gains(from, c); break;
@@ -546,10 +549,7 @@ void Session::thread_main() {
       next_publish += publish_interval;
       if (next_publish <= now) next_publish = now + publish_interval;
     }
-    if (sources_changed_.exchange(false)) {
-      catalog_.changed();
-      sources_dirty_ = true;
-    }
+    take_sources_changed();
     if (sources_dirty_ || now - last_sources_check > kSourcesCheck) {
       sources_dirty_ = false;
       last_sources_check = now;

@@ -130,6 +130,8 @@ class Session {
   /// Why a client may not start `rig` from `path` (empty: it may): it reaches beyond this machine.
   std::string network_refusal(const Rig& rig, const std::filesystem::path& path) const;
   void refresh_hello();
+  /// An upload said a folder changed (sources_changed): the catalogue looks again, and clients are told.
+  void take_sources_changed();
   /// Tells every client when the source list's names changed (checked on a change and every kSourcesCheck).
   void announce_sources();
 

@@ -156,8 +156,7 @@ TEST_F(ServerTest, HistoryOfALiveRunGivesEveryStepFromZero) {
 
 TEST_F(ServerTest, HistoryOfAReplayIsTheWholeLogInParts) {
   const auto dir = make_logs("history");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   o.session.log = dir / "good.jsonl";
   const auto port = start(o);
   Client c(port);
@@ -182,8 +181,7 @@ TEST_F(ServerTest, HistoryOfAReplayIsTheWholeLogInParts) {
 
 TEST_F(ServerTest, HistoryOfRecordedInputHoldsTheDifferenceFromTheRecording) {
   const auto dir = make_logs("history_input");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   const auto port = start(o);
   Client c(port);
   c.read();
@@ -247,19 +245,10 @@ TEST_F(ServerTest, AWatcherWithoutTheTokenMayAskHistory) {
   EXPECT_EQ(m["k"], json({0}));
 }
 
-}  // namespace
-}  // namespace encircle
-
-namespace encircle {
-namespace {
-
-using namespace test::server;
-
 TEST_F(ServerTest, ALogOfTheLogsFolderDownloadsWholeAndNothingElseDoes) {
   const auto dir = make_logs("download");
   std::filesystem::create_symlink("/etc/hostname", dir / "outside.jsonl");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   const auto port = start(o);
   const HttpResult got = http_get(port, "/api/logs/good.jsonl");
   ASSERT_EQ(got.status, 200) << got.body;
@@ -275,8 +264,7 @@ TEST_F(ServerTest, ALogOfTheLogsFolderDownloadsWholeAndNothingElseDoes) {
 
 TEST_F(ServerTest, ALogDownloadNeedsTheTokenWhenTheServerHasOne) {
   const auto dir = make_logs("download_token");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   o.control_token = "secret";
   const auto port = start(o);
   EXPECT_EQ(http_get(port, "/api/logs/good.jsonl").status, 403);

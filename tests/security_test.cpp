@@ -53,8 +53,7 @@ TEST_F(HostileClient, CommandsOfTheWrongShapeAreAnsweredAndTheServerGoesOn) {
 TEST_F(HostileClient, ALogWithAStepIntervalOfFiveEMinus324IsRefusedNotReplayed) {
   const auto dir = make_logs("dt");
   log_with_dt(dir, "tiny-dt.jsonl", "5e-324");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   const auto port = start(o);
   Client c(port);
   c.read();
@@ -202,8 +201,7 @@ std::string upload_head(const std::string& target, std::uint64_t length, bool ex
 
 TEST_F(HostileClient, AnUploadIsDecidedFromItsHeadBeforeItsBodyIsRead) {
   const auto dir = make_logs("head");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   o.control_token = "secret";
   const auto port = start(o);
   // Only the head is sent: once the server read 63 MB per upload before it looked at the token.
@@ -356,8 +354,7 @@ TEST_F(HostileClient, WatchersFloodingListCannotStarveAnotherClientsStates) {
 
 TEST_F(HostileClient, TheLogsFolderHasAQuotaAndNewRecordingsARate) {
   const auto dir = make_logs("quota");  // good.jsonl and notalog.jsonl
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   o.session.log_quota.max_files = 2;
   const auto port = start(o);
   Client c(port);

@@ -188,6 +188,12 @@ class ServerTest : public ::testing::Test {
     o.session.repeat = true;
     return o;
   }
+  /// options() with the logs folder `dir` (from make_logs): replay, recorded input, uploads, downloads.
+  ServerOptions options_with_logs(const std::filesystem::path& dir) {
+    ServerOptions o = options();
+    o.session.logs_dir = dir;
+    return o;
+  }
   unsigned short start(ServerOptions o) {
     server_ = std::make_unique<Server>(std::move(o));
     return server_->start();

@@ -313,8 +313,7 @@ TEST_F(ServerTest, RecordsEveryRunWithItsEvents) {
 
 TEST_F(ServerTest, ReplaysALogWithSeekSpeedAndLoop) {
   const auto dir = make_logs("replay");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   const auto port = start(o);
   Client c(port);
   const json hello = c.read();
@@ -380,8 +379,7 @@ TEST_F(ServerTest, StartsReplayingWithServeLog) {
 
 TEST_F(ServerTest, RecordedInputRecomputesWithTheGainsSetNow) {
   const auto dir = make_logs("input");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   const auto port = start(o);
   Client c(port);
   c.read();
@@ -413,8 +411,7 @@ TEST_F(ServerTest, RecordedInputRecomputesWithTheGainsSetNow) {
 
 TEST_F(ServerTest, RecordButtonStartsAndStopsARecordingInTheLogsFolder) {
   const auto dir = make_logs("record");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   const auto port = start(o);
   Client c(port);
   c.read();
@@ -434,8 +431,7 @@ TEST_F(ServerTest, RecordButtonStartsAndStopsARecordingInTheLogsFolder) {
 
 TEST_F(ServerTest, ABadLogIsRefusedWithItsFileAndLine) {
   const auto dir = make_logs("bad");
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   const auto port = start(o);
   Client c(port);
   c.read();
@@ -475,8 +471,7 @@ TEST_F(ServerTest, UploadsALogWithLimitsAndNeverOverwrites) {
     std::ifstream in(dir / "good.jsonl");
     good.assign(std::istreambuf_iterator<char>(in), {});
   }
-  ServerOptions o = options();
-  o.session.logs_dir = dir;
+  ServerOptions o = options_with_logs(dir);
   o.upload_limit_bytes = good.size() + 1000;
   const auto port = start(o);
   const HttpResult ok = http_post(port, "/api/logs?name=flight2.jsonl", good);
