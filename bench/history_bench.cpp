@@ -60,6 +60,25 @@ void BM_HistoryLive(benchmark::State& state) {
 }
 BENCHMARK(BM_HistoryLive)->Unit(benchmark::kMillisecond);
 
+void BM_HistoryLiveDeflated(benchmark::State& state) {
+  // What the page asks for ("compression": "deflate"): the same parts, each raw DEFLATE as its binary message.
+  const auto& all = rows();
+  std::size_t bytes = 0;
+  std::vector<StepRow> part;
+  for (auto _ : state) {
+    bytes = 0;
+    for (std::size_t i = 0; i < all.size(); i += protocol::kHistoryRowsPerMessage) {
+      part.assign(all.begin() + i, all.begin() + std::min(all.size(), i + protocol::kHistoryRowsPerMessage));
+      const std::string text = protocol::history(1, 1, part, protocol::kSeriesAll, i + part.size() == all.size());
+      const std::string sent = protocol::deflate_raw(text);
+      bytes += sent.size();
+      benchmark::DoNotOptimize(sent.data());
+    }
+  }
+  state.counters["MB_on_the_wire"] = bytes / 1e6;
+}
+BENCHMARK(BM_HistoryLiveDeflated)->Unit(benchmark::kMillisecond);
+
 void BM_HistoryLiveNlohmannBaseline(benchmark::State& state) {
   // The same parts and series built as nlohmann-json trees (floats and nulls alike), then dumped.
   const auto& all = rows();
@@ -89,35 +108,59 @@ void BM_HistoryLiveNlohmannBaseline(benchmark::State& state) {
 }
 BENCHMARK(BM_HistoryLiveNlohmannBaseline)->Unit(benchmark::kMillisecond);
 
-/// A replay's history: 10^4 frames read from a log (the cost grows with the frames).
-void BM_HistoryReplay10k(benchmark::State& state) {
-  const auto path = std::filesystem::temp_directory_path() / "encircle_history_bench.jsonl";
-  std::filesystem::remove(path);
-  {
+/// A log of 10^4 frames of the paper's scenario, written once for the replay benchmarks.
+std::shared_ptr<const LogReader> replay_log() {
+  static const std::shared_ptr<const LogReader> log = []() -> std::shared_ptr<const LogReader> {
+    const auto path = std::filesystem::temp_directory_path() / "encircle_history_bench.jsonl";
+    std::filesystem::remove(path);
     Scenario s = bench_scenario();
     s.steps = 10'000;
     Simulator sim(s, s.noise.seed);
     ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()});
     LogWriter w;
-    if (!w.open(path)) return state.SkipWithError("cannot write the log");
+    if (!w.open(path)) return nullptr;
     bool ok = w.write(log_format::header(log_format::simulation_header(s, s.noise.seed, "paper.json")));
     for (int k = 0; k < 10'000 && ok; ++k)
       closed.step(sim, [&](const Frame& f, const StepResult& r) { ok = w.write(log_format::frame(f, r, {})); });
-    if (!ok || !w.flush()) return state.SkipWithError("cannot write the log");
-  }
-  auto log = std::make_shared<const LogReader>(path);
-  ReplayRun run(log, Pace{false, 1.0});
+    if (!ok || !w.flush()) return nullptr;
+    auto reader = std::make_shared<const LogReader>(path);
+    std::filesystem::remove(path);  // the reader holds it open
+    return reader;
+  }();
+  return log;
+}
+
+std::size_t whole_history(const ReplayRun& run, std::vector<StepRow>& out) {
+  out.clear();
+  std::optional<std::int64_t> next = 0;
+  while (next) next = run.history(*next, 1'000'000, protocol::kHistoryRowsPerMessage, Run::Clock::time_point::max(), out);
+  return out.size();
+}
+
+/// A replay's first history: 10^4 frames decoded from the log (the cost grows with the frames).
+void BM_HistoryReplay10kFirst(benchmark::State& state) {
+  const auto log = replay_log();
+  if (!log) return state.SkipWithError("cannot write the log");
   std::vector<StepRow> out;
   for (auto _ : state) {
-    out.clear();
-    std::optional<std::int64_t> next = 0;
-    while (next) next = run.history(*next, 1'000'000, protocol::kHistoryRowsPerMessage, Run::Clock::time_point::max(), out);
-    benchmark::DoNotOptimize(out.data());
+    ReplayRun run(log, Pace{false, 1.0});
+    benchmark::DoNotOptimize(whole_history(run, out));
   }
   state.counters["frames"] = static_cast<double>(out.size());
-  std::filesystem::remove(path);
 }
-BENCHMARK(BM_HistoryReplay10k)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_HistoryReplay10kFirst)->Unit(benchmark::kMillisecond);
+
+/// The same run asked again (a seek, a reconnect, a second page): the rows decoded the first time.
+void BM_HistoryReplay10kAgain(benchmark::State& state) {
+  const auto log = replay_log();
+  if (!log) return state.SkipWithError("cannot write the log");
+  std::vector<StepRow> out;
+  ReplayRun run(log, Pace{false, 1.0});
+  whole_history(run, out);
+  for (auto _ : state) benchmark::DoNotOptimize(whole_history(run, out));
+  state.counters["frames"] = static_cast<double>(out.size());
+}
+BENCHMARK(BM_HistoryReplay10kAgain)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace encircle

@@ -4,6 +4,8 @@
 #include "json/json_read.h"
 #include "replay/log_format.h"
 
+#include <boost/beast/zlib/deflate_stream.hpp>
+
 #include <charconv>
 #include <cmath>
 #include <initializer_list>
@@ -250,7 +252,7 @@ Parsed parse_command(std::string_view text) {
     c.type = Command::Type::auth;
     c.token = j["token"];
   } else if (type == "history") {
-    if (auto e = unknown_key(j, type, {"type", "id", "from", "to", "fields"}); !e.empty()) return fail(id, e);
+    if (auto e = unknown_key(j, type, {"type", "id", "from", "to", "fields", "compression"}); !e.empty()) return fail(id, e);
     c.type = Command::Type::history;
     if (!j.contains("from") || !read_step(j["from"], c.history_from))
       return fail(id, "history needs \"from\": the first step wanted, an integer >= 0");
@@ -269,6 +271,12 @@ Parsed parse_command(std::string_view text) {
           return fail(id, "history fields: unknown series " + dump(name).substr(0, 40) + " (available: " + series_list() + ")");
         c.history_fields |= found->bit;
       }
+    }
+    if (j.contains("compression")) {
+      const json& z = j["compression"];
+      if (!z.is_string() || (z != "deflate" && z != "none"))
+        return fail(id, "history \"compression\" is \"deflate\" (each part a binary message, raw DEFLATE) or \"none\"");
+      c.history_deflate = z == "deflate";
     }
   } else {
     return fail(id, "unknown type \"" + type + "\" (one of " + kTypes + ")");
@@ -558,6 +566,22 @@ std::string history(const json& id, std::int64_t run, const std::vector<StepRow>
   out += ",\"series\":";
   series_object(out, rows, fields);
   out += '}';
+  return out;
+}
+
+std::string deflate_raw(std::string_view text) {
+  namespace zlib = boost::beast::zlib;
+  zlib::deflate_stream stream;
+  stream.reset(1, 15, 8, zlib::Strategy::normal);
+  std::string out(stream.upper_bound(text.size()), '\0');
+  zlib::z_params z;
+  z.next_in = text.data();
+  z.avail_in = text.size();
+  z.next_out = out.data();
+  z.avail_out = out.size();
+  boost::system::error_code ec;
+  stream.write(z, zlib::Flush::finish, ec);  // upper_bound() is room for all of it: one call finishes
+  out.resize(z.total_out);
   return out;
 }
 

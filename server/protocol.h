@@ -60,6 +60,7 @@ struct Command {
   std::int64_t history_from = 0;  ///< history: steps from ...
   std::int64_t history_to = std::numeric_limits<std::int64_t>::max();  ///< ... to (inclusive); max: the newest
   std::uint32_t history_fields = kSeriesAll;  ///< history: which series (SeriesField bits)
+  bool history_deflate = false;  ///< history: each part as a binary message, raw DEFLATE ("compression": "deflate")
 };
 
 struct Parsed {
@@ -176,6 +177,11 @@ std::string auth_ack(const nlohmann::json& id);
 /// One part of a history answer: the rows' `fields`, as columns; `done` on the last part.
 std::string history(const nlohmann::json& id, std::int64_t run, const std::vector<StepRow>& rows, std::uint32_t fields,
                     bool done);
+/// A message as RFC 1951 raw DEFLATE, for a binary WebSocket message (docs/protocol.md, "Compressed answers"):
+/// what a browser's DecompressionStream("deflate-raw") reads. Level 1: about a third of the JSON's size at
+/// ~80 MB/s, where higher levels save a few per cent more at two to five times the cost.
+std::string deflate_raw(std::string_view text);
+
 /// Steps of a history answer's part: at most this many rows each (about 60 bytes a row with every series).
 constexpr std::size_t kHistoryRowsPerMessage = 5000;
 /// A state carries at most this many rows in "steps" (the newest); a client that sees a gap asks history for it.

@@ -138,17 +138,28 @@ void ReplayRun::describe(protocol::StateView& v) const {
 
 std::optional<std::int64_t> ReplayRun::history(std::int64_t from, std::int64_t to, std::size_t max_rows, Clock::time_point deadline,
                                 std::vector<StepRow>& out) const {
-  // From the log, frame by frame (about 20 us each): bounded by the row count and the deadline, checked every 16.
+  // From the log, frame by frame: bounded by the row count and the deadline, checked every 16 frames decoded.
+  const bool cache = log_->frame_count() <= StepHistory::kMaxRows;
+  if (cache && decoded_.empty()) {
+    decoded_.resize(log_->frame_count());
+    for (auto& row : decoded_) row.k = -1;
+  }
   log_format::Record rec;
   std::size_t i = log_->index_of_step(from);
-  for (std::size_t n = 0; i < log_->frame_count() && log_->step_of(i) <= to; ++i, ++n) {
-    if (n == max_rows || (n % 16 == 15 && Clock::now() >= deadline)) return log_->step_of(i);
+  for (std::size_t n = 0, decoded = 0; i < log_->frame_count() && log_->step_of(i) <= to; ++i, ++n) {
+    if (n == max_rows) return log_->step_of(i);
+    if (cache && decoded_[i].k >= 0) {
+      out.push_back(decoded_[i]);
+      continue;
+    }
+    if (++decoded % 16 == 0 && Clock::now() >= deadline) return log_->step_of(i);
     try {
       log_->read(i, rec);
     } catch (const LogError&) {
       continue;  // told as a warning when shown; a gap in the series meanwhile
     }
     out.push_back(step_row(rec.frame, rec.result));
+    if (cache) decoded_[i] = out.back();
   }
   return std::nullopt;
 }

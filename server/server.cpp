@@ -58,6 +58,16 @@ std::vector<std::shared_ptr<WebSocketSession>> Server::Context::snapshot_clients
 
 namespace {
 
+/// The connection `id`, if it is still open. The last reference may go in the caller; the connection's destructor
+/// takes the clients' lock, so the reference must outlive the lock, as it does here.
+std::shared_ptr<WebSocketSession> client_by_id(const std::weak_ptr<Server::Context>& weak, ClientId id) {
+  auto c = weak.lock();
+  if (!c) return nullptr;
+  std::lock_guard lock(c->clients_mutex);
+  if (auto it = c->clients.find(id); it != c->clients.end()) return it->second.lock();
+  return nullptr;
+}
+
 class Listener : public std::enable_shared_from_this<Listener> {
  public:
   Listener(Server::Context& context, tcp::endpoint endpoint) : context_(context), acceptor_(context.ioc) {
@@ -152,24 +162,13 @@ Server::Server(ServerOptions options) : context_(std::make_shared<Context>(std::
       for (auto& client : c->snapshot_clients()) client->send(text);
   };
   handlers.reply = [weak](ClientId to, SharedText text) {
-    auto c = weak.lock();
-    if (!c) return;
-    std::shared_ptr<WebSocketSession> client;
-    {
-      std::lock_guard lock(c->clients_mutex);
-      if (auto it = c->clients.find(to); it != c->clients.end()) client = it->second.lock();
-    }
-    if (client) client->send(std::move(text));
+    if (auto client = client_by_id(weak, to)) client->send(std::move(text));
+  };
+  handlers.reply_deflated = [weak](ClientId to, SharedText text) {
+    if (auto client = client_by_id(weak, to)) client->send_deflated(std::move(text));
   };
   handlers.backlog = [weak](ClientId of) -> std::size_t {
-    auto c = weak.lock();
-    if (!c) return SIZE_MAX;
-    std::shared_ptr<WebSocketSession> client;
-    {
-      // The last reference may go here; its destructor takes this lock, so it must go after the lock does.
-      std::lock_guard lock(c->clients_mutex);
-      if (auto it = c->clients.find(of); it != c->clients.end()) client = it->second.lock();
-    }
+    auto client = client_by_id(weak, of);
     return client ? client->backlog() : SIZE_MAX;
   };
   context_->session = std::make_unique<Session>(context_->options.session, std::move(handlers));

@@ -341,6 +341,7 @@ void Session::handle_history(ClientId from, const protocol::Command& c) {
   const bool replay = std::string_view(run_->mode()) == "replay";
   job.to = replay ? c.history_to : std::min(c.history_to, run_->result().k);
   job.fields = c.history_fields;
+  job.deflate = c.history_deflate;
   for (auto& j : history_jobs_)
     if (j.client == from) {
       reply(from, protocol::error(j.id, "history " + j.id.dump() + " was replaced by history " + c.id.dump()));
@@ -372,7 +373,9 @@ bool Session::serve_history(Clock::time_point until) {
     const auto next = run_->history(job.next, job.to, protocol::kHistoryRowsPerMessage, until, rows_);
     const bool done = !next;
     if (next) job.next = *next;
-    reply(job.client, protocol::history(job.id, job.run, rows_, job.fields, done));
+    auto part = std::make_shared<const std::string>(protocol::history(job.id, job.run, rows_, job.fields, done));
+    if (job.deflate && handlers_.reply_deflated) handlers_.reply_deflated(job.client, std::move(part));
+    else handlers_.reply(job.client, std::move(part));
     if (done) history_jobs_.erase(history_jobs_.begin() + i);
     else ++i;
   }

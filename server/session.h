@@ -55,6 +55,9 @@ struct SessionHandlers {
   std::function<void(SharedText)> state;               ///< the newest state; may be coalesced per client
   std::function<void(SharedText)> broadcast;           ///< events: to every client, never dropped
   std::function<void(ClientId, SharedText)> reply;     ///< an ack or error for one client
+  /// The same, sent as one binary message of the text raw-DEFLATE compressed (protocol::deflate_raw), off the
+  /// session thread. Unset: sent as text.
+  std::function<void(ClientId, SharedText)> reply_deflated;
   /// Bytes replied to a client and not yet written (SIZE_MAX: gone); long answers (history) wait on it. Unset:
   /// nothing waits.
   std::function<std::size_t(ClientId)> backlog;
@@ -158,6 +161,7 @@ class Session {
     nlohmann::json id;
     std::int64_t run = 0, next = 0, to = 0;
     std::uint32_t fields = 0;
+    bool deflate = false;
   };
   std::vector<HistoryJob> history_jobs_;
   std::vector<StepRow> rows_;  ///< scratch for states and history parts

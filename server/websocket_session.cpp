@@ -47,7 +47,6 @@ void WebSocketSession::on_accept(beast::error_code ec) {
     std::lock_guard lock(context_.clients_mutex);
     context_.clients[id_] = weak_from_this();
   }
-  ws_.text(true);
   const bool needs_token = !context_.options.control_token.empty();
   enqueue(std::make_shared<const std::string>(context_.session->hello(can_control_, needs_token)));
   if (auto s = context_.session->latest_state()) pending_state_ = last_state_ = s;
@@ -133,16 +132,25 @@ void WebSocketSession::send(SharedText message) {
   });
 }
 
+void WebSocketSession::send_deflated(SharedText message) {
+  posted_bytes_ += message->size();
+  net::post(ws_.get_executor(), [self = shared_from_this(), message = std::move(message)]() mutable {
+    self->posted_bytes_ -= message->size();
+    if (!self->open_ || self->closing_) return;
+    self->enqueue(std::make_shared<const std::string>(protocol::deflate_raw(*message)), true);
+  });
+}
+
 std::size_t WebSocketSession::backlog() const {
   if (gone_.load()) return SIZE_MAX;
   return posted_bytes_.load() + queued_mirror_.load();
 }
 
-void WebSocketSession::enqueue(SharedText message) {
+void WebSocketSession::enqueue(SharedText message, bool binary) {
   if (!open_ || closing_) return;
   queued_bytes_ += message->size();
   queued_mirror_ = queued_bytes_;
-  queue_.push_back(std::move(message));
+  queue_.push_back({std::move(message), binary});
   if (queue_.size() > context_.options.max_queued_messages || queued_bytes_ > context_.options.max_queued_bytes) {
     queue_.clear();
     queued_bytes_ = 0;
@@ -165,8 +173,10 @@ void WebSocketSession::write_next() {
                     });
     return;
   }
+  bool binary = false;
   if (!queue_.empty()) {
-    in_flight_ = std::move(queue_.front());
+    in_flight_ = std::move(queue_.front().bytes);
+    binary = queue_.front().binary;
     queue_.pop_front();
     queued_bytes_ -= in_flight_->size();
     queued_mirror_ = queued_bytes_;
@@ -176,6 +186,7 @@ void WebSocketSession::write_next() {
   } else {
     return;
   }
+  ws_.binary(binary);  // no write is in flight: the next message's opcode
   writing_ = true;
   write_started_ = Clock::now();
   ws_.async_write(net::buffer(*in_flight_), beast::bind_front_handler(&WebSocketSession::on_write, shared_from_this()));

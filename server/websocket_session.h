@@ -25,6 +25,8 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   void deliver_state(SharedText state);
   /// Thread-safe. Delivered in order, never dropped.
   void send(SharedText message);
+  /// The same, as one binary message: the text raw-DEFLATE compressed here, on the network thread.
+  void send_deflated(SharedText message);
 
   ClientId id() const { return id_; }
   /// Thread-safe: bytes handed to send() and not yet written (an estimate the session paces long answers by);
@@ -36,7 +38,7 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   void do_read();
   void on_read(boost::system::error_code ec, std::size_t bytes);
   void handle_text(const std::string& text);
-  void enqueue(SharedText message);
+  void enqueue(SharedText message, bool binary = false);
   void write_next();
   void on_write(boost::system::error_code ec, std::size_t bytes);
   void close_with(boost::beast::websocket::close_code code, const std::string& reason);
@@ -48,7 +50,11 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   const ClientId id_;
   bool can_control_;
   boost::beast::flat_buffer buffer_;
-  std::deque<SharedText> queue_;
+  struct Outgoing {
+    SharedText bytes;
+    bool binary = false;
+  };
+  std::deque<Outgoing> queue_;
   std::size_t queued_bytes_ = 0;
   std::atomic<std::size_t> posted_bytes_{0};   ///< in send() and not yet queued
   std::atomic<std::size_t> queued_mirror_{0};  ///< queued_bytes_, for backlog() on other threads

@@ -15,7 +15,7 @@ using namespace test::server;
 struct History {
   std::vector<std::int64_t> k;
   std::vector<json> as_error, radius, center_error, estimate_difference, agent1;
-  int parts = 0;
+  int parts = 0, binary_parts = 0;
   std::int64_t run = -1;
   json error;
 };
@@ -31,6 +31,7 @@ History read_history(Client& c, int id) {
     EXPECT_EQ(m["type"], "history") << m.dump().substr(0, 300);
     if (m["type"] != "history") return h;
     ++h.parts;
+    h.binary_parts += c.last_was_binary();
     h.run = m["run"];
     const json& s = m["series"];
     EXPECT_EQ(m["k"].size(), s["as_error_norm"].size());
@@ -176,6 +177,16 @@ TEST_F(ServerTest, HistoryOfAReplayIsTheWholeLogInParts) {
   c.send({{"type", "history"}, {"id", 3}, {"from", 0}, {"to", 399}});
   const History again = read_history(c, 3);
   expect_consecutive(again.k, 0, 399);
+  EXPECT_EQ(again.binary_parts, 0);
+  // Compressed: the same answer, every part a binary message.
+  c.send({{"type", "history"}, {"id", 4}, {"from", 0}, {"compression", "deflate"}});
+  const History compressed = read_history(c, 4);
+  EXPECT_EQ(compressed.binary_parts, compressed.parts);
+  EXPECT_GE(compressed.parts, 1);
+  EXPECT_EQ(compressed.k, h.k);
+  EXPECT_EQ(compressed.as_error, h.as_error);
+  EXPECT_EQ(compressed.radius, h.radius);
+  EXPECT_EQ(compressed.agent1, h.agent1);
   std::filesystem::remove_all(dir);
 }
 
@@ -222,6 +233,8 @@ TEST_F(ServerTest, BadHistoryArgumentsGetErrorsThatSayWhatIsWrong) {
   EXPECT_NE(reason({{"from", 0}, {"fields", {"radius", "bogus"}}}, 5).find("unknown series \"bogus\""), std::string::npos);
   EXPECT_NE(reason({{"from", 0}, {"fields", json::array()}}, 6).find("fields"), std::string::npos);
   EXPECT_NE(reason({{"from", 0}, {"extra", 1}}, 7).find("extra"), std::string::npos);
+  EXPECT_NE(reason({{"from", 0}, {"compression", "gzip"}}, 9).find("\"compression\" is \"deflate\""), std::string::npos);
+  EXPECT_NE(reason({{"from", 0}, {"compression", true}}, 10).find("compression"), std::string::npos);
   // Beyond the run: an empty answer, done.
   c.send({{"type", "history"}, {"id", 8}, {"from", 1000000}});
   const json empty = c.reply_to(8);

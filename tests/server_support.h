@@ -9,6 +9,7 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/zlib/inflate_stream.hpp>
 
 #include <filesystem>
 #include <fstream>
@@ -54,13 +55,17 @@ class Client {
     ws_.close(reason, ec_);
   }
 
-  /// Next message, or null on timeout or close (error() says which).
+  /// Next message, or null on timeout or close (error() says which). A binary message is raw DEFLATE of a JSON
+  /// text (docs/protocol.md, "Compressed answers"): inflated here, and last_was_binary() says so.
   json read() {
     beast::flat_buffer b;
     ws_.read(b, ec_);
     if (ec_) return nullptr;
+    last_binary_ = !ws_.got_text();
+    if (last_binary_) return json::parse(inflate_raw(beast::buffers_to_string(b.data())));
     return json::parse(beast::buffers_to_string(b.data()));
   }
+  bool last_was_binary() const { return last_binary_; }
   /// Reads until a message satisfies `pred`, giving up after `limit` messages.
   json read_until(const std::function<bool(const json&)>& pred, int limit = 2000) {
     for (int i = 0; i < limit; ++i) {
@@ -84,6 +89,24 @@ class Client {
   websocket::stream<tcp::socket> ws_{ioc_};
   websocket::response_type response_;
   beast::error_code ec_;
+  bool last_binary_ = false;
+
+  static std::string inflate_raw(const std::string& in) {
+    namespace zlib = beast::zlib;
+    zlib::inflate_stream stream;
+    stream.reset(15);
+    std::string out(64u << 20, '\0');  // the largest answer inflated: the client's read limit is 8 MiB
+    zlib::z_params z;
+    z.next_in = in.data();
+    z.avail_in = in.size();
+    z.next_out = out.data();
+    z.avail_out = out.size();
+    beast::error_code ec;
+    stream.write(z, zlib::Flush::finish, ec);
+    if (ec && ec != zlib::error::end_of_stream) throw std::runtime_error("binary message does not inflate: " + ec.message());
+    out.resize(z.total_out);
+    return out;
+  }
 };
 
 struct HttpResult { int status; std::string content_type, body; };

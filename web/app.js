@@ -97,10 +97,17 @@
     setConnection('connecting', 'connecting…');
     ws = new WebSocket(url);
     ws.onopen = () => { retries = 0; setConnection('connected', 'connected'); };
+    ws.binaryType = 'arraybuffer';
+    const sock = ws;
+    let inflating = null;  // the last compressed message still being inflated: later messages wait their turn
     ws.onmessage = (ev) => {
-      let m;
-      try { m = JSON.parse(ev.data); } catch (e) { return showMessage('The server sent something that is not JSON'); }
-      onMessage(m);
+      if (typeof ev.data === 'string' && !inflating) return onText(ev.data);
+      const text = typeof ev.data === 'string' ? Promise.resolve(ev.data) : inflate(ev.data);
+      const turn = (inflating || Promise.resolve()).then(() => text).then(
+        (t) => { if (sock === ws) onText(t); },
+        () => showMessage('The server sent a compressed message that does not inflate'));
+      inflating = turn;
+      turn.then(() => { if (inflating === turn) inflating = null; });
     };
     ws.onclose = (ev) => {
       const delay = Math.min(10000, 500 * 2 ** retries++);
@@ -108,6 +115,19 @@
       if (ev.reason) showMessage('Connection closed by the server: ' + ev.reason);
       retryTimer = setTimeout(connect, delay);
     };
+  }
+
+  function onText(text) {
+    let m;
+    try { m = JSON.parse(text); } catch (e) { return showMessage('The server sent something that is not JSON'); }
+    onMessage(m);
+  }
+
+  // History parts may come as binary messages of raw DEFLATE (docs/protocol.md, "Compressed answers"): about a
+  // third of the bytes. Browsers without DecompressionStream("deflate-raw") ask for text.
+  const canInflate = (() => { try { new DecompressionStream('deflate-raw'); return true; } catch (e) { return false; } })();
+  function inflate(buffer) {
+    return new Response(new Blob([buffer]).stream().pipeThrough(new DecompressionStream('deflate-raw'))).text();
   }
 
   function send(command) {
@@ -244,7 +264,7 @@
   function requestHistory() {
     historyRows = { k: [] };
     bufferedSteps = [];
-    historyId = ws && ws.readyState === WebSocket.OPEN ? send({ type: 'history', from: 0, fields: HISTORY_FIELDS }) : null;
+    historyId = ws && ws.readyState === WebSocket.OPEN ? send({ type: 'history', from: 0, fields: HISTORY_FIELDS, compression: canInflate ? 'deflate' : 'none' }) : null;
   }
 
   const num = (v) => (v === null || v === undefined ? null : v);

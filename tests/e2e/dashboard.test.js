@@ -182,6 +182,9 @@ test('a page opened late plots the run from step 0', async () => {
   await until('k >= 150', () => page.evaluate(() => window.encircle.latest().k >= 150), 60000);
   const late = await browser.newPage({ viewport: { width: 800, height: 900 } });
   late.on('pageerror', (e) => pageErrors.push(String(e)));
+  // The history comes compressed: binary frames (raw DEFLATE), each far smaller than the text it inflates to.
+  const binaryFrames = [];
+  late.on('websocket', (ws) => ws.on('framereceived', (f) => { if (typeof f.payload !== 'string') binaryFrames.push(f.payload.length); }));
   await late.goto(`http://127.0.0.1:${port}/`);
   await until('history plotted', () => late.evaluate(() => {
     const xs = window.encircle.plotData('plot-as')[0];
@@ -189,6 +192,8 @@ test('a page opened late plots the run from step 0', async () => {
   }));
   const xs = await late.evaluate(() => window.encircle.plotData('plot-as')[0]);
   assert.ok(xs.every((k, i) => i === 0 || k === xs[i - 1] + 1), 'every step from 0, none missing');
+  assert.ok(binaryFrames.length >= 1, 'the history arrived as compressed binary frames');
+  assert.ok(binaryFrames[0] < xs.length * 40, `a compressed part of ${binaryFrames[0]} bytes for ${xs.length} steps`);
   await expectDrawn(late, ['plot-as', 'plot-radius', 'plot-center'], 'the late page\'s plots draw data');
   await late.screenshot({ path: path.join(screenshotDir, 'dashboard-late-join.png') });
   await late.close();
