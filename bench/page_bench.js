@@ -13,10 +13,14 @@ const [build, baselineWeb, secondsArg] = process.argv.slice(2);
 const seconds = Number(secondsArg || 10);
 const root = path.join(__dirname, '..');
 
+const servers = new Set();  // killed on any exit, so a failed measurement cannot leave one running
+process.on('exit', () => { for (const p of servers) p.kill('SIGTERM'); });
+
 function serve(web, speed) {
   return new Promise((resolve, reject) => {
     const p = spawn(path.join(build, 'encircle'), ['serve', '--port', '0', '--speed', String(speed), '--web', web,
       '--scenario', path.join(root, 'bench', 'paper-long.json')], { stdio: ['ignore', 'pipe', 'inherit'] });
+    servers.add(p);
     let out = '';
     p.stdout.on('data', (d) => {
       out += d;
@@ -32,6 +36,8 @@ async function measure(browser, label, web, speed, height = 720) {
   const page = await browser.newPage({ viewport: { width: 1280, height } });
   await page.goto(`http://127.0.0.1:${port}/`);
   await page.waitForTimeout(3000);  // connected, history in, a few hundred steps plotted
+  if (!(await page.evaluate(() => !!(window.encircle && window.encircle.plotted))))
+    throw new Error(`the page in ${web} did not start (is uPlot under its node_modules?)`);
   const cdp = await page.context().newCDPSession(page);
   await cdp.send('Performance.enable');
   const task = async () => (await cdp.send('Performance.getMetrics')).metrics.find((m) => m.name === 'TaskDuration').value;
@@ -41,6 +47,7 @@ async function measure(browser, label, web, speed, height = 720) {
   const plotted = await page.evaluate(() => window.encircle.plotted());
   await page.close();
   p.kill('SIGTERM');
+  servers.delete(p);
   const msPerSecond = ((t1 - t0) * 1000) / ((w1 - w0) / 1000);
   console.log(JSON.stringify({ page: label, speed, viewport: `1280x${height}`, main_thread_ms_per_s: +msPerSecond.toFixed(1), points_plotted: plotted }));
 }
