@@ -43,38 +43,34 @@ const std::vector<StepRow>& rows() {
   return all;
 }
 
-void BM_HistoryLive(benchmark::State& state) {
+/// Writes the 10^5 steps as the parts of one answer with every series (each part compressed too, as the dashboard
+/// asks with "compression": "deflate"); the bytes sent.
+std::size_t whole_answer(bool deflate) {
   const auto& all = rows();
-  std::size_t bytes = 0;
   std::vector<StepRow> part;
-  for (auto _ : state) {
-    bytes = 0;
-    for (std::size_t i = 0; i < all.size(); i += protocol::kHistoryRowsPerMessage) {
-      part.assign(all.begin() + i, all.begin() + std::min(all.size(), i + protocol::kHistoryRowsPerMessage));
-      const std::string text = protocol::history(1, 1, part, protocol::kSeriesAll, i + part.size() == all.size());
-      bytes += text.size();
-      benchmark::DoNotOptimize(text.data());
-    }
+  std::size_t bytes = 0;
+  for (std::size_t i = 0; i < all.size(); i += protocol::kHistoryRowsPerMessage) {
+    part.assign(all.begin() + i, all.begin() + std::min(all.size(), i + protocol::kHistoryRowsPerMessage));
+    std::string text = protocol::history(1, 1, part, protocol::kSeriesAll, i + part.size() == all.size());
+    if (deflate) text = protocol::deflate_raw(text);
+    bytes += text.size();
+    benchmark::DoNotOptimize(text.data());
   }
+  return bytes;
+}
+
+void BM_HistoryLive(benchmark::State& state) {
+  rows();
+  std::size_t bytes = 0;
+  for (auto _ : state) bytes = whole_answer(false);
   state.counters["MB_on_the_wire"] = bytes / 1e6;
 }
 BENCHMARK(BM_HistoryLive)->Unit(benchmark::kMillisecond);
 
 void BM_HistoryLiveDeflated(benchmark::State& state) {
-  // What the page asks for ("compression": "deflate"): the same parts, each raw DEFLATE as its binary message.
-  const auto& all = rows();
+  rows();
   std::size_t bytes = 0;
-  std::vector<StepRow> part;
-  for (auto _ : state) {
-    bytes = 0;
-    for (std::size_t i = 0; i < all.size(); i += protocol::kHistoryRowsPerMessage) {
-      part.assign(all.begin() + i, all.begin() + std::min(all.size(), i + protocol::kHistoryRowsPerMessage));
-      const std::string text = protocol::history(1, 1, part, protocol::kSeriesAll, i + part.size() == all.size());
-      const std::string sent = protocol::deflate_raw(text);
-      bytes += sent.size();
-      benchmark::DoNotOptimize(sent.data());
-    }
-  }
+  for (auto _ : state) bytes = whole_answer(true);
   state.counters["MB_on_the_wire"] = bytes / 1e6;
 }
 BENCHMARK(BM_HistoryLiveDeflated)->Unit(benchmark::kMillisecond);

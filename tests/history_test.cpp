@@ -196,8 +196,7 @@ TEST_F(ServerTest, HistoryOfRecordedInputHoldsTheDifferenceFromTheRecording) {
   const auto port = start(o);
   Client c(port);
   c.read();
-  c.send({{"type", "select_source"}, {"id", 1}, {"source", {{"kind", "log"}, {"name", "good.jsonl"}, {"mode", "recorded_input"}}}});
-  ASSERT_EQ(c.reply_to(1)["type"], "ack");
+  ASSERT_EQ(select_log(c, 1, "good.jsonl", "recorded_input")["type"], "ack");
   c.send({{"type", "control"}, {"id", 2}, {"action", "play"}});
   json s;
   do s = c.next_state(); while (s["k"].is_null() || s["k"].get<int>() < 60);

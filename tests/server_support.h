@@ -109,6 +109,13 @@ class Client {
   }
 };
 
+/// Picks log `name` of the logs folder as the source (`mode` "replay" or "recorded_input"); the reply (an ack with
+/// the new run, or an error).
+inline json select_log(Client& c, int id, const std::string& name, const std::string& mode) {
+  c.send({{"type", "select_source"}, {"id", id}, {"source", {{"kind", "log"}, {"name", name}, {"mode", mode}}}});
+  return c.reply_to(id);
+}
+
 struct HttpResult { int status; std::string content_type, body; };
 
 inline HttpResult http_get(unsigned short port, const std::string& target, http::verb verb = http::verb::get) {

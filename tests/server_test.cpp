@@ -383,8 +383,7 @@ TEST_F(ServerTest, RecordedInputRecomputesWithTheGainsSetNow) {
   const auto port = start(o);
   Client c(port);
   c.read();
-  c.send({{"type", "select_source"}, {"id", 1}, {"source", {{"kind", "log"}, {"name", "good.jsonl"}, {"mode", "recorded_input"}}}});
-  const json ack = c.reply_to(1);
+  const json ack = select_log(c, 1, "good.jsonl", "recorded_input");
   ASSERT_EQ(ack["type"], "ack") << ack.dump();
   // It starts paused at step 0, so that gains can be set before it runs.
   const json first = c.read_until([&](const json& m) { return m["type"] == "state" && m["run"] == ack["run"]; });
