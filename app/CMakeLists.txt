@@ -9,7 +9,7 @@ add_library(encircle_commands STATIC cli_args.cpp run_command.cpp serve_command.
   export_command.cpp import_command.cpp suite_command.cpp suite_parts.cpp suite_report.cpp plot_command.cpp)
 target_include_directories(encircle_commands PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(encircle_commands PUBLIC encircle_server encircle_core encircle_json encircle_sensors
-  encircle_replay encircle_plot opencv_imgcodecs Threads::Threads)
+  encircle_replay encircle_foxglove encircle_plot opencv_imgcodecs Threads::Threads)
 
 add_executable(encircle main.cpp)
 target_link_libraries(encircle PRIVATE encircle_commands)

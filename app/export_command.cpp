@@ -1,11 +1,15 @@
 #include "app/export_command.h"
 
+#include "foxglove/mcap_recording.h"
+#include "replay/log_format.h"
 #include "replay/log_reader.h"
 
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
+#include <map>
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -25,29 +29,83 @@ void cells(std::string& row, const Vec3& v) {
   for (int i = 0; i < 3; ++i) cell(row, v[i]);
 }
 
+constexpr const char* kUsage =
+    "usage: encircle export LOG.jsonl --csv OUT.csv   ('-' writes to stdout; columns: docs/log-format.md)\n"
+    "       encircle export LOG.jsonl --mcap OUT.mcap [--compression zstd|none]   (topics: docs/foxglove.md)\n";
+
+/// Every frame and event of the log as MCAP (docs/foxglove.md); an output left incomplete is removed.
+int write_mcap(const LogReader& reader, const std::string& out, mcap::Compression compression) {
+  try {
+    const log_format::Header& h = reader.header();
+    foxglove::SceneStyle style;
+    style.b = h.gains.b;
+    const std::map<std::string, std::string> metadata = {
+        {"program", "encircle " ENCIRCLE_VERSION}, {"log", reader.path().filename().string()},
+        {"source", h.source.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace)}};
+    foxglove::McapRecording mcap(out, compression, style, metadata);
+    try {
+      log_format::Record rec;
+      std::size_t next_event = 0;
+      const auto& events = reader.events();
+      for (std::size_t n = 0; n < reader.frame_count(); ++n) {
+        reader.read(n, rec);
+        // Events before this frame's step, then the frame: the order of the log.
+        for (; next_event < events.size() && events[next_event].k <= rec.frame.k; ++next_event) {
+          const nlohmann::json e = reader.read_event(next_event);
+          mcap.event(events[next_event].k, rec.frame.t, e.value("kind", std::string("event")), e);
+        }
+        mcap.frame(rec.frame, rec.result, log_format::flag_names(rec.result.flags));
+      }
+      for (; next_event < events.size(); ++next_event) {
+        const nlohmann::json e = reader.read_event(next_event);
+        mcap.event(events[next_event].k, events[next_event].k * h.dt, e.value("kind", std::string("event")), e);
+      }
+      mcap.close();
+    } catch (...) {
+      std::error_code ignored;
+      std::filesystem::remove(out, ignored);
+      throw;
+    }
+    std::fprintf(stderr, "encircle export: %s: %llu messages from %zu frames\n", out.c_str(),
+                 static_cast<unsigned long long>(mcap.message_count()), reader.frame_count());
+  } catch (const mcap::WriteError& e) {
+    std::fprintf(stderr, "encircle export: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
+
 }  // namespace
 
 int export_command(const std::vector<std::string>& args) {
-  std::string log, csv;
+  std::string log, csv, mcap_out, compression = "zstd";
   for (std::size_t i = 0; i < args.size(); ++i) {
     if (args[i] == "--help" || args[i] == "-h") {
-      std::printf("usage: encircle export LOG.jsonl --csv OUT.csv   ('-' writes to stdout; columns: docs/log-format.md)\n");
+      std::printf("%s", kUsage);
       return 0;
     }
     if (args[i] == "--csv" && i + 1 < args.size()) csv = args[++i];
+    else if (args[i] == "--mcap" && i + 1 < args.size()) mcap_out = args[++i];
+    else if (args[i] == "--compression" && i + 1 < args.size()) compression = args[++i];
     else if (log.empty() && args[i].rfind("--", 0) != 0) log = args[i];
     else {
-      std::fprintf(stderr, "encircle export: unexpected '%s' (usage: encircle export LOG --csv OUT.csv)\n", args[i].c_str());
+      std::fprintf(stderr, "encircle export: unexpected '%s'\n%s", args[i].c_str(), kUsage);
       return 2;
     }
   }
-  if (log.empty() || csv.empty()) {
-    std::fprintf(stderr, "encircle export: usage: encircle export LOG --csv OUT.csv\n");
+  if (log.empty() || csv.empty() == mcap_out.empty()) {
+    std::fprintf(stderr, "encircle export: a log and one of --csv or --mcap\n%s", kUsage);
+    return 2;
+  }
+  if (compression != "zstd" && compression != "none") {
+    std::fprintf(stderr, "encircle export: --compression is zstd or none, not '%s'\n", compression.c_str());
     return 2;
   }
   try {
     const LogReader reader(log);
     if (!reader.warning().empty()) std::fprintf(stderr, "encircle export: %s\n", reader.warning().c_str());
+    if (!mcap_out.empty())
+      return write_mcap(reader, mcap_out, compression == "zstd" ? mcap::Compression::zstd : mcap::Compression::none);
     std::FILE* out = stdout;
     if (csv != "-") {
       const int fd = ::open(csv.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);

@@ -21,7 +21,7 @@ void usage(std::FILE* to) {
                "usage: encircle <command> [options]\n"
                "  run     run a scenario headless (encircle run --help)\n"
                "  serve   start the dashboard server (encircle serve --help)\n"
-               "  export  write a log as CSV (encircle export --help)\n"
+               "  export  write a log as CSV or MCAP (encircle export --help)\n"
                "  import  turn recorded trajectories (TUM) into a log of ranges (encircle import --help)\n"
                "  plot    draw the paper's figures from a log as PNG (encircle plot --help)\n"
                "  stand-in  a simulated world over UDP for a pose-stream rig (encircle stand-in --help)\n"

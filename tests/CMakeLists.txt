@@ -25,10 +25,15 @@ if(NODE AND EXISTS /usr/bin/chromium AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_m
   add_test(NAME browser.dashboard COMMAND ${NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/e2e/dashboard.test.js)
   set_tests_properties(browser.dashboard PROPERTIES TIMEOUT 120
     ENVIRONMENT "ENCIRCLE_BINARY=$<TARGET_FILE:encircle>;NODE_PATH=${PROJECT_SOURCE_DIR}/web/node_modules;ENCIRCLE_SCREENSHOT_DIR=${PROJECT_BINARY_DIR}/screenshots")
+  # MCAP export read back by the official readers and schemas (web/node_modules: @mcap/core, @foxglove/schemas).
+  add_test(NAME node.mcap_export COMMAND ${NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/e2e/mcap.test.js)
+  set_tests_properties(node.mcap_export PROPERTIES TIMEOUT 120
+    ENVIRONMENT "ENCIRCLE_BINARY=$<TARGET_FILE:encircle>;NODE_PATH=${PROJECT_SOURCE_DIR}/web/node_modules")
 else()
   message(WARNING "browser test skipped: needs node, /usr/bin/chromium and web/node_modules (scripts/dev deps)")
 endif()
 encircle_test(replay_test LIBS encircle_replay SOURCES replay_test.cpp)
+encircle_test(mcap_test LIBS encircle_foxglove SOURCES mcap_test.cpp)
 encircle_test(import_test LIBS encircle_replay SOURCES import_test.cpp)
 encircle_test(noise_test LIBS encircle_sensors SOURCES noise_test.cpp)
 encircle_test(estimator_test LIBS encircle_sensors SOURCES estimator_test.cpp)
