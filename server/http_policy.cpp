@@ -1,5 +1,7 @@
 #include "server/http_policy.h"
 
+#include "server/foxglove_protocol.h"
+
 #include <boost/asio/ip/address.hpp>
 
 #include <algorithm>
@@ -161,9 +163,13 @@ Verdict check_upload(const Policy& p, const RequestHead& head) {
   return {};
 }
 
-Verdict check_upgrade(const Policy& p, const RequestHead& head) {
+Verdict check_upgrade(const Policy& p, const RequestHead& head, std::string& subprotocol) {
   const std::string_view target = sv(head.target());
-  if (target != "/ws" && !target.starts_with("/ws?")) return {404, "the WebSocket endpoint is /ws"};
+  subprotocol = foxglove_protocol::choose_subprotocol(sv(head[http::field::sec_websocket_protocol]));
+  const bool at_ws = target == "/ws" || target.starts_with("/ws?");
+  const bool at_root = target == "/" || target.starts_with("/?");
+  if (!at_ws && !(at_root && !subprotocol.empty()))
+    return {404, "the WebSocket endpoint is /ws (and / for the Foxglove protocol: offer foxglove.websocket.v1 or foxglove.sdk.v1)"};
   const std::string_view origin = sv(head[http::field::origin]);
   if (!origin_allowed(p, origin, sv(head[http::field::host])))
     return {403, "origin " + std::string(origin.substr(0, 100)) + " may not open the WebSocket (start the server with "

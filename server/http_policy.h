@@ -58,8 +58,10 @@ using RequestHead = boost::beast::http::request_header<>;
 [[nodiscard]] Verdict check_host(const Policy& p, const RequestHead& head);
 /// POST /api/logs?name=N[&token=T]: origin, token, name, a declared Content-Length within the limit.
 [[nodiscard]] Verdict check_upload(const Policy& p, const RequestHead& head);
-/// The WebSocket upgrade: the endpoint and the origin.
-[[nodiscard]] Verdict check_upgrade(const Policy& p, const RequestHead& head);
+/// The WebSocket upgrade: the endpoint and the origin. `subprotocol` is set to the Foxglove subprotocol chosen
+/// from the client's offer (Sec-WebSocket-Protocol), empty for encircle's own protocol: Foxglove at / or /ws,
+/// the own protocol at /ws.
+[[nodiscard]] Verdict check_upgrade(const Policy& p, const RequestHead& head, std::string& subprotocol);
 
 /// The file of the dashboard a GET target maps to, or empty: the path is split first (empty segments dropped,
 /// "." and ".." refused), then only index.html's siblings of known types, /vendor/uplot/ (uPlot's

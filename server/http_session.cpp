@@ -1,5 +1,6 @@
 #include "server/http_session.h"
 
+#include "server/foxglove_session.h"
 #include "server/websocket_session.h"
 
 #include "replay/log_reader.h"
@@ -253,7 +254,8 @@ std::pair<int, std::string> store_uploaded_log(const std::filesystem::path& dir,
 
 void HttpSession::upgrade() {
   auto req = parser_->release();
-  if (const Verdict v = http_policy::check_upgrade(context_.policy, req)) return refuse(v.status, v.reason);
+  std::string subprotocol;
+  if (const Verdict v = http_policy::check_upgrade(context_.policy, req, subprotocol)) return refuse(v.status, v.reason);
   const bool can_control = http_policy::token_in_query(context_.policy, std::string(req.target()));
   std::size_t count;
   {
@@ -262,7 +264,10 @@ void HttpSession::upgrade() {
   }
   if (count >= context_.options.max_clients) return refuse(503, "too many clients");
   const ClientId id = context_.next_client.fetch_add(1);
-  std::make_shared<WebSocketSession>(stream_.release_socket(), context_, id, can_control)->run(std::move(req));
+  if (!subprotocol.empty())
+    std::make_shared<FoxgloveSession>(stream_.release_socket(), context_, id, can_control, subprotocol)->run(std::move(req));
+  else
+    std::make_shared<WebSocketSession>(stream_.release_socket(), context_, id, can_control)->run(std::move(req));
 }
 
 void HttpSession::refuse(int status, const std::string& reason) {

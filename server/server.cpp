@@ -167,6 +167,21 @@ Server::Server(ServerOptions options) : context_(std::make_shared<Context>(std::
   handlers.reply_deflated = [weak](ClientId to, SharedText text) {
     if (auto client = client_by_id(weak, to)) client->send_deflated(std::move(text));
   };
+  handlers.topics = [weak](std::shared_ptr<const TopicFrame> frame) {
+    auto c = weak.lock();
+    if (!c) return;
+    if (c->options.threads == 1) {
+      net::post(c->ioc, [clients = c->snapshot_clients(), frame = std::move(frame)] {
+        for (const auto& client : clients) client->deliver_topics(frame);
+      });
+      return;
+    }
+    for (auto& client : c->snapshot_clients()) client->send_topics(frame);
+  };
+  handlers.topic_listeners = [weak] {
+    auto c = weak.lock();
+    return c && c->foxglove_clients.load() > 0;
+  };
   handlers.backlog = [weak](ClientId of) -> std::size_t {
     auto client = client_by_id(weak, of);
     return client ? client->backlog() : SIZE_MAX;

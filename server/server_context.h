@@ -6,6 +6,7 @@
 #include <boost/asio.hpp>
 
 #include <atomic>
+#include <chrono>
 #include <mutex>
 #include <unordered_map>
 
@@ -28,7 +29,11 @@ struct Server::Context {
   std::atomic<ClientId> next_client{1};
   std::atomic<int> uploads_in_progress{0};  ///< uploads being received or checked (HttpSession::kUploadsAtOnce)
   std::atomic<int> upload_threads{0};       ///< threads checking an upload; Server::stop waits for them
-  std::atomic<std::size_t> http_connections{0};  ///< HttpSessions alive (ServerOptions::max_http_connections)
+  std::atomic<std::size_t> http_connections{0};
+  std::atomic<int> foxglove_clients{0};  ///< open Foxglove connections: the session builds topics only while > 0
+  /// When the server started [us since the epoch]: the Foxglove serverInfo's sessionId (a restart is a new one).
+  const std::int64_t started_us = std::chrono::duration_cast<std::chrono::microseconds>(
+      std::chrono::system_clock::now().time_since_epoch()).count();  ///< HttpSessions alive (ServerOptions::max_http_connections)
   boost::asio::io_context ioc;
   std::unique_ptr<Session> session;
 

@@ -1,5 +1,7 @@
 #include "server/session.h"
 
+#include "foxglove/channels.h"
+
 #include "json/gains_json.h"
 #include "json/json_read.h"
 #include "sensors/rig_source.h"
@@ -300,6 +302,18 @@ void Session::publish_state() {
     latest_state_ = shared;
   }
   handlers_.state(shared);
+  if (v.frame && handlers_.topics && handlers_.topic_listeners && handlers_.topic_listeners()) {
+    auto topics = std::make_shared<TopicFrame>();
+    const Frame& f = *v.frame;
+    const StepResult& res = r.result();
+    topics->time_ns = foxglove::nanoseconds(f.t);
+    auto text = [](const json& j) { return std::make_shared<const std::string>(j.dump(-1, ' ', false, json::error_handler_t::replace)); };
+    topics->messages[foxglove::kState] = text(foxglove::state(f, res, log_format::flag_names(res.flags)));
+    topics->messages[foxglove::kScene] = text(foxglove::scene(f, res, {r.gains().b}));
+    topics->messages[foxglove::kAgents] = text(foxglove::agent_poses(f));
+    topics->messages[foxglove::kTargets] = text(foxglove::target_poses(f));
+    handlers_.topics(std::move(topics));
+  }
   dirty_ = false;
 }
 

@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -50,6 +51,13 @@ struct SessionOptions {
   bool allow_network_rigs = false;
 };
 
+/// One step as the Foxglove topics carry it (foxglove/channels.h): its time and each topic's JSON, built once
+/// for every Foxglove client.
+struct TopicFrame {
+  std::uint64_t time_ns = 0;
+  std::array<SharedText, 4> messages;  ///< by foxglove::TopicIndex: kState, kScene, kAgents, kTargets
+};
+
 /// Called on the session thread. Each must hand the text over and return at once.
 struct SessionHandlers {
   std::function<void(SharedText)> state;               ///< the newest state; may be coalesced per client
@@ -61,6 +69,9 @@ struct SessionHandlers {
   /// Bytes replied to a client and not yet written (SIZE_MAX: gone); long answers (history) wait on it. Unset:
   /// nothing waits.
   std::function<std::size_t(ClientId)> backlog;
+  /// The step's topics, to every Foxglove client; built only while topic_listeners() says one is connected.
+  std::function<void(std::shared_ptr<const TopicFrame>)> topics;
+  std::function<bool()> topic_listeners;
 };
 
 class Session {

@@ -10,8 +10,9 @@ namespace websocket = beast::websocket;
 namespace net = boost::asio;
 using Clock = std::chrono::steady_clock;
 
-WebSocketSession::WebSocketSession(net::ip::tcp::socket&& socket, Server::Context& context, ClientId id, bool can_control)
-    : ws_(std::move(socket)), context_(context), id_(id), can_control_(can_control),
+WebSocketSession::WebSocketSession(net::ip::tcp::socket&& socket, Server::Context& context, ClientId id, bool can_control,
+                                   std::string subprotocol)
+    : context_(context), id_(id), can_control_(can_control), ws_(std::move(socket)), subprotocol_(std::move(subprotocol)),
       tokens_(context.options.command_burst), tokens_at_(Clock::now()) {}
 
 WebSocketSession::~WebSocketSession() {
@@ -26,8 +27,10 @@ void WebSocketSession::run(http::request<http::string_body> request) {
   timeouts.idle_timeout = context_.options.idle_timeout;
   timeouts.keep_alive_pings = true;
   ws_.set_option(timeouts);
-  ws_.set_option(websocket::stream_base::decorator(
-      [](websocket::response_type& res) { res.set(http::field::server, "encircle"); }));
+  ws_.set_option(websocket::stream_base::decorator([protocol = subprotocol_](websocket::response_type& res) {
+    res.set(http::field::server, "encircle");
+    if (!protocol.empty()) res.set(http::field::sec_websocket_protocol, protocol);
+  }));
   ws_.read_message_max(protocol::kMaxMessageBytes);
   // Beast echoes any close code from 1000 up, but RFC 6455 (7.4) gives no meaning to 5000 and above: such a close
   // fails the connection (TCP closed, nothing echoed). The callback runs before Beast writes its answer.
@@ -47,11 +50,23 @@ void WebSocketSession::on_accept(beast::error_code ec) {
     std::lock_guard lock(context_.clients_mutex);
     context_.clients[id_] = weak_from_this();
   }
-  const bool needs_token = !context_.options.control_token.empty();
-  enqueue(std::make_shared<const std::string>(context_.session->hello(can_control_, needs_token)));
-  if (auto s = context_.session->latest_state()) pending_state_ = last_state_ = s;
+  on_open();
   write_next();
   do_read();
+}
+
+void WebSocketSession::on_open() {
+  const bool needs_token = !context_.options.control_token.empty();
+  enqueue(std::make_shared<const std::string>(context_.session->hello(can_control_, needs_token)));
+  if (auto s = context_.session->latest_state()) {
+    last_state_ = s;
+    latest_ = {{std::move(s), false}};
+  }
+}
+
+void WebSocketSession::on_message(const std::string& data, bool text) {
+  if (!text) return enqueue(std::make_shared<const std::string>(protocol::error(nullptr, "binary frames are not accepted; send JSON text")));
+  handle_text(data);
 }
 
 void WebSocketSession::do_read() {
@@ -65,11 +80,7 @@ void WebSocketSession::on_read(beast::error_code ec, std::size_t) {
     // message_too_big and invalid UTF-8 are answered by Beast with a close frame and its code (1009, 1007).
     return report_failure(ec, "websocket read");
   }
-  if (!ws_.got_text()) {
-    enqueue(std::make_shared<const std::string>(protocol::error(nullptr, "binary frames are not accepted; send JSON text")));
-  } else {
-    handle_text(beast::buffers_to_string(buffer_.data()));
-  }
+  on_message(beast::buffers_to_string(buffer_.data()), ws_.got_text());
   buffer_.consume(buffer_.size());
   do_read();
 }
@@ -118,9 +129,23 @@ void WebSocketSession::send_state(SharedText state) {
 void WebSocketSession::deliver_state(SharedText state) {
   if (!open_ || state == last_state_) return;
   last_state_ = state;
-  if (writing_ && Clock::now() - write_started_ > context_.options.write_stall_limit)
-    return drop("a write made no progress within the stall limit");
-  pending_state_ = std::move(state);
+  set_latest({{std::move(state), false}});
+}
+
+void WebSocketSession::send_topics(std::shared_ptr<const TopicFrame> frame) {
+  net::post(ws_.get_executor(), [self = shared_from_this(), frame = std::move(frame)]() mutable {
+    self->deliver_topics(std::move(frame));
+  });
+}
+
+bool WebSocketSession::write_stalled() const {
+  return writing_ && Clock::now() - write_started_ > context_.options.write_stall_limit;
+}
+
+void WebSocketSession::set_latest(std::vector<Outgoing> messages) {
+  if (!open_) return;
+  if (write_stalled()) return drop("a write made no progress within the stall limit");
+  latest_.assign(std::make_move_iterator(messages.begin()), std::make_move_iterator(messages.end()));
   write_next();
 }
 
@@ -128,7 +153,7 @@ void WebSocketSession::send(SharedText message) {
   posted_bytes_ += message->size();
   net::post(ws_.get_executor(), [self = shared_from_this(), message = std::move(message)]() mutable {
     self->posted_bytes_ -= message->size();
-    self->enqueue(std::move(message));
+    if (self->open_ && !self->closing_) self->on_session_message(std::move(message));
   });
 }
 
@@ -180,9 +205,10 @@ void WebSocketSession::write_next() {
     queue_.pop_front();
     queued_bytes_ -= in_flight_->size();
     queued_mirror_ = queued_bytes_;
-  } else if (pending_state_) {
-    in_flight_ = std::move(pending_state_);
-    pending_state_.reset();
+  } else if (!latest_.empty()) {
+    in_flight_ = std::move(latest_.front().bytes);
+    binary = latest_.front().binary;
+    latest_.pop_front();
   } else {
     return;
   }
@@ -209,7 +235,7 @@ void WebSocketSession::close_with(websocket::close_code code, const std::string&
   gone_ = true;
   close_code_ = code;
   close_reason_ = reason.substr(0, 120);  // a close reason must fit in a control frame
-  pending_state_.reset();
+  latest_.clear();
   write_next();
 }
 
@@ -217,7 +243,7 @@ void WebSocketSession::drop(const char* why) {
   std::fprintf(stderr, "encircle: closing client %llu: %s\n", static_cast<unsigned long long>(id_), why);
   open_ = false;
   gone_ = true;
-  pending_state_.reset();
+  latest_.clear();
   queue_.clear();
   beast::get_lowest_layer(ws_).close();  // the client is not reading: a close frame would never be sent
 }

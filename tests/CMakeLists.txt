@@ -29,6 +29,10 @@ if(NODE AND EXISTS /usr/bin/chromium AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_m
   add_test(NAME node.mcap_export COMMAND ${NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/e2e/mcap.test.js)
   set_tests_properties(node.mcap_export PROPERTIES TIMEOUT 120
     ENVIRONMENT "ENCIRCLE_BINARY=$<TARGET_FILE:encircle>;NODE_PATH=${PROJECT_SOURCE_DIR}/web/node_modules")
+  # The Foxglove WebSocket protocol, spoken to by the official client (@foxglove/ws-protocol).
+  add_test(NAME node.foxglove_live COMMAND ${NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/e2e/foxglove.test.js)
+  set_tests_properties(node.foxglove_live PROPERTIES TIMEOUT 120
+    ENVIRONMENT "ENCIRCLE_BINARY=$<TARGET_FILE:encircle>;NODE_PATH=${PROJECT_SOURCE_DIR}/web/node_modules")
 else()
   message(WARNING "browser test skipped: needs node, /usr/bin/chromium and web/node_modules (scripts/dev deps)")
 endif()

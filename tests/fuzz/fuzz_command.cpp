@@ -1,8 +1,10 @@
 // libFuzzer harness: one WebSocket text message through the command parser, then any gains it carries through
-// the gain parser and validation, as the session does. Must never crash; errors are values.
+// the gain parser and validation, as the session does; and the same bytes as a Foxglove client's message (a
+// Foxglove connection's parser). Must never crash; errors are values.
 #include "core/gains.h"
 #include "json/json_read.h"
 #include "sensors/scenario.h"
+#include "server/foxglove_protocol.h"
 #include "server/protocol.h"
 
 #include <cstdint>
@@ -12,7 +14,12 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace encircle;
-  const protocol::Parsed p = protocol::parse_command(std::string_view(reinterpret_cast<const char*>(data), size));
+  const std::string_view text(reinterpret_cast<const char*>(data), size);
+  const foxglove_protocol::ClientMessage fox = foxglove_protocol::parse(text);
+  if (fox.error.empty() == (fox.op == foxglove_protocol::ClientMessage::Op::ignored)) std::abort();  // one of them
+  if (fox.subscriptions.size() > foxglove_protocol::kMaxSubscriptions || fox.names.size() > foxglove_protocol::kMaxParameterNames)
+    std::abort();
+  const protocol::Parsed p = protocol::parse_command(text);
   if (p.command.has_value() == !p.error.empty()) std::abort();  // exactly one of command and error
   if (p.command && p.command->type == protocol::Command::Type::history) {
     const protocol::Command& c = *p.command;
@@ -29,8 +36,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       std::memcpy(&row.center_error_norm, data + 12, sizeof(float));
     }
     row.k = c.history_from;
-    const std::string text = protocol::history(c.id, 1, {row, row}, c.history_fields, true);
-    if (nlohmann::json::parse(text, nullptr, false).is_discarded()) std::abort();
+    const std::string answer = protocol::history(c.id, 1, {row, row}, c.history_fields, true);
+    if (nlohmann::json::parse(answer, nullptr, false).is_discarded()) std::abort();
   }
   if (p.command && p.command->type == protocol::Command::Type::set_gains) {
     try {

@@ -54,7 +54,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     return p;
   }();
   (void)http_policy::check_host(policy, head);
-  (void)http_policy::check_upgrade(policy, head);
+  std::string subprotocol;
+  (void)http_policy::check_upgrade(policy, head, subprotocol);
   const std::string target(head.target());
   if (!http_policy::check_upload(policy, head)) {
     const auto name = http_policy::query_value(target, "name");

@@ -1,0 +1,161 @@
+#include "server/foxglove_session.h"
+
+#include "foxglove/channels.h"
+#include "server/foxglove_protocol.h"
+
+namespace encircle {
+
+namespace fp = foxglove_protocol;
+using nlohmann::json;
+
+FoxgloveSession::FoxgloveSession(boost::asio::ip::tcp::socket&& socket, Server::Context& context, ClientId id,
+                                 bool can_control, std::string subprotocol)
+    : WebSocketSession(std::move(socket), context, id, can_control, std::move(subprotocol)) {}
+
+FoxgloveSession::~FoxgloveSession() {
+  if (counted_) --context_.foxglove_clients;
+}
+
+void FoxgloveSession::on_open() {
+  ++context_.foxglove_clients;
+  counted_ = true;
+  const json hello = json::parse(context_.session->hello(can_control_, !context_.options.control_token.empty()), nullptr, false);
+  json metadata = {{"program", "encircle " ENCIRCLE_VERSION}};
+  if (hello.is_object() && hello.contains("source")) {
+    metadata["source"] = hello["source"].value("name", std::string());
+    metadata["source_kind"] = hello["source"].value("kind", std::string());
+  }
+  metadata["can_control"] = can_control_ ? "true" : "false";
+  send_text(fp::server_info("encircle", metadata, std::to_string(context_.started_us)));
+  send_text(fp::advertise());
+}
+
+json FoxgloveSession::current_gains() const {
+  // The newest state holds every gain in force (a few kB read once per request, which is rate-limited).
+  const SharedText state = context_.session->latest_state();
+  if (!state) return json::object();
+  const json j = json::parse(*state, nullptr, false);
+  return j.is_object() && j.contains("gains") && j["gains"].is_object() ? j["gains"] : json::object();
+}
+
+void FoxgloveSession::on_message(const std::string& data, bool text) {
+  if (!text) return send_text(fp::status(fp::Level::error, "binary messages are not accepted: this server offers no clientPublish or services"));
+  fp::ClientMessage m = fp::parse(data);
+  const double cost = m.op == fp::ClientMessage::Op::get_parameters ? 5.0 : 1.0;
+  if (!take_command_token(cost))
+    return send_text(fp::status(fp::Level::error, "rate limit: too many requests a second; this one was ignored"));
+  if (!m.error.empty()) return send_text(fp::status(fp::Level::error, m.error));
+  using Op = fp::ClientMessage::Op;
+  switch (m.op) {
+    case Op::subscribe:
+      for (const auto& [sub, channel] : m.subscriptions) {
+        if (channel < 1 || channel > foxglove::topics().size()) {
+          send_text(fp::status(fp::Level::error, "subscribe: no channel " + std::to_string(channel)));
+          continue;
+        }
+        if (subscriptions_.count(sub)) {
+          send_text(fp::status(fp::Level::error, "subscribe: subscription id " + std::to_string(sub) + " is in use"));
+          continue;
+        }
+        if (subscriptions_.size() >= fp::kMaxSubscriptions) {
+          send_text(fp::status(fp::Level::error, "subscribe: at most 64 subscriptions"));
+          break;
+        }
+        subscriptions_[sub] = channel;
+      }
+      if (last_frame_) deliver_topics(last_frame_);  // what the newest step shows, at once
+      break;
+    case Op::unsubscribe:
+      for (std::uint32_t sub : m.subscription_ids) subscriptions_.erase(sub);
+      break;
+    case Op::get_parameters:
+      send_text(fp::parameter_values(current_gains(), m.names, m.id));
+      break;
+    case Op::subscribe_parameters:
+      if (m.names.empty()) all_parameters_ = true;
+      parameter_subscriptions_.insert(m.names.begin(), m.names.end());
+      break;
+    case Op::unsubscribe_parameters:
+      if (m.names.empty()) {
+        all_parameters_ = false;
+        parameter_subscriptions_.clear();
+      }
+      for (const auto& n : m.names) parameter_subscriptions_.erase(n);
+      break;
+    case Op::set_parameters: {
+      if (!can_control_) {
+        send_text(fp::status(fp::Level::error, "this connection may watch but not set gains: the server was started with "
+                                               "--control-token; connect with ?token=... in the URL"));
+        send_text(fp::parameter_values(current_gains(), {}, m.id));
+        break;
+      }
+      if (pending_sets_.size() >= 16) {
+        send_text(fp::status(fp::Level::error, "setParameters: 16 requests already wait for the loop; this one was ignored"));
+        break;
+      }
+      // The dashboard's set_gains, checked by the session the same way; the answer comes to on_session_message.
+      protocol::Command c;
+      c.type = protocol::Command::Type::set_gains;
+      c.id = "foxglove-" + std::to_string(next_command_);
+      c.gains = m.gains;
+      pending_sets_[next_command_++] = m.id;
+      context_.session->submit(id_, std::move(c));
+      break;
+    }
+    case Op::ignored: break;
+  }
+}
+
+void FoxgloveSession::on_session_message(SharedText message) {
+  const json m = json::parse(*message, nullptr, false);
+  if (!m.is_object()) return;
+  const std::string type = m.value("type", std::string());
+  if (type == "ack" || type == "error") {
+    const json& id = m.contains("id") ? m["id"] : json();
+    if (!id.is_string() || id.get_ref<const std::string&>().rfind("foxglove-", 0) != 0) return;
+    const auto it = pending_sets_.find(std::atoll(id.get_ref<const std::string&>().c_str() + 9));
+    if (it == pending_sets_.end()) return;
+    const std::optional<std::string> request = it->second;
+    pending_sets_.erase(it);
+    if (type == "error") {
+      send_text(fp::status(fp::Level::error, "setParameters refused: " + m.value("reason", std::string())));
+      send_text(fp::parameter_values(current_gains(), {}, request));  // what is still in force
+      return;
+    }
+    for (const auto& p : m.value("problems", json::array()))
+      if (p.value("severity", std::string()) == "outside_proof")
+        send_text(fp::status(fp::Level::warning, p.value("message", std::string())));
+    send_text(fp::parameter_values(m.value("gains", json::object()), {}, request));
+    return;
+  }
+  if (type != "event") return;
+  if (m.value("event", std::string()) == "gains" && (all_parameters_ || !parameter_subscriptions_.empty())) {
+    std::vector<std::string> names;
+    const json changed = m.value("changed", json::object());  // held: items() of a temporary would dangle
+    for (const auto& [name, v] : changed.items())
+      if (all_parameters_ || parameter_subscriptions_.count(name)) names.push_back(name);
+    if (!names.empty()) send_text(fp::parameter_values(m.value("gains", json::object()), names, std::nullopt));
+  }
+  if (std::string status = fp::event_status(m); !status.empty()) send_text(std::move(status));
+  // Also a message on /events, at the newest step's time.
+  const std::uint64_t at = last_frame_ ? last_frame_->time_ns : 0;
+  for (const auto& [sub, channel] : subscriptions_)
+    if (channel == fp::channel_id(foxglove::kEvents))
+      enqueue(std::make_shared<const std::string>(fp::message_data(sub, at, fp::event_message(m, at / 1e9))), true);
+}
+
+void FoxgloveSession::deliver_topics(std::shared_ptr<const TopicFrame> frame) {
+  if (!open_) return;
+  last_frame_ = frame;
+  if (subscriptions_.empty()) return;
+  std::vector<Outgoing> messages;
+  messages.push_back({std::make_shared<const std::string>(fp::time(frame->time_ns)), true});
+  for (const auto& [sub, channel] : subscriptions_) {
+    const std::size_t topic = channel - 1;
+    if (topic < frame->messages.size() && frame->messages[topic])
+      messages.push_back({std::make_shared<const std::string>(fp::message_data(sub, frame->time_ns, *frame->messages[topic])), true});
+  }
+  set_latest(std::move(messages));
+}
+
+}  // namespace encircle

@@ -1,0 +1,183 @@
+// The Foxglove WebSocket protocol on encircle's port, spoken to by the official client (@foxglove/ws-protocol's
+// FoxgloveClient over `ws`), its scenes checked against the official schema (@foxglove/schemas, ajv).
+'use strict';
+const { test, before, after } = require('node:test');
+const assert = require('node:assert');
+const path = require('node:path');
+const { spawn } = require('node:child_process');
+const WebSocket = require('ws');
+const { FoxgloveClient } = require('@foxglove/ws-protocol');
+const schemas = require('@foxglove/schemas/jsonschema');
+const Ajv = require('ajv');
+
+const binary = process.env.ENCIRCLE_BINARY;
+const scenario = path.join(__dirname, '..', '..', 'scenarios', 'paper.json');
+const ajv = new Ajv({ strict: false, allErrors: true });
+const validScene = ajv.compile(schemas.SceneUpdate);
+let server, port;
+
+function until(what, predicate, ms = 10000) {
+  return new Promise((resolve, reject) => {
+    const t0 = Date.now();
+    const poll = () => {
+      const v = predicate();
+      if (v) return resolve(v);
+      if (Date.now() - t0 > ms) return reject(new Error('timed out waiting for ' + what));
+      setTimeout(poll, 20);
+    };
+    poll();
+  });
+}
+
+before(async () => {
+  server = spawn(binary, ['serve', '--port', '0', '--speed', '5', '--repeat', '--scenario', scenario], { stdio: ['ignore', 'pipe', 'inherit'] });
+  port = await new Promise((resolve, reject) => {
+    let out = '';
+    server.stdout.on('data', (d) => { out += d; const m = /127\.0\.0\.1:(\d+)\//.exec(out); if (m) resolve(Number(m[1])); });
+    server.on('exit', (code) => reject(new Error('server exited with ' + code)));
+  });
+});
+after(() => server.kill('SIGTERM'));
+
+/// A FoxgloveClient on `target`, offering `protocols`; what it received, by kind.
+function connect(target = '/', protocols = [FoxgloveClient.SUPPORTED_SUBPROTOCOL]) {
+  const ws = new WebSocket(`ws://127.0.0.1:${port}${target}`, protocols);
+  const client = new FoxgloveClient({ ws });
+  const got = { serverInfo: null, channels: [], messages: [], times: [], status: [], parameters: [], errors: [], ws };
+  client.on('serverInfo', (m) => { got.serverInfo = m; });
+  client.on('advertise', (c) => got.channels.push(...c));
+  client.on('message', (m) => got.messages.push({ sub: m.subscriptionId, time: m.timestamp, data: JSON.parse(new TextDecoder().decode(m.data)) }));
+  client.on('time', (m) => got.times.push(m.timestamp));
+  client.on('status', (m) => got.status.push(m));
+  client.on('parameterValues', (m) => got.parameters.push(m));
+  client.on('error', (e) => got.errors.push(String(e)));
+  return { client, got };
+}
+const channel = (got, topic) => got.channels.find((c) => c.topic === topic);
+
+test('a Foxglove client connects at / with foxglove.websocket.v1 and gets serverInfo and the channels', async () => {
+  const { client, got } = connect();
+  await until('channels', () => got.serverInfo && got.channels.length === 5);
+  assert.strictEqual(got.ws.protocol, 'foxglove.websocket.v1');
+  assert.deepStrictEqual([...got.serverInfo.capabilities].sort(), ['parameters', 'parametersSubscribe', 'time']);
+  assert.strictEqual(got.serverInfo.metadata.source, 'paper');
+  assert.deepStrictEqual(got.channels.map((c) => [c.topic, c.schemaName, c.encoding, c.schemaEncoding]), [
+    ['/state', 'encircle.State', 'json', 'jsonschema'], ['/scene', 'foxglove.SceneUpdate', 'json', 'jsonschema'],
+    ['/agents', 'foxglove.PosesInFrame', 'json', 'jsonschema'], ['/targets', 'foxglove.PosesInFrame', 'json', 'jsonschema'],
+    ['/events', 'encircle.Event', 'json', 'jsonschema']]);
+  for (const c of got.channels) JSON.parse(c.schema);  // each schema is JSON Schema text
+  client.close();
+});
+
+test('the SDK subprotocol alone, at /ws too, is accepted and echoed', async () => {
+  for (const target of ['/', '/ws']) {
+    const { client, got } = connect(target, ['foxglove.sdk.v1']);
+    await until('serverInfo at ' + target, () => got.serverInfo);
+    assert.strictEqual(got.ws.protocol, 'foxglove.sdk.v1');
+    client.close();
+  }
+  // Offered both, as Lichtblick does: one is chosen.
+  const { client, got } = connect('/', ['foxglove.sdk.v1', 'foxglove.websocket.v1']);
+  await until('serverInfo', () => got.serverInfo);
+  assert.ok(['foxglove.websocket.v1', 'foxglove.sdk.v1'].includes(got.ws.protocol));
+  client.close();
+});
+
+test('subscribed scenes validate against the official SceneUpdate schema and draw the circle; /state plots', async () => {
+  const { client, got } = connect();
+  await until('channels', () => got.channels.length === 5);
+  const sceneSub = client.subscribe(channel(got, '/scene').id);
+  const stateSub = client.subscribe(channel(got, '/state').id);
+  await until('20 scenes and states', () => got.messages.filter((m) => m.sub === sceneSub).length >= 20 &&
+                                        got.messages.filter((m) => m.sub === stateSub).length >= 20);
+  for (const m of got.messages.filter((x) => x.sub === sceneSub)) {
+    if (!validScene(m.data)) assert.fail(ajv.errorsText(validScene.errors));
+    const centre = m.data.entities.find((e) => e.id === 'center');
+    assert.strictEqual(centre.frame_id, 'world');
+    assert.strictEqual(centre.lines[0].type, 1);
+    assert.ok(centre.lines[0].points.length >= 64);
+    assert.strictEqual(centre.spheres[0].pose.orientation.w, 1);
+  }
+  const states = got.messages.filter((m) => m.sub === stateSub).map((m) => m);
+  for (const s of states) {
+    assert.strictEqual(typeof s.data.as_error_norm, 'number');
+    assert.strictEqual(s.time, BigInt(Math.round(s.data.t * 1e9)), 'messages carry the run\'s clock');
+  }
+  assert.ok(states[states.length - 1].data.k > states[0].data.k, 'the run advances');
+  assert.ok(got.times.length >= 20, 'time messages come with the steps');
+  client.unsubscribe(sceneSub);
+  client.unsubscribe(stateSub);
+  const n = got.messages.length;
+  await new Promise((r) => setTimeout(r, 400));
+  assert.ok(got.messages.length <= n + 2, 'unsubscribed: no more messages');
+  client.close();
+});
+
+test('gains are parameters: get, set, refused with a status, and the change seen by a dashboard client', async () => {
+  const { client, got } = connect();
+  await until('serverInfo', () => got.serverInfo);
+  client.getParameters([], 'all');
+  const all = await until('parameters', () => got.parameters.find((p) => p.id === 'all'));
+  const beta = all.parameters.find((p) => p.name === 'beta');
+  assert.strictEqual(beta.type, 'float64');
+  assert.ok(all.parameters.find((p) => p.name === 'rho'));
+
+  const dashboard = new WebSocket(`ws://127.0.0.1:${port}/ws`);
+  const events = [];
+  dashboard.on('message', (d) => { const m = JSON.parse(d); if (m.type === 'event' && m.event === 'gains') events.push(m); });
+  await new Promise((r) => dashboard.on('open', r));
+  client.subscribeParameterUpdates([]);
+
+  client.setParameters([{ name: 'beta', value: -0.7, type: 'float64' }], 'set1');
+  const set = await until('set answered', () => got.parameters.find((p) => p.id === 'set1'));
+  assert.strictEqual(set.parameters.find((p) => p.name === 'beta').value, -0.7);
+  await until('the dashboard saw it', () => events.find((e) => e.changed.beta === -0.7));
+
+  // Refused as the dashboard's set_gains would be: a status at level error, the gain as it was.
+  client.setParameters([{ name: 'beta', value: 5 }], 'set2');
+  const refused = await until('refusal', () => got.parameters.find((p) => p.id === 'set2'));
+  assert.strictEqual(refused.parameters.find((p) => p.name === 'beta').value, -0.7);
+  const status = await until('status', () => got.status.find((s) => s.level === 2 && /refused/.test(s.message)));
+  assert.match(status.message, /beta/);
+  client.setParameters([{ name: 'no_such_gain', value: 1 }], 'set3');
+  await until('unknown gain refused', () => got.status.find((s) => s.level === 2 && /no_such_gain/.test(s.message)));
+
+  // A change from the dashboard reaches the parameter subscriber.
+  dashboard.send(JSON.stringify({ type: 'set_gains', id: 1, gains: { beta: -0.9 } }));
+  await until('update pushed', () => got.parameters.find((p) => !p.id && p.parameters.some((q) => q.name === 'beta' && q.value === -0.9)));
+  dashboard.close();
+  client.close();
+});
+
+test('bad messages get an error status and the connection goes on', async () => {
+  const { client, got } = connect();
+  await until('channels', () => got.channels.length === 5);
+  const ws = got.ws;
+  ws.send('not json');
+  ws.send(JSON.stringify({ op: 'subscribe', subscriptions: [{ id: -1, channelId: 1 }] }));
+  ws.send(JSON.stringify({ op: 'subscribe', subscriptions: [{ id: 1, channelId: 99 }] }));
+  ws.send(JSON.stringify({ op: 'fetchAsset', uri: 'file:///etc/passwd', requestId: 1 }));
+  ws.send(Buffer.from([1, 0, 0, 0, 0]));
+  await until('five errors', () => got.status.filter((s) => s.level === 2).length >= 5);
+  const text = got.status.map((s) => s.message).join(' | ');
+  assert.match(text, /not a JSON object/);
+  assert.match(text, /uint32/);
+  assert.match(text, /no channel 99/);
+  assert.match(text, /fetchAsset is not offered/);
+  assert.match(text, /binary messages are not accepted/);
+  const sub = client.subscribe(channel(got, '/state').id);
+  await until('still served', () => got.messages.some((m) => m.sub === sub));
+  client.close();
+});
+
+test('a Foxglove offer at another path, and no offer at /, are refused', async () => {
+  for (const [target, protocols] of [['/other', ['foxglove.websocket.v1']], ['/', []]]) {
+    const ws = new WebSocket(`ws://127.0.0.1:${port}${target}`, protocols);
+    const status = await new Promise((resolve) => {
+      ws.on('unexpected-response', (req, res) => resolve(res.statusCode));
+      ws.on('open', () => resolve('open'));
+      ws.on('error', () => {});
+    });
+    assert.strictEqual(status, 404, target);
+  }
+});
