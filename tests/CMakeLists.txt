@@ -18,6 +18,7 @@ encircle_test(cli_test LIBS nlohmann_json::nlohmann_json SOURCES cli_test.cpp)
 encircle_test(server_test LIBS encircle_server SOURCES server_test.cpp)
 encircle_test(security_test LIBS encircle_server SOURCES security_test.cpp)
 encircle_test(history_test LIBS encircle_server SOURCES history_test.cpp)
+encircle_test(foxglove_test LIBS encircle_server SOURCES foxglove_test.cpp)
 
 # Browser end to end (needs Debian's chromium and web/node_modules, both installed by scripts/dev).
 find_program(NODE node)

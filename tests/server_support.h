@@ -36,13 +36,15 @@ class Client {
  public:
   /// Throws boost::system::system_error when the server refuses the upgrade. `host` is the Host header
   /// (default 127.0.0.1:PORT).
+  /// `subprotocols`: a Sec-WebSocket-Protocol offer (e.g. "foxglove.websocket.v1"), none when empty.
   explicit Client(unsigned short port, const std::string& target = "/ws", const std::string& origin = "",
-                  bool read_timeouts = true, const std::string& host = "") {
+                  bool read_timeouts = true, const std::string& host = "", const std::string& subprotocols = "") {
     tcp::socket& s = ws_.next_layer();
     s.connect({net::ip::make_address("127.0.0.1"), port});
     if (read_timeouts) set_timeouts(s, 5s);
-    ws_.set_option(websocket::stream_base::decorator([origin](websocket::request_type& req) {
+    ws_.set_option(websocket::stream_base::decorator([origin, subprotocols](websocket::request_type& req) {
       if (!origin.empty()) req.set(http::field::origin, origin);
+      if (!subprotocols.empty()) req.set(http::field::sec_websocket_protocol, subprotocols);
     }));
     ws_.read_message_max(8u << 20);
     ws_.handshake(response_, host.empty() ? "127.0.0.1:" + std::to_string(port) : host, target);
@@ -66,6 +68,17 @@ class Client {
     return json::parse(beast::buffers_to_string(b.data()));
   }
   bool last_was_binary() const { return last_binary_; }
+  /// Next message as it came (a Foxglove binary frame is not compressed JSON); false on timeout or close.
+  bool read_raw(std::string& data, bool& text) {
+    beast::flat_buffer b;
+    ws_.read(b, ec_);
+    if (ec_) return false;
+    text = ws_.got_text();
+    data = beast::buffers_to_string(b.data());
+    return true;
+  }
+  /// The subprotocol the server chose (Sec-WebSocket-Protocol of its answer).
+  std::string subprotocol() const { return std::string(response_[http::field::sec_websocket_protocol]); }
   /// Reads until a message satisfies `pred`, giving up after `limit` messages.
   json read_until(const std::function<bool(const json&)>& pred, int limit = 2000) {
     for (int i = 0; i < limit; ++i) {

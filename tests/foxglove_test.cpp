@@ -1,0 +1,139 @@
+// The Foxglove protocol on the server's port, from C++ (so that ThreadSanitizer sees its threads): the offer and
+// its echo, serverInfo and advertise, subscribed topics with time frames, gains set as parameters and seen by a
+// dashboard client, clients coming and going while topics are published. The official client's view is
+// tests/e2e/foxglove.test.js.
+#include "server_support.h"
+
+#include <gtest/gtest.h>
+
+namespace encircle {
+namespace {
+
+using namespace test::server;
+
+std::uint32_t u32_at(const std::string& s, std::size_t at) {
+  std::uint32_t v = 0;
+  for (int i = 0; i < 4; ++i) v |= std::uint32_t(static_cast<unsigned char>(s[at + i])) << (8 * i);
+  return v;
+}
+std::uint64_t u64_at(const std::string& s, std::size_t at) {
+  std::uint64_t v = 0;
+  for (int i = 0; i < 8; ++i) v |= std::uint64_t(static_cast<unsigned char>(s[at + i])) << (8 * i);
+  return v;
+}
+
+/// Reads until a text message satisfies `pred` (binary frames skipped); null after `limit` messages.
+json read_text_until(Client& c, const std::function<bool(const json&)>& pred, int limit = 3000) {
+  std::string data;
+  bool text = false;
+  for (int i = 0; i < limit && c.read_raw(data, text); ++i)
+    if (text) {
+      json m = json::parse(data, nullptr, false);
+      if (pred(m)) return m;
+    }
+  return nullptr;
+}
+
+TEST_F(ServerTest, AFoxgloveClientGetsTheChannelsAndEachStepOnItsSubscriptions) {
+  const auto port = start(options());
+  Client fox(port, "/", "", true, "", "foxglove.sdk.v1, foxglove.websocket.v1");
+  EXPECT_EQ(fox.subprotocol(), "foxglove.websocket.v1");
+  std::string data;
+  bool text = false;
+  ASSERT_TRUE(fox.read_raw(data, text));
+  const json info = json::parse(data);
+  EXPECT_EQ(info["op"], "serverInfo");
+  EXPECT_EQ(info["capabilities"], json({"parameters", "parametersSubscribe", "time"}));
+  ASSERT_TRUE(fox.read_raw(data, text));
+  const json advertise = json::parse(data);
+  ASSERT_EQ(advertise["op"], "advertise");
+  ASSERT_EQ(advertise["channels"].size(), 5u);
+  EXPECT_EQ(advertise["channels"][0]["topic"], "/state");
+  EXPECT_EQ(advertise["channels"][1]["schemaName"], "foxglove.SceneUpdate");
+
+  fox.send({{"op", "subscribe"}, {"subscriptions", {{{"id", 7}, {"channelId", 1}}, {{"id", 8}, {"channelId", 2}}}}});
+  std::int64_t first_k = -1, last_k = -1;
+  int states = 0, scenes = 0, times = 0;
+  std::uint64_t last_time = 0;
+  for (int i = 0; i < 2000 && (states < 20 || scenes < 20); ++i) {
+    ASSERT_TRUE(fox.read_raw(data, text)) << fox.error().message();
+    if (text) continue;
+    ASSERT_GE(data.size(), 9u);
+    if (data[0] == '\x02') {
+      ++times;
+      last_time = u64_at(data, 1);
+      continue;
+    }
+    ASSERT_EQ(data[0], '\x01');
+    const std::uint32_t sub = u32_at(data, 1);
+    const std::uint64_t time = u64_at(data, 5);
+    EXPECT_EQ(time, last_time) << "a step's messages carry its time message's stamp";
+    const json payload = json::parse(data.substr(13));
+    if (sub == 7) {
+      ++states;
+      EXPECT_EQ(time, static_cast<std::uint64_t>(std::llround(payload["t"].get<double>() * 1e9)));
+      if (first_k < 0) first_k = payload["k"];
+      EXPECT_GE(payload["k"].get<std::int64_t>(), last_k) << "steps in order (a repeat starts again at 0)";
+      last_k = payload["k"];
+    } else {
+      ASSERT_EQ(sub, 8u);
+      ++scenes;
+      EXPECT_EQ(payload["entities"].size(), 4u);
+    }
+  }
+  EXPECT_GE(states, 20);
+  EXPECT_GE(scenes, 20);
+  EXPECT_GE(times, 20);
+  EXPECT_GT(last_k, first_k);
+}
+
+TEST_F(ServerTest, FoxgloveParametersAreTheGainsSetAsTheDashboardSetsThem) {
+  const auto port = start(options());
+  Client fox(port, "/ws", "", true, "", "foxglove.websocket.v1");
+  Client dashboard(port);
+  dashboard.read();
+  fox.send({{"op", "setParameters"}, {"parameters", {{{"name", "beta"}, {"value", -0.7}}}}, {"id", "a"}});
+  const json set = read_text_until(fox, [](const json& m) { return m.value("id", json()) == "a"; });
+  ASSERT_TRUE(set.is_object());
+  bool found = false;
+  for (const auto& p : set["parameters"])
+    if (p["name"] == "beta") {
+      EXPECT_EQ(p["value"], -0.7);
+      EXPECT_EQ(p["type"], "float64");
+      found = true;
+    }
+  EXPECT_TRUE(found);
+  const json state = dashboard.read_until([](const json& m) { return m["type"] == "state" && m["gains"]["beta"] == -0.7; });
+  EXPECT_TRUE(state.is_object()) << "the dashboard sees the gain set from Foxglove";
+  // Refused: a status at level 2 naming the gain, and the values in force.
+  fox.send({{"op", "setParameters"}, {"parameters", {{{"name", "beta"}, {"value", 3}}}}, {"id", "b"}});
+  const json status = read_text_until(fox, [](const json& m) { return m.value("op", "") == "status"; });
+  ASSERT_TRUE(status.is_object());
+  EXPECT_EQ(status["level"], 2);
+  EXPECT_NE(status["message"].get<std::string>().find("beta"), std::string::npos);
+}
+
+TEST_F(ServerTest, FoxgloveClientsComingAndGoingWhileTopicsArePublished) {
+  const auto port = start(options());
+  Client watcher(port, "/", "", true, "", "foxglove.websocket.v1");
+  watcher.send({{"op", "subscribe"}, {"subscriptions", {{{"id", 1}, {"channelId", 3}}}}});
+  for (int round = 0; round < 20; ++round) {
+    Client passing(port, "/", "", true, "", "foxglove.websocket.v1");
+    passing.send({{"op", "subscribe"}, {"subscriptions", {{{"id", 1}, {"channelId", 2}}}}});
+    std::string data;
+    bool text = false;
+    ASSERT_TRUE(passing.read_raw(data, text));
+  }
+  // The one that stayed is still served.
+  std::string data;
+  bool text = true;
+  int binary = 0;
+  for (int i = 0; i < 200 && binary < 10; ++i) {
+    ASSERT_TRUE(watcher.read_raw(data, text));
+    binary += !text;
+  }
+  EXPECT_GE(binary, 10);
+}
+
+}  // namespace
+}  // namespace encircle
