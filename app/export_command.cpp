@@ -8,8 +8,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <filesystem>
-#include <map>
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -36,38 +34,9 @@ constexpr const char* kUsage =
 /// Every frame and event of the log as MCAP (docs/foxglove.md); an output left incomplete is removed.
 int write_mcap(const LogReader& reader, const std::string& out, mcap::Compression compression) {
   try {
-    const log_format::Header& h = reader.header();
-    foxglove::SceneStyle style;
-    style.b = h.gains.b;
-    const std::map<std::string, std::string> metadata = {
-        {"program", "encircle " ENCIRCLE_VERSION}, {"log", reader.path().filename().string()},
-        {"source", h.source.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace)}};
-    foxglove::McapRecording mcap(out, compression, style, metadata);
-    try {
-      log_format::Record rec;
-      std::size_t next_event = 0;
-      const auto& events = reader.events();
-      for (std::size_t n = 0; n < reader.frame_count(); ++n) {
-        reader.read(n, rec);
-        // Events before this frame's step, then the frame: the order of the log.
-        for (; next_event < events.size() && events[next_event].k <= rec.frame.k; ++next_event) {
-          const nlohmann::json e = reader.read_event(next_event);
-          mcap.event(events[next_event].k, rec.frame.t, e.value("kind", std::string("event")), e);
-        }
-        mcap.frame(rec.frame, rec.result, log_format::flag_names(rec.result.flags));
-      }
-      for (; next_event < events.size(); ++next_event) {
-        const nlohmann::json e = reader.read_event(next_event);
-        mcap.event(events[next_event].k, events[next_event].k * h.dt, e.value("kind", std::string("event")), e);
-      }
-      mcap.close();
-    } catch (...) {
-      std::error_code ignored;
-      std::filesystem::remove(out, ignored);
-      throw;
-    }
+    const std::uint64_t messages = foxglove::export_log(reader, out, compression);
     std::fprintf(stderr, "encircle export: %s: %llu messages from %zu frames\n", out.c_str(),
-                 static_cast<unsigned long long>(mcap.message_count()), reader.frame_count());
+                 static_cast<unsigned long long>(messages), reader.frame_count());
   } catch (const mcap::WriteError& e) {
     std::fprintf(stderr, "encircle export: %s\n", e.what());
     return 1;

@@ -5,7 +5,7 @@ add_executable(ws_load ws_load.cpp)
 target_link_libraries(ws_load PRIVATE Boost::boost Threads::Threads)
 
 add_executable(encircle_log_bench log_bench.cpp)
-target_link_libraries(encircle_log_bench PRIVATE encircle_replay encircle_sensors benchmark::benchmark)
+target_link_libraries(encircle_log_bench PRIVATE encircle_replay encircle_foxglove encircle_sensors benchmark::benchmark)
 
 add_executable(encircle_pose_bench pose_bench.cpp)
 target_link_libraries(encircle_pose_bench PRIVATE encircle_sensors benchmark::benchmark)

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # WebSocket load: the encircle server and a minimal Node.js `ws` broadcaster (the baseline), the same load in the
-# same run: 100, 300 and 1000 clients for SECONDS each. Prints one JSON line per measurement.
+# same run: 100, 300 and 1000 clients for SECONDS each, and encircle's Foxglove protocol at the same counts.
+# Prints one JSON line per measurement.
 # usage: bench/load.sh BUILD_DIR [SECONDS] [CLIENT_COUNTS...]
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -44,6 +45,8 @@ node100_port=$(wait_port "$tmp/node100.out")
 "$build/bench/ws_load" --port "$enc_port" --clients 1 --seconds "$seconds" --pid "$enc_pid" --label "encircle, 1 client (loop rate reference)"
 for n in "${counts[@]}"; do
   "$build/bench/ws_load" --port "$enc_port" --clients "$n" --seconds "$seconds" --pid "$enc_pid" --label encircle
+  # The same server to Foxglove clients subscribed to /state and /scene (counted: /state's frames).
+  "$build/bench/ws_load" --port "$enc_port" --clients "$n" --seconds "$seconds" --pid "$enc_pid" --label "encircle, Foxglove protocol" --foxglove 1
   "$build/bench/ws_load" --port "$node_port" --clients "$n" --seconds "$seconds" --pid "$node_pid" --label "node ws baseline"
   "$build/bench/ws_load" --port "$node100_port" --clients "$n" --seconds "$seconds" --pid "$node100_pid" --label "node ws, a message per step"
 done

@@ -1,6 +1,8 @@
 // Opening (indexing) and seeking a log of 10^6 frames, beside the time to read the same file's bytes once
-// (the floor any indexer pays) as the baseline. The log is written once into the system's temp folder.
+// (the floor any indexer pays) as the baseline; and its export to MCAP beside reading every frame of it. The log
+// is written once into the system's temp folder.
 #include "core/closed_loop.h"
+#include "foxglove/mcap_recording.h"
 #include "replay/log_reader.h"
 #include "replay/log_writer.h"
 #include "sensors/scenario.h"
@@ -94,6 +96,32 @@ void BM_SeekRandomFrame(benchmark::State& state) {  // read and decode one frame
   }
 }
 BENCHMARK(BM_SeekRandomFrame)->Unit(benchmark::kMicrosecond);
+
+void BM_ReadEveryFrame(benchmark::State& state) {  // the baseline of an export: every frame read and decoded
+  const LogReader r(big_log());
+  log_format::Record rec;
+  for (auto _ : state)
+    for (std::size_t i = 0; i < r.frame_count(); ++i) {
+      r.read(i, rec);
+      benchmark::DoNotOptimize(rec.result.radius);
+    }
+  state.counters["frames"] = static_cast<double>(r.frame_count());
+}
+BENCHMARK(BM_ReadEveryFrame)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+void BM_ExportMcap(benchmark::State& state) {  // `encircle export LOG --mcap OUT` (zstd): the read, and the topics
+  const LogReader r(big_log());
+  const auto out = std::filesystem::temp_directory_path() / "encircle_bench_export.mcap";
+  std::uint64_t bytes = 0;
+  for (auto _ : state) {
+    std::filesystem::remove(out);
+    benchmark::DoNotOptimize(foxglove::export_log(r, out, mcap::Compression::zstd));
+    bytes = std::filesystem::file_size(out);
+  }
+  std::filesystem::remove(out);
+  state.counters["mcap_bytes"] = static_cast<double>(bytes);
+}
+BENCHMARK(BM_ExportMcap)->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 }  // namespace encircle

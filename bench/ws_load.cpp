@@ -54,14 +54,26 @@ struct Stats {
 
 class LoadClient : public std::enable_shared_from_this<LoadClient> {
  public:
-  LoadClient(net::io_context& ioc, std::vector<std::int64_t>& latencies, const bool& measuring)
-      : ws_(ioc), latencies_(latencies), measuring_(measuring) {}
+  /// `foxglove`: speak the Foxglove protocol instead (offer foxglove.websocket.v1 at /, subscribe to /state and
+  /// /scene, count /state's message frames; no latency, as its payload carries no send time).
+  LoadClient(net::io_context& ioc, std::vector<std::int64_t>& latencies, const bool& measuring, bool foxglove)
+      : ws_(ioc), latencies_(latencies), measuring_(measuring), foxglove_(foxglove) {}
   void start(const tcp::endpoint& ep, std::function<void(bool)> connected) {
+    if (foxglove_)
+      ws_.set_option(websocket::stream_base::decorator(
+          [](websocket::request_type& req) { req.set(beast::http::field::sec_websocket_protocol, "foxglove.websocket.v1"); }));
     ws_.next_layer().async_connect(ep, [self = shared_from_this(), ep, connected](beast::error_code ec) {
       if (ec) return connected(false);
-      self->ws_.async_handshake("127.0.0.1:" + std::to_string(ep.port()), "/ws", [self, connected](beast::error_code ec2) {
+      self->ws_.async_handshake("127.0.0.1:" + std::to_string(ep.port()), self->foxglove_ ? "/" : "/ws",
+                                [self, connected](beast::error_code ec2) {
         connected(!ec2);
-        if (!ec2) self->read();
+        if (ec2) return;
+        if (self->foxglove_) {
+          beast::error_code ignored;
+          self->ws_.write(net::buffer(std::string(
+              R"({"op":"subscribe","subscriptions":[{"id":1,"channelId":1},{"id":2,"channelId":2}]})")), ignored);
+        }
+        self->read();
       });
     });
   }
@@ -81,10 +93,14 @@ class LoadClient : public std::enable_shared_from_this<LoadClient> {
   void on_message(std::int64_t received) {
     if (!measuring_) return;
     const std::string_view text(static_cast<const char*>(buffer_.data().data()), buffer_.size());
-    const auto at = text.find("\"server_time_us\":");
-    if (at == std::string_view::npos) return;  // hello, events
-    const std::int64_t sent = std::strtoll(text.data() + at + 17, nullptr, 10);
-    latencies_.push_back(received - sent);
+    if (foxglove_) {  // a /state message frame: op 1, subscription 1
+      if (ws_.got_text() || text.size() < 13 || text[0] != '\x01' || text[1] != '\x01') return;
+    } else {
+      const auto at = text.find("\"server_time_us\":");
+      if (at == std::string_view::npos) return;  // hello, events
+      const std::int64_t sent = std::strtoll(text.data() + at + 17, nullptr, 10);
+      latencies_.push_back(received - sent);
+    }
     const auto kat = text.find("\"k\":");
     const std::int64_t k = kat == std::string_view::npos ? -1 : std::strtoll(text.data() + kat + 4, nullptr, 10);
     if (stats.states == 0) { stats.first_k = k; stats.first_us = received; }
@@ -97,6 +113,7 @@ class LoadClient : public std::enable_shared_from_this<LoadClient> {
   beast::flat_buffer buffer_;
   std::vector<std::int64_t>& latencies_;
   const bool& measuring_;
+  bool foxglove_;
 };
 
 double percentile(std::vector<double> v, double p) {
@@ -111,6 +128,7 @@ int main(int argc, char** argv) {
   int port = 0, clients = 100, pid = 0;
   double seconds = 10;
   std::string label = "server";
+  bool foxglove = false;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
     if (a == "--port") port = std::atoi(argv[i + 1]);
@@ -118,9 +136,10 @@ int main(int argc, char** argv) {
     else if (a == "--seconds") seconds = std::atof(argv[i + 1]);
     else if (a == "--pid") pid = std::atoi(argv[i + 1]);
     else if (a == "--label") label = argv[i + 1];
+    else if (a == "--foxglove") foxglove = std::atoi(argv[i + 1]) != 0;
   }
   if (port <= 0 || clients <= 0) {
-    std::fprintf(stderr, "usage: ws_load --port P --clients N [--seconds S] [--pid SERVER_PID] [--label NAME]\n");
+    std::fprintf(stderr, "usage: ws_load --port P --clients N [--seconds S] [--pid SERVER_PID] [--label NAME] [--foxglove 1]\n");
     return 2;
   }
   net::io_context ioc;
@@ -135,7 +154,7 @@ int main(int argc, char** argv) {
   int started = 0;
   while (connected + failed < clients) {
     while (started < clients && started - (connected + failed) < 256) {
-      auto c = std::make_shared<LoadClient>(ioc, latencies, measuring);
+      auto c = std::make_shared<LoadClient>(ioc, latencies, measuring, foxglove);
       c->start(ep, [&](bool ok) { ok ? ++connected : ++failed; });
       all.push_back(c);
       ++started;

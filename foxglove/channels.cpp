@@ -1,5 +1,6 @@
 #include "foxglove/channels.h"
 
+#include <charconv>
 #include <cmath>
 
 namespace encircle::foxglove {
@@ -76,33 +77,79 @@ std::string event_schema() {
   return s.dump();
 }
 
-json vec(const Vec3& v) { return {{"x", v.x()}, {"y", v.y()}, {"z", v.z()}}; }
-/// What a scene draws, to 0.1 mm: a drawing needs no more, and 17 digits a coordinate made the scene most of a file.
-double drawn(double x) { return std::isfinite(x) ? std::round(x * 1e4) / 1e4 : 0.0; }
-json drawn(const Vec3& v) { return {{"x", drawn(v.x())}, {"y", drawn(v.y())}, {"z", drawn(v.z())}}; }
-json or_null(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
-json pose(const Vec3& p) { return {{"position", drawn(p)}, {"orientation", {{"x", 0}, {"y", 0}, {"z", 0}, {"w", 1}}}}; }
-json color(double r, double g, double b, double a = 1.0) { return {{"r", r}, {"g", g}, {"b", b}, {"a", a}}; }
+// ---- messages, written as text: a scene is some 200 numbers, and nlohmann trees of them cost five times the
+// reading of the log frame they come from ----
 
-json entity(const json& stamp, const std::string& id) {
-  return {{"timestamp", stamp}, {"frame_id", "world"}, {"id", id}, {"lifetime", time(0)}, {"frame_locked", false},
-          {"metadata", json::array()}, {"arrows", json::array()}, {"cubes", json::array()}, {"spheres", json::array()},
-          {"cylinders", json::array()}, {"lines", json::array()}, {"triangles", json::array()}, {"texts", json::array()},
-          {"models", json::array()}};
-}
-json sphere(const Vec3& at, double diameter, const json& c) {
-  return {{"pose", pose(at)}, {"size", {{"x", diameter}, {"y", diameter}, {"z", diameter}}}, {"color", c}};
-}
-json line(int type, json points, double thickness, const json& c) {
-  return {{"type", type}, {"pose", pose(Vec3::Zero())}, {"thickness", thickness}, {"scale_invariant", false},
-          {"points", std::move(points)}, {"color", c}, {"colors", json::array()}, {"indices", json::array()}};
+/// Appends JSON text. Numbers in their shortest exact form; a scene's coordinates to 0.1 mm (a drawing needs no
+/// more, and 17 digits a coordinate made the scene most of a file); NaN and infinities as null.
+struct Text {
+  std::string out;
+  Text& raw(std::string_view s) {
+    out += s;
+    return *this;
+  }
+  Text& num(double x) {
+    if (!std::isfinite(x)) return raw("null");
+    char buf[32];
+    const auto r = std::to_chars(buf, buf + sizeof buf, x);
+    out.append(buf, r.ptr);
+    return *this;
+  }
+  Text& integer(std::int64_t x) {
+    char buf[24];
+    const auto r = std::to_chars(buf, buf + sizeof buf, x);
+    out.append(buf, r.ptr);
+    return *this;
+  }
+  Text& drawn(double x) { return num(std::isfinite(x) ? std::round(x * 1e4) / 1e4 : 0.0); }
+  Text& vec(const Vec3& v) { return raw("{\"x\":").num(v.x()).raw(",\"y\":").num(v.y()).raw(",\"z\":").num(v.z()).raw("}"); }
+  Text& point(const Vec3& v) {
+    return raw("{\"x\":").drawn(v.x()).raw(",\"y\":").drawn(v.y()).raw(",\"z\":").drawn(v.z()).raw("}");
+  }
+  Text& pose(const Vec3& p) { return raw("{\"position\":").point(p).raw(",\"orientation\":{\"x\":0,\"y\":0,\"z\":0,\"w\":1}}"); }
+  Text& time(double seconds) {
+    const std::uint64_t ns = nanoseconds(seconds);
+    return raw("{\"sec\":").integer(static_cast<std::int64_t>(ns / 1'000'000'000u))
+        .raw(",\"nsec\":").integer(static_cast<std::int64_t>(ns % 1'000'000'000u)).raw("}");
+  }
+  Text& str(std::string_view s) {  // names of flags and entities: plain ASCII, nothing to escape
+    return raw("\"").raw(s).raw("\"");
+  }
+};
+
+struct Color {
+  double r, g, b, a = 1.0;
+};
+void color(Text& t, const Color& c) {
+  t.raw("{\"r\":").num(c.r).raw(",\"g\":").num(c.g).raw(",\"b\":").num(c.b).raw(",\"a\":").num(c.a).raw("}");
 }
 
 // The dashboard's colours: agent 1 blue, agent 2 red, targets grey, the estimate orange, the truth green.
-const json kAgent[2] = {color(0.12, 0.42, 0.85), color(0.84, 0.19, 0.16)};
-const json kTarget = color(0.34, 0.38, 0.42);
-const json kEstimate = color(0.85, 0.45, 0.05);
-const json kTruth = color(0.13, 0.55, 0.24);
+constexpr Color kAgent[2] = {{0.12, 0.42, 0.85}, {0.84, 0.19, 0.16}};
+constexpr Color kTarget = {0.34, 0.38, 0.42};
+constexpr Color kDisc = {0.34, 0.38, 0.42, 0.12};
+constexpr Color kEstimate = {0.85, 0.45, 0.05};
+constexpr Color kTruth = {0.13, 0.55, 0.24};
+
+void sphere(Text& t, const Vec3& at, double diameter, const Color& c) {
+  t.raw("{\"pose\":").pose(at).raw(",\"size\":{\"x\":").num(diameter).raw(",\"y\":").num(diameter).raw(",\"z\":").num(diameter)
+      .raw("},\"color\":");
+  color(t, c);
+  t.raw("}");
+}
+
+/// One SceneEntity: every field the schema requires; `spheres`, `cylinders` and `lines` filled by the callers.
+template <class Spheres, class Cylinders, class Lines>
+void entity(Text& t, const std::string& stamp, std::string_view id, Spheres spheres, Cylinders cylinders, Lines lines) {
+  t.raw("{\"timestamp\":").raw(stamp).raw(",\"frame_id\":\"world\",\"id\":").str(id)
+      .raw(",\"lifetime\":{\"sec\":0,\"nsec\":0},\"frame_locked\":false,\"metadata\":[],\"arrows\":[],\"cubes\":[],\"spheres\":[");
+  spheres();
+  t.raw("],\"cylinders\":[");
+  cylinders();
+  t.raw("],\"lines\":[");
+  lines();
+  t.raw("],\"triangles\":[],\"texts\":[],\"models\":[]}");
+}
 
 }  // namespace
 
@@ -128,76 +175,105 @@ const std::vector<Topic>& topics() {
   return all;
 }
 
-json state(const Frame& f, const StepResult& r, const std::vector<std::string>& flag_names) {
-  json ranges = json::array();
-  for (int i = 0; i < 2; ++i)
-    for (std::size_t j = 0; j < f.target_count(); ++j) ranges.push_back(f.range_ok(i, j) ? json(f.range(i, j)) : json(nullptr));
+std::string state(const Frame& f, const StepResult& r, const std::vector<std::string>& flag_names) {
   const auto& agents = f.has_truth ? f.agents_true : f.agents;
-  return {{"k", f.k},
-          {"t", f.t},
-          {"radius", r.radius},
-          {"radius_requirement", r.radius_requirement},
-          {"as_error_norm", r.as_error.norm()},
-          {"agent_error_norms", {r.agent_errors[0].norm(), r.agent_errors[1].norm()}},
-          {"center_error_norm", f.has_truth ? json(r.center_error.norm()) : json(nullptr)},
-          {"clearance", or_null(r.clearance)},
-          {"psi", or_null(r.psi)},
-          {"center_estimate", vec(r.center_estimate)},
-          {"displacement_prediction", vec(r.displacement_prediction)},
-          {"upsilon", vec(r.upsilon)},
-          {"agents", {vec(agents[0]), vec(agents[1])}},
-          {"commands", {vec(r.commands[0]), vec(r.commands[1])}},
-          {"ranges", std::move(ranges)},
-          {"errors_from_truth", r.errors_from_truth},
-          {"flags", flag_names}};
+  Text t;
+  t.out.reserve(900);
+  t.raw("{\"k\":").integer(f.k).raw(",\"t\":").num(f.t).raw(",\"radius\":").num(r.radius)
+      .raw(",\"radius_requirement\":").num(r.radius_requirement).raw(",\"as_error_norm\":").num(r.as_error.norm())
+      .raw(",\"agent_error_norms\":[").num(r.agent_errors[0].norm()).raw(",").num(r.agent_errors[1].norm())
+      .raw("],\"center_error_norm\":");
+  if (f.has_truth) t.num(r.center_error.norm());
+  else t.raw("null");
+  t.raw(",\"clearance\":").num(r.clearance).raw(",\"psi\":").num(r.psi)
+      .raw(",\"center_estimate\":").vec(r.center_estimate).raw(",\"displacement_prediction\":").vec(r.displacement_prediction)
+      .raw(",\"upsilon\":").vec(r.upsilon).raw(",\"agents\":[").vec(agents[0]).raw(",").vec(agents[1])
+      .raw("],\"commands\":[").vec(r.commands[0]).raw(",").vec(r.commands[1]).raw("],\"ranges\":[");
+  for (int i = 0; i < 2; ++i)
+    for (std::size_t j = 0; j < f.target_count(); ++j) {
+      if (i || j) t.raw(",");
+      if (f.range_ok(i, j)) t.num(f.range(i, j));
+      else t.raw("null");
+    }
+  t.raw("],\"errors_from_truth\":").raw(r.errors_from_truth ? "true" : "false").raw(",\"flags\":[");
+  for (std::size_t i = 0; i < flag_names.size(); ++i) (i ? t.raw(",") : t).str(flag_names[i]);
+  t.raw("]}");
+  return std::move(t.out);
 }
 
-json scene(const Frame& f, const StepResult& r, const SceneStyle& style) {
-  const json stamp = time(f.t);
+std::string scene(const Frame& f, const StepResult& r, const SceneStyle& style) {
+  Text stamp_text;
+  stamp_text.time(f.t);
+  const std::string& stamp = stamp_text.out;
   const auto& agents = f.has_truth ? f.agents_true : f.agents;
-  json entities = json::array();
+  Text t;
+  t.out.reserve(8000);
+  auto none = [] {};
+  t.raw("{\"deletions\":[],\"entities\":[");
   for (int i = 0; i < 2; ++i) {
-    json e = entity(stamp, "agent" + std::to_string(i + 1));
-    e["spheres"].push_back(sphere(agents[i], 0.25, kAgent[i]));
+    if (i) t.raw(",");
     // Its point on the circle: agent 1 goes to C_hat - Upsilon, agent 2 to C_hat + Upsilon (18).
     const Vec3 point = i == 0 ? Vec3(r.center_estimate - r.upsilon) : Vec3(r.center_estimate + r.upsilon);
-    json hollow = kAgent[i];
-    hollow["a"] = 0.35;
-    e["spheres"].push_back(sphere(point, 0.18, hollow));
-    entities.push_back(std::move(e));
+    Color hollow = kAgent[i];
+    hollow.a = 0.35;
+    entity(t, stamp, i == 0 ? "agent1" : "agent2", [&] {
+      sphere(t, agents[i], 0.25, kAgent[i]);
+      t.raw(",");
+      sphere(t, point, 0.18, hollow);
+    }, none, none);
   }
-  json targets = entity(stamp, "targets");
-  for (const Vec3& s : f.targets_true) {
-    targets["spheres"].push_back(sphere(s, 0.2, kTarget));
-    json disc = {{"pose", pose(s)}, {"size", {{"x", 2 * style.b}, {"y", 2 * style.b}, {"z", 0.01}}},
-                 {"bottom_scale", 1}, {"top_scale", 1}, {"color", color(0.34, 0.38, 0.42, 0.12)}};
-    targets["cylinders"].push_back(std::move(disc));
-  }
-  entities.push_back(std::move(targets));
-  json centre = entity(stamp, "center");
-  centre["spheres"].push_back(sphere(r.center_estimate, 0.12, kEstimate));
-  if (f.has_truth) centre["spheres"].push_back(sphere(f.center_true, 0.12, kTruth));
-  json circle = json::array();
-  const std::size_t n = std::max<std::size_t>(style.circle_points, 64);
-  for (std::size_t p = 0; p < n; ++p) {
-    const double a = 2 * M_PI * static_cast<double>(p) / static_cast<double>(n);
-    circle.push_back(drawn(Vec3(r.center_estimate + r.radius * Vec3(std::cos(a), std::sin(a), 0))));
-  }
-  centre["lines"].push_back(line(1, std::move(circle), 0.03, kEstimate));  // 1: a closed loop
-  entities.push_back(std::move(centre));
-  return {{"deletions", json::array()}, {"entities", std::move(entities)}};
+  t.raw(",");
+  entity(t, stamp, "targets", [&] {
+    for (std::size_t j = 0; j < f.targets_true.size(); ++j) {
+      if (j) t.raw(",");
+      sphere(t, f.targets_true[j], 0.2, kTarget);
+    }
+  }, [&] {  // each target's disc of radius b
+    for (std::size_t j = 0; j < f.targets_true.size(); ++j) {
+      t.raw(j ? ",{\"pose\":" : "{\"pose\":").pose(f.targets_true[j]).raw(",\"size\":{\"x\":").num(2 * style.b)
+          .raw(",\"y\":").num(2 * style.b).raw(",\"z\":0.01},\"bottom_scale\":1,\"top_scale\":1,\"color\":");
+      color(t, kDisc);
+      t.raw("}");
+    }
+  }, none);
+  t.raw(",");
+  entity(t, stamp, "center", [&] {
+    sphere(t, r.center_estimate, 0.12, kEstimate);
+    if (f.has_truth) {
+      t.raw(",");
+      sphere(t, f.center_true, 0.12, kTruth);
+    }
+  }, none, [&] {  // the circle of radius r(k) about C_hat(k): a closed line, type 1
+    t.raw("{\"type\":1,\"pose\":").pose(Vec3::Zero()).raw(",\"thickness\":0.03,\"scale_invariant\":false,\"points\":[");
+    const std::size_t n = std::max<std::size_t>(style.circle_points, 64);
+    for (std::size_t p = 0; p < n; ++p) {
+      const double a = 2 * M_PI * static_cast<double>(p) / static_cast<double>(n);
+      (p ? t.raw(",") : t).point(r.center_estimate + r.radius * Vec3(std::cos(a), std::sin(a), 0));
+    }
+    t.raw("],\"color\":");
+    color(t, kEstimate);
+    t.raw(",\"colors\":[],\"indices\":[]}");
+  });
+  t.raw("]}");
+  return std::move(t.out);
 }
 
-json agent_poses(const Frame& f) {
+namespace {
+std::string poses(double seconds, const Vec3* first, std::size_t count) {
+  Text t;
+  t.raw("{\"timestamp\":").time(seconds).raw(",\"frame_id\":\"world\",\"poses\":[");
+  for (std::size_t i = 0; i < count; ++i) (i ? t.raw(",") : t).pose(first[i]);
+  t.raw("]}");
+  return std::move(t.out);
+}
+}  // namespace
+
+std::string agent_poses(const Frame& f) {
   const auto& agents = f.has_truth ? f.agents_true : f.agents;
-  return {{"timestamp", time(f.t)}, {"frame_id", "world"}, {"poses", {pose(agents[0]), pose(agents[1])}}};
+  return poses(f.t, agents.data(), agents.size());
 }
 
-json target_poses(const Frame& f) {
-  json poses = json::array();
-  for (const Vec3& s : f.targets_true) poses.push_back(pose(s));
-  return {{"timestamp", time(f.t)}, {"frame_id", "world"}, {"poses", std::move(poses)}};
-}
+std::string target_poses(const Frame& f) { return poses(f.t, f.targets_true.data(), f.targets_true.size()); }
 
 json event(std::int64_t k, double t, const std::string& kind, const json& detail) {
   return {{"k", k}, {"t", t}, {"kind", kind}, {"detail", detail.is_object() ? detail : json::object()}};

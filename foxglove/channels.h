@@ -30,14 +30,15 @@ struct SceneStyle {
   std::size_t circle_points = 64;  ///< points of the closed line r(k) around C_hat(k)
 };
 
-/// The numbers of one step, for plots (`/state.as_error_norm` against the run's time).
-nlohmann::json state(const Frame& f, const StepResult& r, const std::vector<std::string>& flag_names);
+/// The numbers of one step, for plots (`/state.as_error_norm` against the run's time). Each message is its
+/// JSON text.
+std::string state(const Frame& f, const StepResult& r, const std::vector<std::string>& flag_names);
 /// The 3-D scene of one step: agents, targets (truth when known) with their discs of radius b, the true and the
 /// estimated centre, the circle of radius r(k), each agent's point on it. Entities in frame "world".
-nlohmann::json scene(const Frame& f, const StepResult& r, const SceneStyle& style);
+std::string scene(const Frame& f, const StepResult& r, const SceneStyle& style);
 /// The agents' positions (truth when known), and the targets' (truth only; an empty list without).
-nlohmann::json agent_poses(const Frame& f);
-nlohmann::json target_poses(const Frame& f);
+std::string agent_poses(const Frame& f);
+std::string target_poses(const Frame& f);
 /// Something that happened between steps (a log's event line): its kind, step and detail.
 nlohmann::json event(std::int64_t k, double t, const std::string& kind, const nlohmann::json& detail);
 

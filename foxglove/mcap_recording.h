@@ -3,6 +3,7 @@
 // one per event; written by `encircle export --mcap` (and, later, by recordings).
 #include "foxglove/channels.h"
 #include "mcap/mcap_writer.h"
+#include "replay/log_reader.h"
 
 #include <filesystem>
 #include <map>
@@ -27,5 +28,10 @@ class McapRecording {
   SceneStyle style_;
   std::uint16_t channel_[5] = {};
 };
+
+/// `log` whole as MCAP at `out`: each frame's topics, each event on /events in the log's order; the message
+/// count. Throws LogError (a frame that does not decode, naming its line) or mcap::WriteError; either way an
+/// output left incomplete is removed.
+std::uint64_t export_log(const LogReader& log, const std::filesystem::path& out, mcap::Compression compression);
 
 }  // namespace encircle::foxglove

@@ -307,7 +307,7 @@ void Session::publish_state() {
     const Frame& f = *v.frame;
     const StepResult& res = r.result();
     topics->time_ns = foxglove::nanoseconds(f.t);
-    auto text = [](const json& j) { return std::make_shared<const std::string>(j.dump(-1, ' ', false, json::error_handler_t::replace)); };
+    auto text = [](std::string s) { return std::make_shared<const std::string>(std::move(s)); };
     topics->messages[foxglove::kState] = text(foxglove::state(f, res, log_format::flag_names(res.flags)));
     topics->messages[foxglove::kScene] = text(foxglove::scene(f, res, {r.gains().b}));
     topics->messages[foxglove::kAgents] = text(foxglove::agent_poses(f));
