@@ -149,11 +149,17 @@ void FoxgloveSession::deliver_topics(std::shared_ptr<const TopicFrame> frame) {
   last_frame_ = frame;
   if (subscriptions_.empty()) return;
   std::vector<Outgoing> messages;
-  messages.push_back({std::make_shared<const std::string>(fp::time(frame->time_ns)), true});
-  for (const auto& [sub, channel] : subscriptions_) {
-    const std::size_t topic = channel - 1;
-    if (topic < frame->messages.size() && frame->messages[topic])
-      messages.push_back({std::make_shared<const std::string>(fp::message_data(sub, frame->time_ns, *frame->messages[topic])), true});
+  {
+    std::lock_guard lock(frame->framed_mutex);
+    if (!frame->time_frame) frame->time_frame = std::make_shared<const std::string>(fp::time(frame->time_ns));
+    messages.push_back({frame->time_frame, true});
+    for (const auto& [sub, channel] : subscriptions_) {
+      const std::size_t topic = channel - 1;
+      if (topic >= frame->messages.size() || !frame->messages[topic]) continue;
+      SharedText& framed = frame->framed[{sub, channel}];
+      if (!framed) framed = std::make_shared<const std::string>(fp::message_data(sub, frame->time_ns, *frame->messages[topic]));
+      messages.push_back({framed, true});
+    }
   }
   set_latest(std::move(messages));
 }

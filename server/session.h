@@ -22,6 +22,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <map>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -56,6 +57,11 @@ struct SessionOptions {
 struct TopicFrame {
   std::uint64_t time_ns = 0;
   std::array<SharedText, 4> messages;  ///< by foxglove::TopicIndex: kState, kScene, kAgents, kTargets
+  /// The framed messages as the connections send them, kept by (subscription id, topic) and built once: clients
+  /// that chose the same subscription ids (most do, counting from 0 or 1) share the very bytes. Any thread.
+  mutable std::mutex framed_mutex;
+  mutable std::map<std::pair<std::uint32_t, std::uint32_t>, SharedText> framed;
+  mutable SharedText time_frame;
 };
 
 /// Called on the session thread. Each must hand the text over and return at once.
