@@ -149,6 +149,24 @@ test('gains are parameters: get, set, refused with a status, and the change seen
   client.close();
 });
 
+test('session events come as /events messages and as status: a gain change, a source switch', async () => {
+  const { client, got } = connect();
+  await until('channels', () => got.channels.length === 5);
+  const sub = client.subscribe(channel(got, '/events').id);
+  const dashboard = new WebSocket(`ws://127.0.0.1:${port}/ws`);
+  await new Promise((r) => dashboard.on('open', r));
+  dashboard.send(JSON.stringify({ type: 'set_gains', id: 1, gains: { rho: 0.04 } }));
+  const gains = await until('a gains event', () => got.messages.find((m) => m.sub === sub && m.data.kind === 'gains'));
+  assert.strictEqual(gains.data.detail.changed.rho, 0.04);
+  assert.strictEqual(typeof gains.data.k, 'number');
+  dashboard.send(JSON.stringify({ type: 'select_source', id: 2, source: { kind: 'scenario', name: 'paper' } }));
+  const status = await until('a source status', () => got.status.find((s) => s.id === 'source'));
+  assert.match(status.message, /^source: paper \(scenario\), run \d+/);
+  assert.strictEqual(status.level, 0);
+  dashboard.close();
+  client.close();
+});
+
 test('bad messages get an error status and the connection goes on', async () => {
   const { client, got } = connect();
   await until('channels', () => got.channels.length === 5);
