@@ -169,8 +169,12 @@ test('switching the source to another scenario restarts the view', async () => {
   await until('new source in hello', () => page.evaluate(() => window.encircle.hello().source.name === 'paper-drift'));
   const k = await page.evaluate(() => window.encircle.latest().k);
   assert.ok(k < 50, `the view restarted from the new run's first steps (k = ${k})`);
-  const plottedFrom = await page.evaluate(() => window.encircle.plotData('plot-as')[0][0]);
-  assert.ok(plottedFrom < 50, 'the plots were cleared for the new run');
+  // The plots hold the new run only: emptied at the switch, then filled from its history (an answer that can
+  // take a while on a slow server, so waited for) and its states, never beyond its newest step.
+  await until('the plots hold the new run', () => page.evaluate(() => {
+    const xs = window.encircle.plotData('plot-as')[0];
+    return xs.length > 0 && xs[0] === 0 && xs[xs.length - 1] <= window.encircle.latest().k;
+  }));
   await until('the new run plays', () => page.evaluate(() => window.encircle.latest().k >= 10));
   assert.strictEqual(await page.inputValue('#speed'), '3', 'the speed picker shows the server\'s speed');
   assert.deepStrictEqual(pageErrors, []);
