@@ -153,11 +153,6 @@ void entity(Text& t, const std::string& stamp, std::string_view id, Spheres sphe
 
 }  // namespace
 
-json time(double seconds) {
-  const std::uint64_t ns = nanoseconds(seconds);
-  return {{"sec", ns / 1'000'000'000u}, {"nsec", ns % 1'000'000'000u}};
-}
-
 std::uint64_t nanoseconds(double seconds) {
   if (!(seconds > 0)) return 0;
   if (seconds > 1.8e10) return 18'000'000'000'000'000'000u;  // past 570 years: held, as a uint64 of ns must be

@@ -42,8 +42,7 @@ std::string target_poses(const Frame& f);
 /// Something that happened between steps (a log's event line): its kind, step and detail.
 nlohmann::json event(std::int64_t k, double t, const std::string& kind, const nlohmann::json& detail);
 
-/// Seconds as the tools' time: {"sec", "nsec"}; and as MCAP log time in nanoseconds (negative times clamp to 0).
-nlohmann::json time(double seconds);
+/// Seconds as the tools' time in nanoseconds (MCAP log time, Foxglove stamps; negative times and NaN clamp to 0).
 std::uint64_t nanoseconds(double seconds);
 
 }  // namespace encircle::foxglove

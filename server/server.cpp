@@ -68,6 +68,23 @@ std::shared_ptr<WebSocketSession> client_by_id(const std::weak_ptr<Server::Conte
   return nullptr;
 }
 
+/// The newest of a stream (a state, a step's topics) to every client. One network thread runs every connection,
+/// so one handler can deliver to all of them: a post per client per state (a thousand allocations and queue
+/// operations at 30 Hz) is the cost this saves. With more threads, each client's strand gets its own post.
+template <class Item>
+void to_every_client(const std::weak_ptr<Server::Context>& weak, Item item, void (WebSocketSession::*deliver)(Item),
+                     void (WebSocketSession::*post_to)(Item)) {
+  auto c = weak.lock();
+  if (!c) return;
+  if (c->options.threads == 1) {
+    net::post(c->ioc, [clients = c->snapshot_clients(), item = std::move(item), deliver] {
+      for (const auto& client : clients) ((*client).*deliver)(item);
+    });
+    return;
+  }
+  for (auto& client : c->snapshot_clients()) ((*client).*post_to)(item);
+}
+
 class Listener : public std::enable_shared_from_this<Listener> {
  public:
   Listener(Server::Context& context, tcp::endpoint endpoint) : context_(context), acceptor_(context.ioc) {
@@ -145,17 +162,7 @@ Server::Server(ServerOptions options) : context_(std::make_shared<Context>(std::
   std::weak_ptr<Context> weak = context_;
   SessionHandlers handlers;
   handlers.state = [weak](SharedText text) {
-    auto c = weak.lock();
-    if (!c) return;
-    if (c->options.threads == 1) {
-      // One network thread runs every connection, so one handler can deliver to all of them: a post per
-      // client per state (a thousand allocations and queue operations at 30 Hz) is the cost this saves.
-      net::post(c->ioc, [clients = c->snapshot_clients(), text = std::move(text)] {
-        for (const auto& client : clients) client->deliver_state(text);
-      });
-      return;
-    }
-    for (auto& client : c->snapshot_clients()) client->send_state(text);
+    to_every_client(weak, std::move(text), &WebSocketSession::deliver_state, &WebSocketSession::send_state);
   };
   handlers.broadcast = [weak](SharedText text) {
     if (auto c = weak.lock())
@@ -168,15 +175,7 @@ Server::Server(ServerOptions options) : context_(std::make_shared<Context>(std::
     if (auto client = client_by_id(weak, to)) client->send_deflated(std::move(text));
   };
   handlers.topics = [weak](std::shared_ptr<const TopicFrame> frame) {
-    auto c = weak.lock();
-    if (!c) return;
-    if (c->options.threads == 1) {
-      net::post(c->ioc, [clients = c->snapshot_clients(), frame = std::move(frame)] {
-        for (const auto& client : clients) client->deliver_topics(frame);
-      });
-      return;
-    }
-    for (auto& client : c->snapshot_clients()) client->send_topics(frame);
+    to_every_client(weak, std::move(frame), &WebSocketSession::deliver_topics, &WebSocketSession::send_topics);
   };
   handlers.topic_listeners = [weak] {
     auto c = weak.lock();

@@ -55,9 +55,7 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   void enqueue(SharedText message, bool binary = false);
   /// The newest of a stream (a state, a step's topics): replaces what of the last one is still unsent.
   void set_latest(std::vector<Outgoing> messages);
-  void close_with(boost::beast::websocket::close_code code, const std::string& reason);
   bool take_command_token(double cost);
-  bool write_stalled() const;
 
   Server::Context& context_;
   const ClientId id_;
@@ -71,6 +69,8 @@ class WebSocketSession : public std::enable_shared_from_this<WebSocketSession> {
   void handle_text(const std::string& text);
   void write_next();
   void on_write(boost::system::error_code ec, std::size_t bytes);
+  void close_with(boost::beast::websocket::close_code code, const std::string& reason);
+  bool write_stalled() const;
   void drop(const char* why);
 
   boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;

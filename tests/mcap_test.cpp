@@ -66,7 +66,12 @@ TEST(Foxglove, TimesAreSecondsAndNanosecondsNeverNegative) {
   EXPECT_EQ(foxglove::nanoseconds(1.5), 1'500'000'000u);
   EXPECT_EQ(foxglove::nanoseconds(-2.0), 0u);
   EXPECT_EQ(foxglove::nanoseconds(std::nan("")), 0u);
-  EXPECT_EQ(foxglove::time(2.25), nlohmann::json({{"sec", 2}, {"nsec", 250000000}}));
+  Frame f;
+  f.t = 2.25;
+  f.ranges.assign(2, 1.0);
+  f.range_valid.assign(2, 1);
+  const auto scene = nlohmann::json::parse(foxglove::scene(f, StepResult{}, {}));
+  EXPECT_EQ(scene["entities"][0]["timestamp"], nlohmann::json({{"sec", 2}, {"nsec", 250000000}}));
 }
 
 }  // namespace

@@ -506,8 +506,8 @@
   }
   function trail(ctx, xs, ys, tx, ty, color) {
     if (xs.len < 2) return;
-    // One device pixel wide: Skia draws such a line as a hairline, a fifth of the cost of a 1.5 px stroke (on a
-    // CPU-rendered page the trails were a third of its work at 10x).
+    // One device pixel wide: Skia draws such a line as a hairline, far cheaper than a 1.5 px stroke (on a
+    // CPU-rendered page the 1.5 px trails were about a third of its work at 10x; docs/performance.md).
     ctx.strokeStyle = color; ctx.globalAlpha = 0.55; ctx.lineWidth = 1; ctx.beginPath();
     for (let i = 0; i < xs.len; i++) { const X = tx(xs.at(i)), Y = ty(ys.at(i)); i ? ctx.lineTo(X, Y) : ctx.moveTo(X, Y); }
     ctx.stroke(); ctx.globalAlpha = 1;
