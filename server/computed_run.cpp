@@ -128,6 +128,7 @@ protocol::PlayView ComputedRun::play(const Pace& pace, bool recording) const {
   p.finished = finished_;
   p.mode = mode();
   p.recording = recording;
+  p.t = frame_.t;
   return p;
 }
 

@@ -3,6 +3,9 @@
 #include "foxglove/channels.h"
 #include "server/protocol.h"
 
+#include <cmath>
+#include <cstring>
+
 namespace encircle::foxglove_protocol {
 
 using nlohmann::json;
@@ -66,9 +69,18 @@ std::string choose_subprotocol(std::string_view offered) {
   return "";
 }
 
-std::string server_info(const std::string& name, const json& metadata, const std::string& session_id) {
-  return dump({{"op", "serverInfo"}, {"name", name}, {"capabilities", {"parameters", "parametersSubscribe", "time"}},
-               {"metadata", metadata}, {"sessionId", session_id}});
+std::string server_info(const std::string& name, const json& metadata, const std::string& session_id,
+                        std::optional<std::pair<std::uint64_t, std::uint64_t>> playback) {
+  json j = {{"op", "serverInfo"}, {"name", name}, {"capabilities", {"parameters", "parametersSubscribe", "time"}},
+            {"metadata", metadata}, {"sessionId", session_id}};
+  if (playback) {
+    // Times as {sec, nsec}: nanoseconds beyond 2^53 would not survive a JSON number.
+    auto stamp = [](std::uint64_t ns) { return json{{"sec", ns / 1'000'000'000u}, {"nsec", ns % 1'000'000'000u}}; };
+    j["capabilities"].push_back("playbackControl");
+    j["dataStartTime"] = stamp(playback->first);
+    j["dataEndTime"] = stamp(playback->second);
+  }
+  return dump(j);
 }
 
 std::string advertise() {
@@ -137,6 +149,51 @@ std::string time(std::uint64_t time_ns) {
   std::string out(1, '\x02');
   u64(out, time_ns);
   return out;
+}
+
+std::string playback_state(PlaybackStatus status, std::uint64_t time_ns, float speed, bool did_seek,
+                           const std::string& request_id) {
+  std::string out(1, '\x05');
+  out += static_cast<char>(status);
+  u64(out, time_ns);
+  std::uint32_t speed_bits = 0;
+  std::memcpy(&speed_bits, &speed, 4);
+  u32(out, speed_bits);
+  out += static_cast<char>(did_seek ? 1 : 0);
+  u32(out, static_cast<std::uint32_t>(request_id.size()));
+  out += request_id;
+  return out;
+}
+
+ClientMessage parse_binary(std::string_view data) {
+  if (data.empty()) return failed("an empty binary message");
+  const auto op = static_cast<unsigned char>(data[0]);
+  if (op != 3)
+    return failed("binary op " + std::to_string(op) + " is not accepted: this server offers no clientPublish or services");
+  // op 3: command (1 byte), speed (f32), had seek (1 byte), seek time (u64), request id length (u32), request id.
+  constexpr std::size_t kFixed = 1 + 1 + 4 + 1 + 8 + 4;
+  if (data.size() < kFixed) return failed("playback control: " + std::to_string(data.size()) + " bytes, at least 19 expected");
+  auto le = [&](std::size_t at, int bytes) {
+    std::uint64_t v = 0;
+    for (int i = bytes - 1; i >= 0; --i) v = v << 8 | static_cast<unsigned char>(data[at + i]);
+    return v;
+  };
+  ClientMessage m;
+  const auto command = static_cast<unsigned char>(data[1]);
+  if (command > 1) return failed("playback control: command " + std::to_string(command) + " (0 play, 1 pause)");
+  m.playback.play = command == 0;
+  const auto speed_bits = static_cast<std::uint32_t>(le(2, 4));
+  std::memcpy(&m.playback.speed, &speed_bits, 4);
+  if (!std::isfinite(m.playback.speed) || m.playback.speed <= 0)
+    return failed("playback control: speed must be a positive number");
+  if (data[6] != 0) m.playback.seek_ns = le(7, 8);
+  const std::uint64_t id_length = le(15, 4);
+  if (id_length > 64 || id_length != data.size() - kFixed)
+    return failed("playback control: request id of " + std::to_string(id_length) + " bytes in a message with " +
+                  std::to_string(data.size() - kFixed) + " after the fixed part (at most 64)");
+  m.id = std::string(data.substr(kFixed));
+  m.op = ClientMessage::Op::playback;
+  return m;
 }
 
 ClientMessage parse(std::string_view text) {

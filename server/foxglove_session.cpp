@@ -2,6 +2,10 @@
 
 #include "foxglove/channels.h"
 #include "server/foxglove_protocol.h"
+#include "replay/player_clock.h"
+
+#include <algorithm>
+#include <cstdio>
 
 namespace encircle {
 
@@ -19,15 +23,76 @@ FoxgloveSession::~FoxgloveSession() {
 void FoxgloveSession::on_open() {
   ++context_.foxglove_clients;
   counted_ = true;
+  send_server_info();
+  send_text(fp::advertise());
+}
+
+void FoxgloveSession::send_server_info() {
   const json hello = json::parse(context_.session->hello(can_control_, !context_.options.control_token.empty()), nullptr, false);
   json metadata = {{"program", "encircle " ENCIRCLE_VERSION}};
+  std::optional<std::pair<std::uint64_t, std::uint64_t>> playback;
+  replay_time_range_.reset();
   if (hello.is_object() && hello.contains("source")) {
     metadata["source"] = hello["source"].value("name", std::string());
     metadata["source_kind"] = hello["source"].value("kind", std::string());
   }
+  if (hello.is_object() && hello.contains("play")) {
+    const json& play = hello["play"];
+    const json range = play.value("time_range", json());
+    if (play.value("mode", std::string()) == "replay" && range.is_array() && range.size() == 2 && range[0].is_number() &&
+        range[1].is_number()) {
+      replay_time_range_ = {range[0].get<double>(), range[1].get<double>()};
+      playback = {{foxglove::nanoseconds(replay_time_range_->first), foxglove::nanoseconds(replay_time_range_->second)}};
+    }
+  }
   metadata["can_control"] = can_control_ ? "true" : "false";
-  send_text(fp::server_info("encircle", metadata, std::to_string(context_.started_us)));
-  send_text(fp::advertise());
+  send_text(fp::server_info("encircle", metadata, std::to_string(context_.started_us), playback));
+}
+
+void FoxgloveSession::send_playback_state(const json& play, bool did_seek, const std::string& request_id) {
+  if (!play.is_object()) return;
+  const auto status = play.value("finished", false) ? fp::PlaybackStatus::ended
+                    : play.value("playing", false)  ? fp::PlaybackStatus::playing
+                                                    : fp::PlaybackStatus::paused;
+  enqueue(std::make_shared<const std::string>(fp::playback_state(status, foxglove::nanoseconds(play.value("t", 0.0)),
+                                                                 static_cast<float>(play.value("speed", 1.0)), did_seek,
+                                                                 request_id)),
+          true);
+}
+
+void FoxgloveSession::request_playback(const fp::ClientMessage& m) {
+  if (!can_control_)
+    return send_text(fp::status(fp::Level::error, "this connection may watch but not control the replay: the server was "
+                                                  "started with --control-token; connect with ?token=... in the URL"));
+  if (!replay_time_range_)
+    return send_text(fp::status(fp::Level::error, "playback control applies to replays; the run on now is not one"));
+  if (pending_playback_.size() >= 4)
+    return send_text(fp::status(fp::Level::error, "playback control: 4 requests already wait for the loop; this one was ignored"));
+  const std::int64_t n = next_command_++;
+  std::vector<protocol::Command> commands;
+  auto submit = [&](protocol::Command::Action action, const std::string& suffix) -> protocol::Command& {
+    protocol::Command& c = commands.emplace_back();
+    c.type = protocol::Command::Type::control;
+    c.action = action;
+    c.id = "foxglove-" + std::to_string(n) + suffix;
+    return c;
+  };
+  if (m.playback.seek_ns) {
+    // The client's time is the run's clock; a replay seeks by the time since its first frame.
+    submit(protocol::Command::Action::seek, "-seek").seek_time =
+        std::max(0.0, static_cast<double>(*m.playback.seek_ns) / 1e9 - replay_time_range_->first);
+  }
+  const double speed = std::clamp(static_cast<double>(m.playback.speed), PlayerClock::kMinSpeed, PlayerClock::kMaxSpeed);
+  if (speed != static_cast<double>(m.playback.speed)) {
+    char text[160];
+    std::snprintf(text, sizeof text, "a replay plays at %gx to %gx; %gx asked, %gx used", PlayerClock::kMinSpeed,
+                  PlayerClock::kMaxSpeed, static_cast<double>(m.playback.speed), speed);
+    send_text(fp::status(fp::Level::warning, text));
+  }
+  submit(protocol::Command::Action::speed, "-speed").speed = speed;
+  submit(m.playback.play ? protocol::Command::Action::play : protocol::Command::Action::pause, "");
+  pending_playback_[n] = {m.id.value_or(""), m.playback.seek_ns.has_value()};
+  for (auto& c : commands) context_.session->submit(id_, std::move(c));
 }
 
 json FoxgloveSession::current_gains() const {
@@ -39,8 +104,7 @@ json FoxgloveSession::current_gains() const {
 }
 
 void FoxgloveSession::on_message(const std::string& data, bool text) {
-  if (!text) return send_text(fp::status(fp::Level::error, "binary messages are not accepted: this server offers no clientPublish or services"));
-  fp::ClientMessage m = fp::parse(data);
+  fp::ClientMessage m = text ? fp::parse(data) : fp::parse_binary(data);
   const double cost = m.op == fp::ClientMessage::Op::get_parameters ? 5.0 : 1.0;
   if (!take_command_token(cost))
     return send_text(fp::status(fp::Level::error, "rate limit: too many requests a second; this one was ignored"));
@@ -102,6 +166,7 @@ void FoxgloveSession::on_message(const std::string& data, bool text) {
       context_.session->submit(id_, std::move(c));
       break;
     }
+    case Op::playback: request_playback(m); break;
     case Op::ignored: break;
   }
 }
@@ -113,7 +178,17 @@ void FoxgloveSession::on_session_message(SharedText message) {
   if (type == "ack" || type == "error") {
     const json& id = m.contains("id") ? m["id"] : json();
     if (!id.is_string() || id.get_ref<const std::string&>().rfind("foxglove-", 0) != 0) return;
-    const auto it = pending_sets_.find(std::atoll(id.get_ref<const std::string&>().c_str() + 9));
+    const std::string& id_text = id.get_ref<const std::string&>();
+    const std::int64_t n = std::atoll(id_text.c_str() + 9);
+    if (const auto pb = pending_playback_.find(n); pb != pending_playback_.end()) {
+      // A playback request is a seek, a speed and a play or pause; the last one's answer says where the replay is.
+      if (type == "error") send_text(fp::status(fp::Level::error, "playback control: " + m.value("reason", std::string())));
+      if (id_text.find("-", 9) != std::string::npos) return;  // "-seek", "-speed": not the last
+      send_playback_state(m.value("play", json()), pb->second.did_seek, pb->second.request_id);
+      pending_playback_.erase(pb);
+      return;
+    }
+    const auto it = pending_sets_.find(n);
     if (it == pending_sets_.end()) return;
     const std::optional<std::string> request = it->second;
     pending_sets_.erase(it);
@@ -129,7 +204,16 @@ void FoxgloveSession::on_session_message(SharedText message) {
     return;
   }
   if (type != "event") return;
-  if (m.value("event", std::string()) == "gains" && (all_parameters_ || !parameter_subscriptions_.empty())) {
+  const std::string event = m.value("event", std::string());
+  if (event == "source" || event == "reset") send_server_info();  // another run: its playback range, or none
+  // A replay moved by someone else (the dashboard, another tool) or reaching its end: the new playback state.
+  if (replay_time_range_ && event == "control" && m.value("by", std::uint64_t{0}) != id_)
+    send_playback_state(m.value("play", json()), m.value("action", std::string()) == "seek", "");
+  if (replay_time_range_ && event == "finished") {
+    json play = {{"finished", true}, {"playing", false}, {"speed", 1.0}, {"t", last_frame_ ? last_frame_->time_ns / 1e9 : 0.0}};
+    send_playback_state(play, false, "");
+  }
+  if (event == "gains" && (all_parameters_ || !parameter_subscriptions_.empty())) {
     std::vector<std::string> names;
     const json changed = m.value("changed", json::object());  // held: items() of a temporary would dangle
     for (const auto& [name, v] : changed.items())

@@ -373,6 +373,8 @@ json play(const PlayView& p) {
   json j = {{"playing", p.playing}, {"speed", p.speed}, {"finished", p.finished}, {"mode", p.mode},
             {"recording", p.recording}};
   if (p.loop) j["loop"] = *p.loop;
+  j["t"] = p.t;
+  if (p.time_range) j["time_range"] = {p.time_range->first, p.time_range->second};
   return j;
 }
 

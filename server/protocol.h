@@ -107,6 +107,9 @@ struct PlayView {
   const char* mode = "live";        ///< "live", "recorded_input" or "replay"
   bool recording = false;
   std::optional<bool> loop;         ///< replays only
+  double t = 0;                     ///< the time of the step on screen [s]
+  /// Replays only: the first and the last frame's time [s] (what a player's seek bar spans).
+  std::optional<std::pair<double, double>> time_range;
 };
 
 struct HelloView {

@@ -18,6 +18,17 @@ ReplayRun::ReplayRun(std::shared_ptr<const LogReader> log, const Pace& pace)
   clock_.set_speed(pace.speed > 0 ? pace.speed : PlayerClock::kMaxSpeed);
   gains_ = log_->gains_at(log_->step_of(0));
   set_outside_proof(gains_);
+  // The recorded times of the first and last frame (a frame that does not read: its step times dt).
+  auto time_of = [&](std::size_t index) {
+    log_format::Record rec;
+    try {
+      log_->read(index, rec);
+      return rec.frame.t;
+    } catch (const LogError&) {
+      return static_cast<double>(log_->step_of(index)) * dt_;
+    }
+  };
+  time_range_ = {time_of(0), time_of(log_->frame_count() - 1)};
 }
 
 void ReplayRun::begin(Pace&) {
@@ -121,6 +132,8 @@ protocol::PlayView ReplayRun::play(const Pace&, bool recording) const {
   p.mode = "replay";
   p.recording = recording;
   p.loop = clock_.looping();
+  p.t = frame_.t;
+  p.time_range = time_range_;
   return p;
 }
 

@@ -35,6 +35,7 @@ class ReplayRun final : public Run {
   PlayerClock clock_;
   std::size_t shown_ = 0;  ///< the frame on screen
   Clock::time_point last_tick_{};
+  std::pair<double, double> time_range_;  ///< the first and the last frame's recorded time [s]
   /// Frame i's row once decoded (k < 0: not yet), so a second history (a seek, a reconnect) is read from memory:
   /// decoding is ~40 us a frame. Kept for logs of at most StepHistory::kMaxRows frames (56 MB at most).
   /// Touched only on the session thread, like everything else in a Run.

@@ -3,6 +3,9 @@
 // dashboard client, clients coming and going while topics are published. The official client's view is
 // tests/e2e/foxglove.test.js.
 #include "server_support.h"
+#include "server/foxglove_protocol.h"
+
+#include <cstring>
 
 #include <gtest/gtest.h>
 
@@ -32,6 +35,52 @@ json read_text_until(Client& c, const std::function<bool(const json&)>& pred, in
       if (pred(m)) return m;
     }
   return nullptr;
+}
+
+TEST(FoxgloveProtocol, PlaybackRequestsAreReadAndPlaybackStatesWritten) {
+  namespace fp = foxglove_protocol;
+  // pause at 2x after a seek to 10 s, id "r1": the layout of the SDK's spec (op 3).
+  std::string request("\x03\x01", 2);
+  const float two = 2.0f;
+  std::uint32_t bits = 0;
+  std::memcpy(&bits, &two, 4);
+  for (int i = 0; i < 4; ++i) request += static_cast<char>(bits >> (8 * i));
+  request += '\x01';
+  for (int i = 0; i < 8; ++i) request += static_cast<char>(10'000'000'000ull >> (8 * i));
+  request += std::string("\x02\x00\x00\x00r1", 6);
+  const fp::ClientMessage m = fp::parse_binary(request);
+  ASSERT_EQ(m.error, "");
+  EXPECT_EQ(m.op, fp::ClientMessage::Op::playback);
+  EXPECT_FALSE(m.playback.play);
+  EXPECT_EQ(m.playback.speed, 2.0f);
+  EXPECT_EQ(m.playback.seek_ns, 10'000'000'000ull);
+  EXPECT_EQ(m.id, "r1");
+
+  std::string no_seek = request;
+  no_seek[6] = 0;
+  EXPECT_FALSE(fp::parse_binary(no_seek).playback.seek_ns.has_value());
+  EXPECT_NE(fp::parse_binary(request.substr(0, 18)).error.find("at least 19"), std::string::npos);
+  EXPECT_NE(fp::parse_binary(request + "x").error.find("request id of 2 bytes"), std::string::npos);
+  std::string bad_command = request;
+  bad_command[1] = 7;
+  EXPECT_NE(fp::parse_binary(bad_command).error.find("command 7"), std::string::npos);
+  std::string zero_speed = request;
+  for (int i = 2; i < 6; ++i) zero_speed[i] = 0;
+  EXPECT_NE(fp::parse_binary(zero_speed).error.find("speed"), std::string::npos);
+  EXPECT_NE(fp::parse_binary(std::string("\x01\x00", 2)).error.find("binary op 1"), std::string::npos);
+
+  const std::string state = fp::playback_state(fp::PlaybackStatus::ended, 24'900'000'000ull, 1.5f, true, "r1");
+  ASSERT_EQ(state.size(), 1u + 1 + 8 + 4 + 1 + 4 + 2);
+  EXPECT_EQ(state[0], 5);
+  EXPECT_EQ(state[1], 3);
+  EXPECT_EQ(u64_at(state, 2), 24'900'000'000ull);
+  float speed = 0;
+  const std::uint32_t speed_bits = u32_at(state, 10);
+  std::memcpy(&speed, &speed_bits, 4);
+  EXPECT_EQ(speed, 1.5f);
+  EXPECT_EQ(state[14], 1);
+  EXPECT_EQ(u32_at(state, 15), 2u);
+  EXPECT_EQ(state.substr(19), "r1");
 }
 
 TEST_F(ServerTest, AFoxgloveClientGetsTheChannelsAndEachStepOnItsSubscriptions) {

@@ -4,7 +4,9 @@
 const { test, before, after } = require('node:test');
 const assert = require('node:assert');
 const path = require('node:path');
-const { spawn } = require('node:child_process');
+const { spawn, spawnSync } = require('node:child_process');
+const fs = require('node:fs');
+const os = require('node:os');
 const WebSocket = require('ws');
 const { FoxgloveClient } = require('@foxglove/ws-protocol');
 const schemas = require('@foxglove/schemas/jsonschema');
@@ -29,19 +31,25 @@ function until(what, predicate, ms = 10000) {
   });
 }
 
-before(async () => {
-  server = spawn(binary, ['serve', '--port', '0', '--speed', '5', '--repeat', '--scenario', scenario], { stdio: ['ignore', 'pipe', 'inherit'] });
-  port = await new Promise((resolve, reject) => {
+/// `encircle serve ARGS` on a free port; resolves to [process, port].
+async function serve(args) {
+  const child = spawn(binary, ['serve', '--port', '0', ...args], { stdio: ['ignore', 'pipe', 'inherit'] });
+  const at = await new Promise((resolve, reject) => {
     let out = '';
-    server.stdout.on('data', (d) => { out += d; const m = /127\.0\.0\.1:(\d+)\//.exec(out); if (m) resolve(Number(m[1])); });
-    server.on('exit', (code) => reject(new Error('server exited with ' + code)));
+    child.stdout.on('data', (d) => { out += d; const m = /127\.0\.0\.1:(\d+)\//.exec(out); if (m) resolve(Number(m[1])); });
+    child.on('exit', (code) => reject(new Error('server exited with ' + code)));
   });
+  return [child, at];
+}
+
+before(async () => {
+  [server, port] = await serve(['--speed', '5', '--repeat', '--scenario', scenario]);
 });
 after(() => server.kill('SIGTERM'));
 
 /// A FoxgloveClient on `target`, offering `protocols`; what it received, by kind.
-function connect(target = '/', protocols = [FoxgloveClient.SUPPORTED_SUBPROTOCOL]) {
-  const ws = new WebSocket(`ws://127.0.0.1:${port}${target}`, protocols);
+function connect(target = '/', protocols = [FoxgloveClient.SUPPORTED_SUBPROTOCOL], at = port) {
+  const ws = new WebSocket(`ws://127.0.0.1:${at}${target}`, protocols);
   const client = new FoxgloveClient({ ws });
   const got = { serverInfo: null, channels: [], messages: [], times: [], status: [], parameters: [], errors: [], ws };
   client.on('serverInfo', (m) => { got.serverInfo = m; });
@@ -50,7 +58,17 @@ function connect(target = '/', protocols = [FoxgloveClient.SUPPORTED_SUBPROTOCOL
   client.on('time', (m) => got.times.push(m.timestamp));
   client.on('status', (m) => got.status.push(m));
   client.on('parameterValues', (m) => got.parameters.push(m));
-  client.on('error', (e) => got.errors.push(String(e)));
+  // This client version reports PlaybackState (op 5) as an unknown opcode; every other error is kept.
+  client.on('error', (e) => { if (!/opcode in binary message: 5/.test(String(e))) got.errors.push(String(e)); });
+  // PlaybackState (binary op 5), which this client version does not decode: read from the socket itself.
+  got.playback = [];
+  ws.on('message', (data, isBinary) => {
+    const b = Buffer.from(data);  // an ArrayBuffer: the client sets binaryType
+    if (!isBinary || b[0] !== 5) return;
+    const idLength = b.readUInt32LE(15);
+    got.playback.push({ status: b[1], time: b.readBigUInt64LE(2), speed: b.readFloatLE(10), didSeek: b[14] === 1,
+                        requestId: b.subarray(19, 19 + idLength).toString() });
+  });
   return { client, got };
 }
 const channel = (got, topic) => got.channels.find((c) => c.topic === topic);
@@ -176,13 +194,15 @@ test('bad messages get an error status and the connection goes on', async () => 
   ws.send(JSON.stringify({ op: 'subscribe', subscriptions: [{ id: 1, channelId: 99 }] }));
   ws.send(JSON.stringify({ op: 'fetchAsset', uri: 'file:///etc/passwd', requestId: 1 }));
   ws.send(Buffer.from([1, 0, 0, 0, 0]));
-  await until('five errors', () => got.status.filter((s) => s.level === 2).length >= 5);
+  ws.send(Buffer.from([3, 0, 0, 0]));
+  await until('six errors', () => got.status.filter((s) => s.level === 2).length >= 6);
   const text = got.status.map((s) => s.message).join(' | ');
   assert.match(text, /not a JSON object/);
   assert.match(text, /uint32/);
   assert.match(text, /no channel 99/);
   assert.match(text, /fetchAsset is not offered/);
-  assert.match(text, /binary messages are not accepted/);
+  assert.match(text, /binary op 1 is not accepted/);
+  assert.match(text, /playback control: 4 bytes, at least 19 expected/);
   const sub = client.subscribe(channel(got, '/state').id);
   await until('still served', () => got.messages.some((m) => m.sub === sub));
   client.close();
@@ -198,4 +218,71 @@ test('a Foxglove offer at another path, and no offer at /, are refused', async (
     });
     assert.strictEqual(status, 404, target);
   }
+});
+
+/// A playback control request (binary op 3): command 0 play / 1 pause, speed, seek time [ns] or none, request id.
+function playbackRequest(command, speed, seekNs, requestId) {
+  const id = Buffer.from(requestId);
+  const b = Buffer.alloc(19 + id.length);
+  b[0] = 3;
+  b[1] = command;
+  b.writeFloatLE(speed, 2);
+  b[6] = seekNs === null ? 0 : 1;
+  b.writeBigUInt64LE(BigInt(seekNs ?? 0), 7);
+  b.writeUInt32LE(id.length, 15);
+  id.copy(b, 19);
+  return b;
+}
+
+test('a replay offers playback control: pause, seek, speed and play from the client, PlaybackState back', async () => {
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'encircle-foxglove-'));
+  const log = path.join(dir, 'paper.jsonl');
+  const run = spawnSync(binary, ['run', '--scenario', scenario, '--out', log], { encoding: 'utf8' });
+  assert.strictEqual(run.status, 0, run.stderr);
+  const [replay, at] = await serve(['--log', log, '--logs', dir]);
+  try {
+    const { client, got } = connect('/', [FoxgloveClient.SUPPORTED_SUBPROTOCOL], at);
+    await until('channels', () => got.serverInfo && got.channels.length === 5);
+    assert.ok(got.serverInfo.capabilities.includes('playbackControl'));
+    // The log's first and last frame's time.
+    const frames = fs.readFileSync(log, 'utf8').trim().split('\n').map((l) => JSON.parse(l)).filter((l) => l.type === 'frame');
+    const ns = (s) => s.sec * 1e9 + s.nsec;
+    assert.strictEqual(ns(got.serverInfo.dataStartTime), Math.round(frames[0].t * 1e9));
+    assert.strictEqual(ns(got.serverInfo.dataEndTime), Math.round(frames[frames.length - 1].t * 1e9));
+    const sub = client.subscribe(channel(got, '/state').id);
+
+    got.ws.send(playbackRequest(1, 2, 10e9, 'seek-1'));
+    const paused = await until('the answer to seek-1', () => got.playback.find((p) => p.requestId === 'seek-1'));
+    assert.deepStrictEqual([paused.status, paused.time, paused.speed, paused.didSeek], [1, 10000000000n, 2, true]);
+    await until('/state at k = 100', () => got.messages.some((m) => m.sub === sub && m.data.k === 100 && m.time === 10000000000n));
+
+    got.ws.send(playbackRequest(0, 100, null, 'play-1'));
+    const playing = await until('the answer to play-1', () => got.playback.find((p) => p.requestId === 'play-1'));
+    assert.strictEqual(playing.status, 0);
+    assert.strictEqual(playing.speed, 20);  // a replay's fastest
+    assert.ok(got.status.some((s) => s.level === 1 && /20x/.test(s.message)), 'a warning says the speed was limited');
+    assert.strictEqual(playing.didSeek, false);
+
+    // Paused from the dashboard: the Foxglove client is told, with no request id.
+    const dashboard = new WebSocket(`ws://127.0.0.1:${at}/ws`);
+    await new Promise((r) => dashboard.on('open', r));
+    dashboard.send(JSON.stringify({ type: 'control', id: 1, action: 'pause' }));
+    const told = await until('a PlaybackState after the dashboard paused', () => got.playback.find((p) => p.requestId === '' && p.status === 1));
+    assert.ok(told.time > 10000000000n);
+    dashboard.close();
+    client.close();
+  } finally {
+    replay.kill('SIGTERM');
+    fs.rmSync(dir, { recursive: true, force: true });
+  }
+});
+
+test('playback control on a live run is refused with a status', async () => {
+  const { client, got } = connect();
+  await until('serverInfo', () => got.serverInfo);
+  assert.ok(!got.serverInfo.capabilities.includes('playbackControl'));
+  got.ws.send(playbackRequest(1, 1, null, 'x'));
+  const refusal = await until('a refusal', () => got.status.find((s) => /playback control applies to replays/.test(s.message)));
+  assert.strictEqual(refusal.level, 2);
+  client.close();
 });

@@ -1,12 +1,13 @@
 // libFuzzer harness: one WebSocket text message through the command parser, then any gains it carries through
-// the gain parser and validation, as the session does; and the same bytes as a Foxglove client's message (a
-// Foxglove connection's parser). Must never crash; errors are values.
+// the gain parser and validation, as the session does; and the same bytes as a Foxglove client's message, as text and as binary
+// (a Foxglove connection's two parsers). Must never crash; errors are values.
 #include "core/gains.h"
 #include "json/json_read.h"
 #include "sensors/scenario.h"
 #include "server/foxglove_protocol.h"
 #include "server/protocol.h"
 
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -18,6 +19,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const foxglove_protocol::ClientMessage fox = foxglove_protocol::parse(text);
   if (fox.error.empty() == (fox.op == foxglove_protocol::ClientMessage::Op::ignored)) std::abort();  // one of them
   if (fox.subscriptions.size() > foxglove_protocol::kMaxSubscriptions || fox.names.size() > foxglove_protocol::kMaxParameterNames)
+    std::abort();
+  // The same bytes as a binary Foxglove message (a playback control request, or a refusal).
+  const foxglove_protocol::ClientMessage binary = foxglove_protocol::parse_binary(text);
+  if (binary.error.empty() != (binary.op == foxglove_protocol::ClientMessage::Op::playback)) std::abort();
+  if (binary.op == foxglove_protocol::ClientMessage::Op::playback &&
+      (!(binary.playback.speed > 0) || !std::isfinite(binary.playback.speed) || !binary.id || binary.id->size() > 64))
     std::abort();
   const protocol::Parsed p = protocol::parse_command(text);
   if (p.command.has_value() == !p.error.empty()) std::abort();  // exactly one of command and error
