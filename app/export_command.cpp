@@ -1,6 +1,6 @@
 #include "app/export_command.h"
 
-#include "foxglove/mcap_recording.h"
+#include "replay/mcap_log.h"
 #include "replay/log_format.h"
 #include "replay/log_reader.h"
 
@@ -34,7 +34,7 @@ constexpr const char* kUsage =
 /// Every frame and event of the log as MCAP (docs/foxglove.md); an output left incomplete is removed.
 int write_mcap(const LogReader& reader, const std::string& out, mcap::Compression compression) {
   try {
-    const std::uint64_t messages = foxglove::export_log(reader, out, compression);
+    const std::uint64_t messages = export_log(reader, out, compression);
     std::fprintf(stderr, "encircle export: %s: %llu messages from %zu frames\n", out.c_str(),
                  static_cast<unsigned long long>(messages), reader.frame_count());
   } catch (const mcap::WriteError& e) {

@@ -2,7 +2,7 @@
 
 #include "core/closed_loop.h"
 #include "replay/log_format.h"
-#include "replay/log_writer.h"
+#include "replay/run_log.h"
 #include "json/json_read.h"
 #include "sensors/scenario.h"
 #include "sensors/rig.h"
@@ -98,12 +98,13 @@ void progress(std::int64_t done, std::int64_t total, double seconds) {
 
 void print_run_help(std::FILE* to) {
   std::fprintf(to,
-               "usage: encircle run (--scenario FILE.json | --rig FILE.json) [--out LOG.jsonl] [--steps N] [--seed S]\n"
+               "usage: encircle run (--scenario FILE.json | --rig FILE.json) [--out LOG.jsonl|LOG.mcap] [--steps N] [--seed S]\n"
                "                    [--estimator NAME] [--settle K] [--summary]\n"
                "  --scenario FILE   a simulated run (docs/scenario-format.md)\n"
                "  --rig FILE        ranges from outside: pose streams (UDP, TUM files) or cameras (docs/sources.md);\n"
                "                    a live rig waits for its poses and needs --steps\n"
-               "  --out LOG         write the log (docs/log-format.md); '-' writes it to stdout; none: no log\n"
+               "  --out LOG         write the log (docs/log-format.md): JSON lines, or MCAP for a name ending in .mcap;\n"
+               "                    '-' writes JSON lines to stdout; none: no log\n"
                "  --steps N         run N steps instead of the scenario's or rig's\n"
                "  --seed S          seed for every random draw instead of the scenario's noise.seed\n"
                "  --estimator NAME  centre estimator:\n"
@@ -174,16 +175,10 @@ int run_command(const std::vector<std::string>& args) {
     return 2;
   }
 
-  LogWriter log;
-  if (!opt->out.empty()) {
-    if (!log.open(opt->out)) {
-      std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
-      return 1;
-    }
-    if (!log.write(log_format::header(header))) {
-      std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
-      return 1;
-    }
+  RunLog log;  // JSON lines, or MCAP for a name ending in .mcap
+  if (!opt->out.empty() && !log.open(opt->out, header)) {
+    std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
+    return 1;
   }
 
   ClosedLoop closed(gains, setup, opt->settle);
@@ -218,7 +213,7 @@ int run_command(const std::vector<std::string>& args) {
         std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
     closed.step(*source, [&](const Frame& f, const StepResult& r) {
-      if (log.is_open() && !log.write(log_format::frame(f, r, outside)) && !log_failed) {
+      if (log.is_open() && !log.frame(f, r, outside) && !log_failed) {
         log_failed = true;
         std::fprintf(stderr, "encircle run: %s; the run goes on without it\n", log.error().c_str());
       }

@@ -2,7 +2,7 @@
 // (the floor any indexer pays) as the baseline; and its export to MCAP beside reading every frame of it. The log
 // is written once into the system's temp folder.
 #include "core/closed_loop.h"
-#include "foxglove/mcap_recording.h"
+#include "replay/mcap_log.h"
 #include "replay/log_reader.h"
 #include "replay/log_writer.h"
 #include "sensors/scenario.h"
@@ -115,7 +115,7 @@ void BM_ExportMcap(benchmark::State& state) {  // `encircle export LOG --mcap OU
   std::uint64_t bytes = 0;
   for (auto _ : state) {
     std::filesystem::remove(out);
-    benchmark::DoNotOptimize(foxglove::export_log(r, out, mcap::Compression::zstd));
+    benchmark::DoNotOptimize(export_log(r, out, mcap::Compression::zstd));
     bytes = std::filesystem::file_size(out);
   }
   std::filesystem::remove(out);

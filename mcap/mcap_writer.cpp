@@ -6,6 +6,7 @@
 #include <cerrno>
 #include <cstring>
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 namespace encircle::mcap {
@@ -200,6 +201,17 @@ void Writer::flush_chunk() {
   chunk_indexes_.push_back(std::move(index));
   chunk_.clear();
   chunk_message_index_.clear();
+}
+
+void Writer::flush() {
+  if (closed_) return;
+  flush_chunk();
+  if (std::fflush(file_) != 0) throw WriteError(path_.string() + ": write failed at byte " + std::to_string(offset_) + " (" + std::strerror(errno) + ")");
+}
+
+bool Writer::still_linked() const {
+  struct stat st{};
+  return !file_ || ::fstat(::fileno(file_), &st) != 0 || st.st_nlink > 0;
 }
 
 void Writer::close() {

@@ -42,10 +42,16 @@ class Writer {
                             const std::map<std::string, std::string>& metadata = {});
   /// One message at `log_time_ns` (also its publish time); the channel's own sequence number counts from 0.
   void write(std::uint16_t channel_id, std::uint64_t log_time_ns, std::string_view data);
+  /// Ends the open chunk and hands everything to the file, so that the file cut off here (a crash) still holds
+  /// every message so far; WriteError when a write fails.
+  void flush();
   /// Finishes the file; WriteError when a write fails.
   void close();
 
   std::uint64_t message_count() const { return message_count_; }
+  std::uint64_t bytes() const { return offset_; }
+  /// False once the file has been deleted (or its folder removed) since it was created.
+  bool still_linked() const;
 
  private:
   struct Schema {

@@ -1,6 +1,7 @@
 #include "replay/log_reader.h"
 
 #include "json/json_read.h"
+#include "replay/mcap_log.h"
 #include "sensors/scenario.h"
 
 #include <algorithm>
@@ -38,7 +39,71 @@ bool step_after(std::string_view line, std::string_view prefix, std::int64_t& k)
 
 }  // namespace
 
-std::string LogReader::where(std::size_t line) const { return path_.string() + ":" + std::to_string(line); }
+std::string LogReader::where(std::size_t line) const {
+  // An MCAP log's lines are the messages of its /log channel, counted from 1 as a file's lines are.
+  return path_.string() + (mcap_ ? ": /log line " : ":") + std::to_string(line);
+}
+
+void LogReader::index_line(std::string_view text, std::uint64_t start, std::size_t line) {
+  if (!text.empty() && text.back() == '\r') text.remove_suffix(1);  // CRLF line ends (a log edited on Windows)
+  if (text.size() > (line == 1 ? kMaxHeaderBytes : kMaxLineBytes))
+    throw LogError(where(line) + ": line of " + std::to_string(text.size()) + " bytes; a log's " +
+                   (line == 1 ? "header is at most 4 MiB" : "lines are at most 1 MiB (a frame of 1000 targets is ~100 kB)"));
+  std::int64_t k = 0;
+  if (line == 1) {
+    json j = json::parse(text, nullptr, false);
+    if (j.is_discarded() || !j.is_object())
+      throw LogError(where(1) + ": not an encircle log (the first line is not a JSON header)");
+    try {
+      header_ = log_format::parse_header(j);
+    } catch (const json_read::Error& e) {
+      throw LogError(where(1) + ": " + e.what());
+    }
+    header_json_ = std::move(j);
+    header_text_ = std::string(text);
+    return;
+  }
+  if (text.empty()) return;
+  if (step_after(text, R"({"type":"frame","k":)", k)) {
+    if (text.back() != '}') throw LogError(where(line) + ": malformed line (a frame that does not end with '}')");
+    if (!frames_.empty() && k <= frames_.back().k)
+      throw LogError(where(line) + ": step " + std::to_string(k) + " after step " + std::to_string(frames_.back().k) +
+                     ": frames must be in increasing order");
+    frames_.push_back({start, static_cast<std::uint32_t>(text.size()), line, k});
+    return;
+  }
+  // Anything else is parsed in full: events (few), and lines written by hand in another key order.
+  json j = json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) throw LogError(where(line) + ": malformed line (not a JSON object)");
+  const std::string type = j.contains("type") && j["type"].is_string() ? j["type"].get<std::string>() : "";
+  if (type == "event") {
+    if (events_.size() >= kMaxEvents)
+      throw LogError(where(line) + ": more than " + std::to_string(kMaxEvents) + " events; a log holds at most that many");
+    const std::int64_t event_k = j.contains("k") && j["k"].is_number_integer() ? j["k"].get<std::int64_t>() : 0;
+    events_.push_back({event_k, line});
+    event_lines_.push_back({start, static_cast<std::uint32_t>(text.size()), line, event_k});
+    if (j.value("event", json()) == "gains" && j.contains("gains")) {
+      try {
+        // Each change on the gains in force before it, read once here instead of once per frame shown; kept in
+        // step order (events come in order; one that does not is put in its place).
+        const auto at = std::upper_bound(gains_changes_.begin(), gains_changes_.end(), event_k,
+                                         [](std::int64_t v, const auto& change) { return v < change.first; });
+        const Gains before = at == gains_changes_.begin() ? header_.gains : std::prev(at)->second;
+        gains_changes_.insert(at, {event_k, parse_gains(j["gains"], "gains", before)});
+      } catch (const json_read::Error&) {
+        // A gains event this program cannot read keeps the gains before it.
+      }
+    }
+  } else if (type == "frame") {
+    if (!j.contains("k") || !j["k"].is_number_integer()) throw LogError(where(line) + ": a frame without an integer \"k\"");
+    k = j["k"].get<std::int64_t>();
+    if (!frames_.empty() && k <= frames_.back().k)
+      throw LogError(where(line) + ": frames must be in increasing order of k");
+    frames_.push_back({start, static_cast<std::uint32_t>(text.size()), line, k});
+  } else {
+    throw LogError(where(line) + ": unknown line type \"" + type + "\" (expected frame or event)");
+  }
+}
 
 LogReader::LogReader(const std::filesystem::path& file) : path_(file) {
   fd_ = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
@@ -49,71 +114,19 @@ LogReader::LogReader(const std::filesystem::path& file) : path_(file) {
     throw LogError(path_.string() + ": not a regular file");
   }
   try {
+    char magic[8] = {};
+    if (::pread(fd_, magic, sizeof magic, 0) == static_cast<ssize_t>(sizeof magic) &&
+        mcap::Reader::is_mcap(std::string_view(magic, sizeof magic))) {
+      ::close(fd_);
+      fd_ = -1;
+      index_mcap();
+      return;
+    }
     // One pass over the file in large blocks: find every line, classify it by its first bytes.
     std::vector<char> block(4u << 20);
     std::string carry;  // a line split across blocks
     std::uint64_t offset = 0, line_start = 0;
     std::size_t line = 0;
-    auto on_line = [&](std::string_view text, std::uint64_t start) {
-      ++line;
-      if (!text.empty() && text.back() == '\r') text.remove_suffix(1);  // CRLF line ends (a log edited on Windows)
-      if (text.size() > (line == 1 ? kMaxHeaderBytes : kMaxLineBytes))
-        throw LogError(where(line) + ": line of " + std::to_string(text.size()) + " bytes; a log's " +
-                       (line == 1 ? "header is at most 4 MiB" : "lines are at most 1 MiB (a frame of 1000 targets is ~100 kB)"));
-      std::int64_t k = 0;
-      if (line == 1) {
-        json j = json::parse(text, nullptr, false);
-        if (j.is_discarded() || !j.is_object())
-          throw LogError(where(1) + ": not an encircle log (the first line is not a JSON header)");
-        try {
-          header_ = log_format::parse_header(j);
-        } catch (const json_read::Error& e) {
-          throw LogError(where(1) + ": " + e.what());
-        }
-        header_json_ = std::move(j);
-        return;
-      }
-      if (text.empty()) return;
-      if (step_after(text, R"({"type":"frame","k":)", k)) {
-        if (text.back() != '}') throw LogError(where(line) + ": malformed line (a frame that does not end with '}')");
-        if (!frames_.empty() && k <= frames_.back().k)
-          throw LogError(where(line) + ": step " + std::to_string(k) + " after step " + std::to_string(frames_.back().k) +
-                         ": frames must be in increasing order");
-        frames_.push_back({start, static_cast<std::uint32_t>(text.size()), line, k});
-        return;
-      }
-      // Anything else is parsed in full: events (few), and lines written by hand in another key order.
-      json j = json::parse(text, nullptr, false);
-      if (j.is_discarded() || !j.is_object()) throw LogError(where(line) + ": malformed line (not a JSON object)");
-      const std::string type = j.contains("type") && j["type"].is_string() ? j["type"].get<std::string>() : "";
-      if (type == "event") {
-        if (events_.size() >= kMaxEvents)
-          throw LogError(where(line) + ": more than " + std::to_string(kMaxEvents) + " events; a log holds at most that many");
-        const std::int64_t event_k = j.contains("k") && j["k"].is_number_integer() ? j["k"].get<std::int64_t>() : 0;
-        events_.push_back({event_k, line});
-        event_lines_.push_back({start, static_cast<std::uint32_t>(text.size()), line, event_k});
-        if (j.value("event", json()) == "gains" && j.contains("gains")) {
-          try {
-            // Each change on the gains in force before it, read once here instead of once per frame shown; kept in
-            // step order (events come in order; one that does not is put in its place).
-            const auto at = std::upper_bound(gains_changes_.begin(), gains_changes_.end(), event_k,
-                                             [](std::int64_t v, const auto& change) { return v < change.first; });
-            const Gains before = at == gains_changes_.begin() ? header_.gains : std::prev(at)->second;
-            gains_changes_.insert(at, {event_k, parse_gains(j["gains"], "gains", before)});
-          } catch (const json_read::Error&) {
-            // A gains event this program cannot read keeps the gains before it.
-          }
-        }
-      } else if (type == "frame") {
-        if (!j.contains("k") || !j["k"].is_number_integer()) throw LogError(where(line) + ": a frame without an integer \"k\"");
-        k = j["k"].get<std::int64_t>();
-        if (!frames_.empty() && k <= frames_.back().k)
-          throw LogError(where(line) + ": frames must be in increasing order of k");
-        frames_.push_back({start, static_cast<std::uint32_t>(text.size()), line, k});
-      } else {
-        throw LogError(where(line) + ": unknown line type \"" + type + "\" (expected frame or event)");
-      }
-    };
     for (;;) {
       const ssize_t n = ::pread(fd_, block.data(), block.size(), static_cast<off_t>(offset));
       if (n < 0) throw LogError(path_.string() + ": read failed (" + std::strerror(errno) + ")");
@@ -131,10 +144,10 @@ LogReader::LogReader(const std::filesystem::path& file) : path_(file) {
         }
         const std::size_t end = static_cast<const char*>(nl) - block.data();
         if (carry.empty()) {
-          on_line(std::string_view(block.data() + pos, end - pos), line_start);
+          index_line(std::string_view(block.data() + pos, end - pos), line_start, ++line);
         } else {
           carry.append(block.data() + pos, end - pos);
-          on_line(carry, line_start);
+          index_line(carry, line_start, ++line);
           carry.clear();
         }
         pos = end + 1;
@@ -147,7 +160,7 @@ LogReader::LogReader(const std::filesystem::path& file) : path_(file) {
       // The last line has no newline: a recording that was cut off. Keep it if it is whole, else report it.
       const bool whole = !json::parse(carry, nullptr, false).is_discarded();
       if (line == 0 || whole) {
-        on_line(carry, line_start);
+        index_line(carry, line_start, ++line);
       } else {
         warning_ = where(line + 1) + ": the last line is truncated (the recording was cut off); it was skipped, the " +
                    std::to_string(frames_.size()) + " frames before it read normally";
@@ -161,6 +174,30 @@ LogReader::LogReader(const std::filesystem::path& file) : path_(file) {
   }
 }
 
+void LogReader::index_mcap() {
+  try {
+    mcap_ = std::make_unique<mcap::Reader>(path_);
+    const auto channel = mcap_->channel_id(kLogTopic);
+    if (!channel)
+      throw LogError(path_.string() + ": an MCAP file without encircle's /log channel; encircle replays the MCAP files it "
+                                      "records or exports (docs/log-format.md)");
+    if (mcap_->channels().at(*channel).message_encoding != "json")
+      throw LogError(path_.string() + ": the /log channel's messages are not \"json\"");
+    std::size_t line = 0;
+    mcap_->for_each([&](const mcap::Reader::Message& m, std::string_view data) {
+      if (m.channel != *channel) return;
+      mcap_lines_.push_back(m);
+      index_line(data, mcap_lines_.size() - 1, ++line);
+    });
+    if (line == 0) throw LogError(path_.string() + ": the /log channel has no header line");
+    if (!mcap_->warning().empty())
+      warning_ = mcap_->warning() + " (" + std::to_string(frames_.size()) + " frames read)";
+  } catch (const mcap::ReadError& e) {
+    throw LogError(e.what());
+  }
+  if (frames_.empty()) throw LogError(path_.string() + ": the log has a header but no frames");
+}
+
 LogReader::~LogReader() {
   if (fd_ >= 0) ::close(fd_);
 }
@@ -171,6 +208,13 @@ std::size_t LogReader::index_of_step(std::int64_t k) const {
 }
 
 std::string LogReader::read_line(const FrameIndex& at) const {
+  if (mcap_) {
+    try {
+      return mcap_->read(mcap_lines_.at(at.offset));
+    } catch (const mcap::ReadError& e) {
+      throw LogError(where(at.line) + ": " + e.what());
+    }
+  }
   std::string text(at.length, '\0');
   std::size_t done = 0;
   while (done < text.size()) {
@@ -188,8 +232,12 @@ json LogReader::read_json(std::size_t index) const {
   return j;
 }
 
-void LogReader::read(std::size_t index, log_format::Record& out) const {
-  const json j = read_json(index);
+void LogReader::read(std::size_t index, log_format::Record& out, std::string* text) const {
+  const FrameIndex& at = frames_.at(index);
+  std::string line = read_line(at);
+  const json j = json::parse(line, nullptr, false);
+  if (j.is_discarded()) throw LogError(where(at.line) + ": malformed line (not valid JSON)");
+  if (text) *text = std::move(line);
   try {
     log_format::parse_frame(j, header_.targets, out);
   } catch (const json_read::Error& e) {
@@ -202,6 +250,8 @@ Gains LogReader::gains_at(std::int64_t k) const {
                                       [](std::int64_t v, const auto& change) { return v < change.first; });
   return after == gains_changes_.begin() ? header_.gains : std::prev(after)->second;
 }
+
+std::string LogReader::event_text(std::size_t index) const { return read_line(event_lines_.at(index)); }
 
 json LogReader::read_event(std::size_t index) const {
   const FrameIndex& at = event_lines_.at(index);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstring>
 
 namespace encircle {
 
@@ -10,7 +11,7 @@ Recorder::Recorder(Options options)
       tokens_(std::max(1.0, options_.files_per_minute)),
       tokens_at_(std::chrono::steady_clock::now()) {}
 
-std::string Recorder::start(const std::string& source_name, const log_format::Header& header) {
+std::string Recorder::start(const std::string& source_name, const log_format::Header& header, RunLog::Format format) {
   if (writer_.is_open()) return "";
   reason_ = refuse_new_file(measure_folder(options_.dir), options_.quota, 0, options_.folder);
   if (!reason_.empty()) return reason_;
@@ -31,19 +32,21 @@ std::string Recorder::start(const std::string& source_name, const log_format::He
   std::string stamp = log_format::utc_now_iso8601();
   std::replace(stamp.begin(), stamp.end(), ':', '-');
   std::string base = source_name;
-  if (base.size() > 6 && base.substr(base.size() - 6) == ".jsonl") base.resize(base.size() - 6);
+  for (const char* ext : {".jsonl", ".mcap"})
+    if (base.size() > std::strlen(ext) && base.ends_with(ext)) base.resize(base.size() - std::strlen(ext));
   bool opened = false;
   for (int n = 0; n < 1000 && !opened; ++n) {  // a new recording never overwrites an old one
-    opened = writer_.open(options_.dir / (base + "-" + stamp + (n ? "-" + std::to_string(n) : "") + ".jsonl"));
+    opened = writer_.open(options_.dir / (base + "-" + stamp + (n ? "-" + std::to_string(n) : "") + RunLog::extension(format)),
+                          header);
     if (!opened && writer_.error().find("File exists") == std::string::npos) break;
   }
-  if (!opened) return reason_ = writer_.error();
-  tokens_ -= 1.0;
-  usage_ = measure_folder(options_.dir);
-  if (!writer_.write(log_format::header(header))) {
-    stop(writer_.error());
+  if (!opened) {
+    reason_ = writer_.error();
+    writer_.close();
     return reason_;
   }
+  tokens_ -= 1.0;
+  usage_ = measure_folder(options_.dir);
   return "";
 }
 
@@ -55,7 +58,7 @@ bool Recorder::stop(std::string reason) {
 
 bool Recorder::frame(const Frame& f, const StepResult& r, const std::vector<std::string>& gains_outside_proof) {
   if (!writer_.is_open()) return false;
-  if (!writer_.write(log_format::frame(f, r, gains_outside_proof))) return stop(writer_.error());
+  if (!writer_.frame(f, r, gains_outside_proof)) return stop(writer_.error());
   // At --speed 0 a run writes 100 MB a second: the quota is looked at every frame once it is near.
   if (usage_.bytes + writer_.bytes() > options_.quota.max_bytes) return check();
   return true;
@@ -63,7 +66,7 @@ bool Recorder::frame(const Frame& f, const StepResult& r, const std::vector<std:
 
 bool Recorder::event(std::int64_t k, const std::string& kind, const nlohmann::json& body) {
   if (!writer_.is_open()) return false;
-  if (!writer_.write(log_format::event(k, kind, body))) return stop(writer_.error());
+  if (!writer_.event(k, kind, body)) return stop(writer_.error());
   return true;
 }
 

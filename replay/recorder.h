@@ -1,11 +1,11 @@
 #pragma once
-// Recording a session's runs into a folder, one log per run: a new name each time (SOURCE-UTCSTAMP[-N].jsonl, never
-// an existing file), within the folder's quota (log_store.h) and a rate of new files, and stopped with the reason
+// Recording a session's runs into a folder, one log per run: a new name each time (SOURCE-UTCSTAMP[-N].jsonl or
+// .mcap, never an existing file), within the folder's quota (log_store.h) and a rate of new files, and stopped with the reason
 // when its file is deleted, its folder removed, its disk full or the quota reached. The session says what to
 // write; the recorder says whether it could.
 #include "replay/log_format.h"
 #include "replay/log_store.h"
-#include "replay/log_writer.h"
+#include "replay/run_log.h"
 
 #include <chrono>
 #include <filesystem>
@@ -24,9 +24,10 @@ class Recorder {
   };
   explicit Recorder(Options options);
 
-  /// A new file for a run of `source_name` (a file name; ".jsonl" dropped), its header first. Returns why it
-  /// cannot (quota, rate, the folder): empty when it is recording.
-  [[nodiscard]] std::string start(const std::string& source_name, const log_format::Header& header);
+  /// A new file for a run of `source_name` (a file name; ".jsonl" or ".mcap" dropped) in `format`, its header
+  /// first. Returns why it cannot (quota, rate, the folder): empty when it is recording.
+  [[nodiscard]] std::string start(const std::string& source_name, const log_format::Header& header,
+                                  RunLog::Format format = RunLog::Format::jsonl);
   /// One step, one event; false when the recording had to stop (reason()).
   [[nodiscard]] bool frame(const Frame& f, const StepResult& r, const std::vector<std::string>& gains_outside_proof);
   [[nodiscard]] bool event(std::int64_t k, const std::string& kind, const nlohmann::json& body);
@@ -45,7 +46,7 @@ class Recorder {
   bool stop(std::string reason);
 
   Options options_;
-  LogWriter writer_;
+  RunLog writer_;
   FolderUsage usage_;  ///< the folder when the current file was started
   double tokens_;
   std::chrono::steady_clock::time_point tokens_at_;

@@ -1,10 +1,14 @@
-// The MCAP writer's own guarantees (tests/e2e/mcap.test.js reads whole files back with the official readers).
+// The MCAP writer's and reader's own guarantees (tests/e2e/mcap.test.js reads whole files back with the official
+// readers): what is written reads back, in order, compressed or not; a file cut off anywhere reads up to its last
+// whole chunk; a damaged or foreign file is refused with its offset and reason.
 #include "foxglove/channels.h"
+#include "mcap/mcap_reader.h"
 #include "mcap/mcap_writer.h"
 
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <set>
 #include <sstream>
 
 namespace encircle {
@@ -59,6 +63,132 @@ TEST(Mcap, AMessageOnAChannelThatDoesNotExistIsRefused) {
   mcap::Writer w(path, mcap::Compression::zstd, "test");
   EXPECT_THROW(w.write(3, 0, "{}"), std::invalid_argument);
   EXPECT_THROW(w.add_channel(7, "/x", "json"), std::invalid_argument);
+  std::filesystem::remove(path);
+}
+
+void spit(const std::filesystem::path& p, const std::string& bytes) {
+  std::ofstream out(p, std::ios::binary | std::ios::trunc);
+  out << bytes;
+}
+
+/// A file of `n` messages on two channels (the second every third message), each `size` bytes, a chunk flushed
+/// every `per_chunk` messages (0: only when full).
+std::filesystem::path written(const std::string& name, mcap::Compression compression, int n, std::size_t size, int per_chunk) {
+  const auto path = std::filesystem::temp_directory_path() / name;
+  std::filesystem::remove(path);
+  mcap::Writer w(path, compression, "test");
+  const auto a = w.add_channel(w.add_schema("a", "jsonschema", "{}"), "/a", "json", {{"k", "v"}});
+  const auto b = w.add_channel(w.add_schema("b", "jsonschema", "{}"), "/b", "json");
+  for (int i = 0; i < n; ++i) {
+    std::string data = std::to_string(i) + ":";
+    data.resize(size, static_cast<char>('a' + i % 26));
+    w.write(i % 3 == 2 ? b : a, 1000u * static_cast<std::uint64_t>(i), data);
+    if (per_chunk && (i + 1) % per_chunk == 0) w.flush();
+  }
+  w.close();
+  return path;
+}
+
+std::vector<std::pair<mcap::Reader::Message, std::string>> all_messages(mcap::Reader& r) {
+  std::vector<std::pair<mcap::Reader::Message, std::string>> out;
+  r.for_each([&](const mcap::Reader::Message& m, std::string_view data) { out.emplace_back(m, std::string(data)); });
+  return out;
+}
+
+TEST(McapReader, ReadsBackWhatWasWrittenInOrderCompressedOrNot) {
+  for (const auto compression : {mcap::Compression::none, mcap::Compression::zstd}) {
+    // 3000 messages of 1 kB: three chunks and a bit.
+    const auto path = written("encircle_mcap_read.mcap", compression, 3000, 1000, 0);
+    mcap::Reader r(path);
+    EXPECT_EQ(r.warning(), "");
+    ASSERT_EQ(r.channels().size(), 2u);
+    EXPECT_EQ(r.channels().at(*r.channel_id("/a")).metadata.at("k"), "v");
+    EXPECT_EQ(r.schemas().at(r.channels().at(*r.channel_id("/b")).schema_id).name, "b");
+    EXPECT_FALSE(r.channel_id("/c"));
+    const auto messages = all_messages(r);
+    ASSERT_EQ(messages.size(), 3000u);
+    std::set<std::uint32_t> chunks;
+    for (int i = 0; i < 3000; ++i) {
+      const auto& [m, data] = messages[i];
+      EXPECT_EQ(m.log_time, 1000u * i);
+      EXPECT_EQ(m.channel, *r.channel_id(i % 3 == 2 ? "/b" : "/a"));
+      ASSERT_EQ(data.size(), 1000u);
+      EXPECT_EQ(data.substr(0, data.find(':')), std::to_string(i));
+      chunks.insert(m.chunk);
+    }
+    EXPECT_EQ(chunks.size(), 3u);
+    // Read again out of order, as a seek does: through the chunk each is in.
+    for (int i : {2999, 0, 1500, 1501, 7})
+      EXPECT_EQ(r.read(messages[i].first), messages[i].second) << i;
+    std::filesystem::remove(path);
+  }
+}
+
+TEST(McapReader, AFileCutOffAnywhereReadsItsWholeChunksWithAWarning) {
+  // A recording flushed every 5 messages: 8 chunks of 5. Cut at every 7th byte: what is whole still reads.
+  const auto path = written("encircle_mcap_cut.mcap", mcap::Compression::zstd, 40, 300, 5);
+  const std::string bytes = slurp(path);
+  const auto cut_path = std::filesystem::temp_directory_path() / "encircle_mcap_cut_prefix.mcap";
+  std::size_t last = 0;
+  for (std::size_t cut = 0; cut < bytes.size(); cut += 7) {
+    spit(cut_path, bytes.substr(0, cut));
+    try {
+      mcap::Reader r(cut_path);
+      const auto messages = all_messages(r);
+      EXPECT_NE(r.warning(), "") << cut;
+      EXPECT_EQ(messages.size() % 5, 0u) << cut;  // whole chunks only
+      EXPECT_GE(messages.size(), last) << cut;    // never fewer for a longer file
+      last = messages.size();
+      for (std::size_t i = 0; i < messages.size(); ++i) EXPECT_EQ(messages[i].first.log_time, 1000u * i);
+    } catch (const mcap::ReadError& e) {
+      // Only a file cut before its header ends is not an MCAP file at all.
+      EXPECT_LT(cut, 8u + 9u + 4u + 4u + 4u) << cut << ": " << e.what();
+    }
+  }
+  EXPECT_EQ(last, 40u);  // the data section whole, the summary cut: every message
+  std::filesystem::remove(cut_path);
+  std::filesystem::remove(path);
+}
+
+TEST(McapReader, ADamagedOrForeignFileIsRefusedWithItsOffsetAndReason) {
+  const auto path = written("encircle_mcap_damaged.mcap", mcap::Compression::zstd, 50, 200, 10);
+  const std::string bytes = slurp(path);
+  const auto bad = std::filesystem::temp_directory_path() / "encircle_mcap_bad.mcap";
+  auto refusal = [&](const std::string& content) -> std::string {
+    spit(bad, content);
+    try {
+      mcap::Reader r(bad);
+      all_messages(r);
+    } catch (const mcap::ReadError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  // A byte of the first chunk's compressed records flipped.
+  const std::size_t zstd_at = bytes.find("zstd");
+  ASSERT_NE(zstd_at, std::string::npos);
+  std::string flipped = bytes;
+  flipped[zstd_at + 4 + 8 + 20] ^= 0x5A;
+  {
+    const std::string why = refusal(flipped);
+    EXPECT_NE(why.find(bad.string() + ": offset "), std::string::npos) << why;
+    EXPECT_TRUE(why.find("CRC") != std::string::npos || why.find("decompress") != std::string::npos) << why;
+  }
+  // A byte of the summary flipped.
+  std::uint64_t summary_start = 0;
+  for (int i = 0; i < 8; ++i) summary_start |= std::uint64_t(static_cast<unsigned char>(bytes[bytes.size() - 37 + 9 + i])) << (8 * i);
+  std::string summary = bytes;
+  summary[summary_start + 12] ^= 0x01;
+  EXPECT_NE(refusal(summary).find("the summary's CRC does not match"), std::string::npos);
+  // A compression this reader does not know.
+  std::string lz4 = bytes;
+  lz4.replace(zstd_at, 4, "lz4x");
+  EXPECT_NE(refusal(lz4).find("chunk compression \"lz4x\" is not read here"), std::string::npos) << refusal(lz4);
+  // Not MCAP at all; empty; the magic alone.
+  EXPECT_NE(refusal("{\"type\":\"header\"}\n").find("not an MCAP file"), std::string::npos);
+  EXPECT_NE(refusal("").find("not an MCAP file"), std::string::npos);
+  EXPECT_EQ(refusal(bytes.substr(0, 8)), "");  // a recording cut off at once: no records, a warning
+  std::filesystem::remove(bad);
   std::filesystem::remove(path);
 }
 

@@ -21,7 +21,7 @@ execFileSync(binary, ['run', '--scenario', scenario, '--steps', '250', '--out', 
 {
   const lines = fs.readFileSync(log, 'utf8').split('\n');
   const at = lines.findIndex((l) => l.startsWith('{"type":"frame","k":100,'));
-  lines.splice(at, 0, JSON.stringify({ type: 'event', k: 100, kind: 'note', text: 'a note at step 100' }));
+  lines.splice(at, 0, JSON.stringify({ type: 'event', k: 100, event: 'note', text: 'a note at step 100' }));
   fs.writeFileSync(log, lines.join('\n'));
 }
 after(() => fs.rmSync(dir, { recursive: true, force: true }));
@@ -53,21 +53,27 @@ for (const compression of ['zstd', 'none']) {
     const seen = {};
     for (let r; (r = stream.nextRecord());) seen[r.type] = (seen[r.type] || 0) + 1;
     assert.ok(stream.done(), 'the stream ends at the trailing magic');
-    assert.strictEqual(seen.Message, frames.length * 4 + 1);
+    // Per frame its /log line and four topics; the header line; the event on /log and /events.
+    assert.strictEqual(seen.Message, frames.length * 5 + 3);
     for (const type of ['Header', 'Schema', 'Channel', 'DataEnd', 'Statistics', 'ChunkIndex', 'SummaryOffset', 'Footer'])
       assert.ok(seen[type] >= 1, `a ${type} record`);
 
     const reader = await indexed(bytes);
     const topics = [...reader.channelsById.values()].map((c) => c.topic);
-    assert.deepStrictEqual(topics, ['/state', '/scene', '/agents', '/targets', '/events']);
-    assert.strictEqual(reader.statistics.messageCount, BigInt(frames.length * 4 + 1));
+    assert.deepStrictEqual(topics, ['/log', '/state', '/scene', '/agents', '/targets', '/events']);
+    assert.strictEqual(reader.statistics.messageCount, BigInt(frames.length * 5 + 3));
     assert.ok(reader.chunkIndexes.length >= 1);
     for (const c of reader.chunkIndexes) {
       assert.strictEqual(c.compression, compression === 'zstd' ? 'zstd' : '');
       assert.ok(c.messageIndexOffsets.size >= 1, 'each chunk has its message indexes');
     }
     const schemaNames = [...reader.channelsById.values()].map((c) => reader.schemasById.get(c.schemaId).name);
-    assert.deepStrictEqual(schemaNames, ['encircle.State', 'foxglove.SceneUpdate', 'foxglove.PosesInFrame', 'foxglove.PosesInFrame', 'encircle.Event']);
+    assert.deepStrictEqual(schemaNames, ['encircle.LogLine', 'encircle.State', 'foxglove.SceneUpdate', 'foxglove.PosesInFrame', 'foxglove.PosesInFrame', 'encircle.Event']);
+
+    // /log holds the log itself: every line, in order, as written.
+    const logLines = [];
+    for await (const m of reader.readMessages({ topics: ['/log'] })) logLines.push(new TextDecoder().decode(m.data));
+    assert.deepStrictEqual(logLines, fs.readFileSync(log, 'utf8').split('\n').filter((l) => l.length > 0));
 
     // One /state per frame, at the frame's time, with the frame's numbers.
     const states = [];
