@@ -41,6 +41,8 @@ void help(std::FILE* to) {
                "                        record button writes (default logs/)\n"
                "  --web DIR             dashboard files (default web/)\n"
                "  --record DIR          record every live run from the start, into DIR (docs/log-format.md)\n"
+               "  --record-format F     recordings as jsonl (JSON lines, the default) or mcap (MCAP: the same\n"
+               "                        lines and the Foxglove topics, docs/foxglove.md)\n"
                "  --control-token T     only clients that present T may command; others watch\n"
                "  --allow-origin O      also accept WebSocket upgrades and uploads from origin O (repeatable)\n"
                "  --allow-host NAME     also answer requests addressed to NAME (Host header; repeatable); besides\n"
@@ -111,6 +113,9 @@ int serve_command(const std::vector<std::string>& args) {
       o.web_root = v;
     } else if (a == "--record") {
       o.session.record_dir = v;
+    } else if (a == "--record-format") {
+      if (v != "jsonl" && v != "mcap") return bad("jsonl or mcap");
+      o.session.record_format = v == "mcap" ? RunLog::Format::mcap : RunLog::Format::jsonl;
     } else if (a == "--control-token") {
       if (v.empty()) return bad("a non-empty token");
       o.control_token = v;

@@ -35,7 +35,7 @@ FolderUsage measure_folder(const fs::path& dir) {
     const auto size = it->file_size(ec);
     if (!ec) u.bytes += size;
     const std::string name = it->path().filename().string();
-    if (it->path().extension() == ".jsonl" || name.find(".upload-") != std::string::npos) ++u.files;
+    if (it->path().extension() == ".jsonl" || it->path().extension() == ".mcap" || name.find(".upload-") != std::string::npos) ++u.files;
   }
   return u;
 }

@@ -27,7 +27,9 @@ bool RunLog::open(const std::filesystem::path& path, const log_format::Header& h
   t_ = 0;
   if (format_of(path) == Format::jsonl) {
     jsonl_.flush_interval = flush_interval;
-    return jsonl_.open(path) && jsonl_.write(log_format::header(header));
+    if (!jsonl_.open(path) || !jsonl_.write(log_format::header(header))) return false;
+    lines_ = 1;
+    return true;
   }
   try {
     const std::map<std::string, std::string> metadata = {
@@ -51,7 +53,11 @@ bool RunLog::maybe_flush() {
 }
 
 bool RunLog::frame(const Frame& f, const StepResult& r, const std::vector<std::string>& gains_outside_proof) {
-  if (!mcap_) return jsonl_.is_open() && jsonl_.write(log_format::frame(f, r, gains_outside_proof));
+  if (!mcap_) {
+    if (!jsonl_.is_open() || !jsonl_.write(log_format::frame(f, r, gains_outside_proof))) return false;
+    ++lines_;
+    return true;
+  }
   try {
     mcap_->frame(f, r, log_format::flag_names(r.flags), text(log_format::frame(f, r, gains_outside_proof)));
   } catch (const mcap::WriteError& e) {
@@ -64,7 +70,11 @@ bool RunLog::frame(const Frame& f, const StepResult& r, const std::vector<std::s
 
 bool RunLog::event(std::int64_t k, const std::string& kind, const nlohmann::json& body) {
   const log_format::Line line = log_format::event(k, kind, body);
-  if (!mcap_) return jsonl_.is_open() && jsonl_.write(line);
+  if (!mcap_) {
+    if (!jsonl_.is_open() || !jsonl_.write(line)) return false;
+    ++lines_;
+    return true;
+  }
   try {
     mcap_->event(k, lines_ > 1 ? t_ : static_cast<double>(k) * dt_, nlohmann::json(line), text(line));
   } catch (const mcap::WriteError& e) {

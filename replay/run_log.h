@@ -41,7 +41,7 @@ class RunLog {
 
   bool is_open() const { return jsonl_.is_open() || mcap_ != nullptr; }
   const std::string& error() const { return error_.empty() ? jsonl_.error() : error_; }
-  std::uint64_t lines() const { return mcap_ ? lines_ : jsonl_.lines(); }
+  std::uint64_t lines() const { return lines_; }
   std::uint64_t bytes() const { return mcap_ ? mcap_->bytes() : jsonl_.bytes(); }
   const std::filesystem::path& path() const { return path_; }
 
@@ -56,7 +56,7 @@ class RunLog {
   std::unique_ptr<McapLog> mcap_;
   double dt_ = 0.1;
   double t_ = 0;  ///< the newest frame's time: an MCAP event's
-  std::uint64_t lines_ = 0;
+  std::uint64_t lines_ = 0;  ///< of the file open now, or last
   std::string error_;
   std::chrono::steady_clock::time_point last_flush_{};
 };

@@ -150,14 +150,18 @@ Verdict check_host(const Policy& p, const RequestHead& head) {
                    (name.empty() ? "" : " (start it with --allow-host " + name + " to allow it)")};
 }
 
+bool is_log_file_name(std::string_view name) {
+  return is_plain_file_name(name) && ((name.ends_with(".jsonl") && name.size() > 6) || (name.ends_with(".mcap") && name.size() > 5));
+}
+
 Verdict check_upload(const Policy& p, const RequestHead& head) {
   const std::string_view target = sv(head.target());
   if (!origin_allowed(p, sv(head[http::field::origin]), sv(head[http::field::host])))
     return {403, "uploads are accepted from the dashboard's own origin only"};
   if (!token_in_query(p, target)) return {403, "this server needs the control token (?token=...) to upload"};
   const auto name = query_value(target, "name");
-  if (!name || !is_plain_file_name(*name) || !name->ends_with(".jsonl"))
-    return {400, "name must be a plain file name ending in .jsonl (letters, digits, . _ -; at most 200 characters)"};
+  if (!name || !is_log_file_name(*name))
+    return {400, "name must be a plain file name ending in .jsonl or .mcap (letters, digits, . _ -; at most 200 characters)"};
   if (head.count(http::field::transfer_encoding) || !head.count(http::field::content_length))
     return {411, "an upload declares its Content-Length (no chunked uploads)"};
   return {};
@@ -184,8 +188,8 @@ Verdict check_log_download(const Policy& p, const RequestHead& head, const std::
   const std::string_view path = target.substr(0, target.find_first_of("?#"));
   constexpr std::string_view prefix = "/api/logs/";
   const auto name = percent_decode(path.substr(std::min(path.size(), prefix.size())));
-  if (!path.starts_with(prefix) || !name || !is_plain_file_name(*name) || !name->ends_with(".jsonl"))
-    return {404, "a log is /api/logs/NAME.jsonl, NAME a plain file name of the logs folder"};
+  if (!path.starts_with(prefix) || !name || !is_log_file_name(*name))
+    return {404, "a log is /api/logs/NAME.jsonl or NAME.mcap, NAME a plain file name of the logs folder"};
   std::error_code ec;
   const auto root = std::filesystem::canonical(logs_dir, ec);
   if (ec) return {404, "no logs folder"};
@@ -208,6 +212,7 @@ std::string_view content_type(const std::filesystem::path& file) {
   if (ext == ".ico") return "image/x-icon";
   if (ext == ".txt" || ext == ".md") return "text/plain; charset=utf-8";
   if (ext == ".jsonl") return "application/x-ndjson";
+  if (ext == ".mcap") return "application/x-mcap";
   return "application/octet-stream";
 }
 

@@ -44,6 +44,8 @@ bool token_in_query(const Policy& p, std::string_view target);
 
 /// A file name a client may give a log: letters, digits, '.', '_', '-', at most 200 characters, no "..".
 bool is_plain_file_name(std::string_view name);
+/// A plain file name of a log: ending in .jsonl (JSON lines) or .mcap (MCAP), docs/log-format.md.
+bool is_log_file_name(std::string_view name);
 
 /// A refusal, or status 0 when the request may go on.
 struct Verdict {

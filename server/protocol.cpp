@@ -195,7 +195,7 @@ Parsed parse_command(std::string_view text) {
     c.type = Command::Type::set_gains;
     c.gains = j["gains"];
   } else if (type == "control") {
-    if (auto e = unknown_key(j, type, {"type", "id", "action", "value", "time"}); !e.empty()) return fail(id, e);
+    if (auto e = unknown_key(j, type, {"type", "id", "action", "value", "time", "format"}); !e.empty()) return fail(id, e);
     if (!j.contains("action") || !j["action"].is_string())
       return fail(id, std::string("control needs \"action\": one of ") + kActions);
     const std::string a = j["action"];
@@ -230,6 +230,12 @@ Parsed parse_command(std::string_view text) {
       c.action = a == "loop" ? Command::Action::loop : Command::Action::record;
       if (!j.contains("value") || !j["value"].is_boolean()) return fail(id, a + " needs \"value\": true or false");
       c.on = j["value"].get<bool>();
+      if (j.contains("format")) {
+        const json& f = j["format"];
+        if (a != "record" || !f.is_string() || (f != "jsonl" && f != "mcap"))
+          return fail(id, "\"format\" belongs to the record action: \"jsonl\" or \"mcap\"");
+        c.record_format = f.get<std::string>();
+      }
     } else {
       return fail(id, "unknown action \"" + a + "\" (one of " + kActions + ")");
     }
@@ -390,6 +396,7 @@ json hello(const HelloView& v) {
           {"sources", *v.sources},
           {"play", play(v.play)},
           {"can_record", true},
+          {"record_format", v.record_format},
           {"limits", {{"max_message_bytes", kMaxMessageBytes}}}};
 }
 

@@ -55,6 +55,7 @@ struct Command {
   std::int64_t seek_step = 0; ///< control seek: to step K ...
   double seek_time = -1.0;    ///< ... or, when >= 0, to this recorded time [s]
   bool on = false;            ///< control loop / record: on or off
+  std::string record_format;  ///< control record: "jsonl" or "mcap"; empty: the server's (serve --record-format)
   SourceRef source;           ///< select_source
   std::string token;          ///< auth
   std::int64_t history_from = 0;  ///< history: steps from ...
@@ -119,6 +120,7 @@ struct HelloView {
   const std::vector<std::string>* gains_outside_proof = nullptr;
   const nlohmann::json* sources = nullptr;  ///< the source catalogue's entries
   PlayView play;
+  const char* record_format = "jsonl";      ///< what the record action writes unless told: "jsonl" or "mcap"
 };
 
 /// One state: the latest step as the dashboard draws it.

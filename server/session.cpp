@@ -91,6 +91,7 @@ Session::Session(SessionOptions options, SessionHandlers handlers)
   pace_.playing = options_.start_playing;
   pace_.speed = options_.speed;
   record_ = !options_.record_dir.empty();
+  record_format_ = options_.record_format;
   if (!options_.log.empty()) begin(open({protocol::SourceRef::Kind::log, "", false}, options_.log));
   else if (!options_.rig.empty()) begin(open({protocol::SourceRef::Kind::rig, "", false}, options_.rig));
   else begin(open({protocol::SourceRef::Kind::scenario, "", false}, options_.scenario));
@@ -160,6 +161,7 @@ void Session::refresh_hello() {
   v.gains_outside_proof = &run_->gains_outside_proof();
   v.sources = &catalog_.entries();
   v.play = run_->play(pace_, recorder_.is_open());
+  v.record_format = record_format_ == RunLog::Format::mcap ? "mcap" : "jsonl";
   json h = protocol::hello(v);
   std::lock_guard lock(snapshot_mutex_);
   hello_ = std::move(h);
@@ -227,7 +229,7 @@ void Session::on_finished() {
 std::string Session::start_recording() {
   const auto header = run_->recording_header();
   if (!header) return "a replay is a recording already; recording applies to live and recorded-input runs";
-  const std::string refusal = recorder_.start(run_->name(), *header);
+  const std::string refusal = recorder_.start(run_->name(), *header, record_format_);
   if (!refusal.empty()) return refusal;
   catalog_.changed();  // the new log is listed from the next hello or list
   sources_dirty_ = true;
@@ -429,6 +431,7 @@ void Session::handle_record(ClientId from, const protocol::Command& c) {
     return;
   }
   record_ = c.on;
+  if (c.on && !c.record_format.empty()) record_format_ = c.record_format == "mcap" ? RunLog::Format::mcap : RunLog::Format::jsonl;
   if (c.on) {
     if (const std::string refusal = start_recording(); !refusal.empty()) {
       record_ = false;

@@ -45,6 +45,7 @@ struct SessionOptions {
   bool start_playing = true;
   bool repeat = false;             ///< start the run again when it reaches its last step
   std::filesystem::path record_dir;  ///< record every live run here from the start; empty: only on request
+  RunLog::Format record_format = RunLog::Format::jsonl;  ///< what recordings are written as (serve --record-format)
   LogQuota log_quota;              ///< how full the logs and recording folders may get
   double recordings_per_minute = 12; ///< new recording files at most this often (a burst of as many at once)
   /// Rigs that listen beyond loopback or send to other machines may be picked by clients (serve
@@ -165,6 +166,7 @@ class Session {
   Pace pace_;
   Recorder recorder_;
   bool record_ = false;            ///< record the live and recorded-input runs
+  RunLog::Format record_format_;   ///< ... as this (the server's, or the last record command's)
   std::string last_recording_refusal_;
   std::int64_t run_id_ = 0;
   bool failed_ = false;            ///< the run threw: it is stopped until a reset or another source

@@ -78,13 +78,14 @@ void SourceCatalog::look() {
   looked_at_ = std::chrono::steady_clock::now();
   json out = json::array();
   std::map<fs::path, Cached> next;
-  auto scan = [&](const std::string& kind, const fs::path& dir, const char* extension) {
+  auto scan = [&](const std::string& kind, const fs::path& dir) {
     std::vector<fs::path> files;
     std::error_code ec;
     for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
       const std::string name = it->path().filename().string();
-      if (it->path().extension() == extension && http_policy::is_plain_file_name(name) && it->is_regular_file(ec))
-        files.push_back(it->path());
+      const bool wanted = kind == "log" ? http_policy::is_log_file_name(name)
+                                        : it->path().extension() == ".json" && http_policy::is_plain_file_name(name);
+      if (wanted && it->is_regular_file(ec)) files.push_back(it->path());
     }
     std::sort(files.begin(), files.end());
     for (const auto& p : files) {
@@ -101,9 +102,9 @@ void SourceCatalog::look() {
       next.emplace(p, std::move(c));
     }
   };
-  scan("scenario", folders_.scenarios, ".json");
-  scan("rig", folders_.rigs, ".json");
-  scan("log", folders_.logs, ".jsonl");
+  scan("scenario", folders_.scenarios);
+  scan("rig", folders_.rigs);
+  scan("log", folders_.logs);
   cache_ = std::move(next);
   if (out != entries_) {
     entries_ = std::move(out);

@@ -182,6 +182,7 @@
     outside = m.gains_outside_proof || [];
     buildSources(m.sources);
     $('source').value = sourceValue(m.source);
+    if (m.record_format) $('record-format').value = m.record_format;
     updateLogLink(m.source);
     for (const el of document.querySelectorAll('.controls button, .controls select, #source, #loop, #scrub')) el.disabled = !canControl;
     gainsDirty = true;
@@ -838,7 +839,7 @@
     const a = Object.assign(document.createElement('a'), { href, download: name });
     document.body.appendChild(a); a.click(); a.remove();
   }
-  function baseName() { return (hello ? hello.source.name.replace(/\.jsonl$/, '') : 'encircle') + `-run${runId}`; }
+  function baseName() { return (hello ? hello.source.name.replace(/\.(jsonl|mcap)$/, '') : 'encircle') + `-run${runId}`; }
 
   function exportPng() {
     const canvases = Object.values(plots).map((p) => p.ctx.canvas);
@@ -918,6 +919,9 @@
     rec.hidden = !!(m.replay && m.replay.mode === 'replay');
     rec.classList.toggle('on', !!m.recording);
     rec.textContent = m.recording ? '■ Stop recording' : '● Record';
+    const format = $('record-format');
+    format.hidden = rec.hidden;
+    format.disabled = !canControl || !!m.recording;  // a recording keeps the format it began with
     const speedValue = m.speed === 0 ? 'max' : String(m.speed);
     const speedSelect = $('speed');
     if (document.activeElement !== speedSelect && [...speedSelect.options].some((o) => o.value === speedValue))
@@ -1033,7 +1037,10 @@
       }
       $('upload').value = '';
     });
-    $('record').addEventListener('click', () => send({ type: 'control', action: 'record', value: !(latest && latest.recording) }));
+    $('record').addEventListener('click', () => {
+      const on = !(latest && latest.recording);
+      send(on ? { type: 'control', action: 'record', value: true, format: $('record-format').value } : { type: 'control', action: 'record', value: false });
+    });
     $('loop').addEventListener('change', () => send({ type: 'control', action: 'loop', value: $('loop').checked }));
     const scrub = $('scrub');
     let seekTimer = null;

@@ -454,6 +454,35 @@ test('a new recording is listed without a reload', async () => {
   await until('stopped', () => page.evaluate(() => !window.encircle.latest().recording));
 });
 
+test('a recording as MCAP, chosen beside the Record button, replays like a JSON-lines log', async () => {
+  // A live run to record (the last test left one running, or the shipped scenario).
+  await page.selectOption('#source', 'scenario:paper');
+  await until('live', () => page.evaluate(() => { const s = window.encircle.latest(); return !s.replay && s.k > 3; }));
+  await page.click('#play');
+  await page.selectOption('#record-format', 'mcap');
+  await page.click('#record');
+  await until('recording MCAP', () => page.evaluate(() => { const r = window.encircle.latest().recording; return r && r.file.endsWith('.mcap') && r.lines > 30; }));
+  assert.strictEqual(await page.isDisabled('#record-format'), true, 'the format is kept while recording');
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-recording-mcap.png'), clip: { x: 0, y: 0, width: 1280, height: 80 } });
+  const file = await page.evaluate(() => window.encircle.latest().recording.file);
+  const lines = await page.evaluate(() => window.encircle.latest().recording.lines);
+  await page.click('#record');
+  await until('stopped', () => page.evaluate(() => !window.encircle.latest().recording));
+  const stopped = await until('the stop told', () => page.evaluate((f) => [...document.querySelectorAll('#messages *')].map((e) => e.textContent).find((t) => t.includes(`Recording stopped: ${f}`)), file));
+  assert.ok(Number(/\((\d+) lines\)/.exec(stopped)[1]) >= lines, stopped);
+  const bytes = fs.readFileSync(path.join(logsDir, file));
+  assert.strictEqual(bytes.subarray(0, 8).toString('latin1'), '\x89MCAP0\r\n');
+  assert.strictEqual(bytes.subarray(bytes.length - 8).toString('latin1'), '\x89MCAP0\r\n', 'closed with its footer');
+  // Replayed from the picker: the whole recording plotted.
+  await until('listed', () => page.evaluate((f) => [...document.querySelectorAll('#source option')].some((o) => o.value === `log:replay:${f}`), file));
+  await page.selectOption('#source', `log:replay:${file}`);
+  await until('replaying the MCAP log', () => page.evaluate((f) => { const s = window.encircle.latest(); return s.replay && s.replay.log === f && s.replay.frames > 30; }, file));
+  await expectDrawn(page, ['plot-as', 'plot-radius'], 'the MCAP replay');
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-replay-mcap.png') });
+  assert.strictEqual(await page.isVisible('#record-format'), false, 'a replay is not recorded');
+  await page.selectOption('#source', 'scenario:paper');
+});
+
 test('disconnected: controls disabled, the page greyed, retry offered', async () => {
   server.kill('SIGTERM');
   await until('disconnected', () => page.evaluate(() => document.body.classList.contains('offline') &&
