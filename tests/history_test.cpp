@@ -1,5 +1,6 @@
 // Every step reaches every client (the states' "steps"), and the whole run on demand ("history"): live, replay and
 // recorded input, with the errors bad arguments get (docs/protocol.md, "history").
+#include "replay/mcap_log.h"
 #include "server_support.h"
 
 #include <gtest/gtest.h>
@@ -271,6 +272,43 @@ TEST_F(ServerTest, ALogOfTheLogsFolderDownloadsWholeAndNothingElseDoes) {
   for (const char* bad : {"/api/logs/notalog.txt", "/api/logs/..%2Fgood.jsonl", "/api/logs/%2Fetc%2Fpasswd",
                           "/api/logs/outside.jsonl", "/api/logs/missing.jsonl", "/api/logs/", "/api/logs/a/b.jsonl"})
     EXPECT_EQ(http_get(port, bad).status, 404) << bad;
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(ServerTest, AnMcapLogUploadsReplaysWholeAndDownloadsAsTheJsonLinesOneDoes) {
+  const auto dir = make_logs("mcap");
+  const auto exported = std::filesystem::temp_directory_path() / ("encircle_history_" + std::to_string(::getpid()) + ".mcap");
+  std::filesystem::remove(exported);
+  export_log(LogReader(dir / "good.jsonl"), exported, mcap::Compression::zstd);
+  std::ifstream in(exported, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  ServerOptions o = options_with_logs(dir);
+  const auto port = start(o);
+  // A damaged copy is refused with the offset of what is wrong, and not kept.
+  std::string damaged = bytes;
+  damaged[damaged.find("zstd") + 40] ^= 0x33;
+  const HttpResult refused = http_post(port, "/api/logs?name=damaged.mcap", damaged);
+  EXPECT_EQ(refused.status, 400) << refused.body;
+  EXPECT_NE(refused.body.find("offset"), std::string::npos) << refused.body;
+  EXPECT_FALSE(std::filesystem::exists(dir / "damaged.mcap"));
+  const HttpResult up = http_post(port, "/api/logs?name=flight.mcap", bytes);
+  ASSERT_EQ(up.status, 201) << up.body;
+  EXPECT_NE(up.body.find("\"frames\":400"), std::string::npos) << up.body;
+  Client c(port);
+  c.read();
+  ASSERT_EQ(select_log(c, 1, "flight.mcap", "replay")["type"], "ack");
+  c.send({{"type", "history"}, {"id", 2}, {"from", 0}});
+  const History h = read_history(c, 2);
+  ASSERT_TRUE(h.error.is_null()) << h.error.dump();
+  expect_consecutive(h.k, 0, 399);
+  log_format::Record rec;
+  LogReader(dir / "good.jsonl").read(250, rec);
+  EXPECT_NEAR(h.radius[250].get<double>(), rec.result.radius, 1e-5 * rec.result.radius);
+  const HttpResult got = http_get(port, "/api/logs/flight.mcap");
+  ASSERT_EQ(got.status, 200);
+  EXPECT_EQ(got.content_type, "application/x-mcap");
+  EXPECT_EQ(got.body, bytes);
+  std::filesystem::remove(exported);
   std::filesystem::remove_all(dir);
 }
 

@@ -3,6 +3,8 @@
 #include "replay/log_writer.h"
 #include "replay/player_clock.h"
 #include "replay/recorded_source.h"
+#include "replay/recorder.h"
+#include "replay/run_log.h"
 #include "simulation_support.h"
 
 #include <csignal>
@@ -115,6 +117,100 @@ TEST(Log, RoundTripIsBitForBit) {
   }
   EXPECT_GT(missing, 0) << "the test should include missing ranges";
   fs::remove(path);
+}
+
+TEST(McapLog, AnMcapLogReadsBitForBitAsTheJsonLinesOneAndSeeksThroughItsChunks) {
+  // The same run written both ways by RunLog, with a gains event part way.
+  const Scenario s = noisy_paper();
+  const auto jsonl = temp_path("both.jsonl"), mcap = temp_path("both.mcap");
+  RunLog a, b;
+  const auto header = log_format::simulation_header(s, s.noise.seed, "test");
+  ASSERT_TRUE(a.open(jsonl, header)) << a.error();
+  ASSERT_TRUE(b.open(mcap, header)) << b.error();
+  Written w;
+  Gains changed = s.gains;
+  changed.rho = 0.03;
+  test::run_closed_loop(s, 2000, [&](const Frame& f, const StepResult& r) {
+    ASSERT_TRUE(a.frame(f, r, {}) && b.frame(f, r, {}));
+    if (f.k == 700) {
+      const nlohmann::json body = {{"gains", gains_to_json(changed)}};
+      ASSERT_TRUE(a.event(f.k, "gains", body) && b.event(f.k, "gains", body));
+    }
+    w.frames.push_back(f);
+    w.results.push_back(r);
+  });
+  EXPECT_EQ(b.lines(), 2002u);
+  a.close();
+  b.close();
+  ASSERT_EQ(b.error(), "");
+  const LogReader from_jsonl(jsonl), from_mcap(mcap);
+  EXPECT_TRUE(from_mcap.is_mcap());
+  EXPECT_FALSE(from_jsonl.is_mcap());
+  EXPECT_EQ(from_mcap.warning(), "");
+  ASSERT_EQ(from_mcap.frame_count(), 2000u);
+  EXPECT_EQ(from_mcap.header_json(), from_jsonl.header_json());
+  EXPECT_EQ(from_mcap.header().gains, s.gains);
+  EXPECT_EQ(from_mcap.gains_at(699), s.gains);
+  EXPECT_EQ(from_mcap.gains_at(700), changed);
+  ASSERT_EQ(from_mcap.events().size(), 1u);
+  EXPECT_EQ(from_mcap.read_event(0), from_jsonl.read_event(0));
+  // Out of order, as seeks are: each frame bit for bit, and as the JSON-lines log has it.
+  std::mt19937 rng(3);
+  std::vector<std::size_t> picks = {1999, 0, 1000, 1001, 999};
+  for (int i = 0; i < 40; ++i) picks.push_back(rng() % 2000);
+  log_format::Record rec;
+  for (std::size_t i : picks) {
+    SCOPED_TRACE("frame " + std::to_string(i));
+    std::string line_a, line_b;
+    from_mcap.read(i, rec, &line_b);
+    expect_same(w.frames[i], rec.frame, w.results[i], rec.result);
+    from_jsonl.read(i, rec, &line_a);
+    EXPECT_EQ(line_a, line_b);
+  }
+  // Smaller than the log, for all it carries besides (zstd).
+  EXPECT_LT(fs::file_size(mcap), fs::file_size(jsonl));
+  fs::remove(jsonl);
+  fs::remove(mcap);
+}
+
+TEST(McapLog, ARecordingCutOffReadsEveryFlushAndADeletedOneStops) {
+  const fs::path dir = temp_path("mcap-recordings");
+  Recorder::Options o;
+  o.dir = dir;
+  Recorder rec(o);
+  const Scenario s = noisy_paper();
+  ASSERT_EQ(rec.start("paper.json", log_format::simulation_header(s, 1, "test"), RunLog::Format::mcap), "");
+  EXPECT_TRUE(rec.file_name().ends_with(".mcap")) << rec.file_name();
+  const fs::path file = dir / rec.file_name();
+  int written = 0;
+  test::run_closed_loop(s, 120, [&](const Frame& f, const StepResult& r) {
+    ASSERT_TRUE(rec.frame(f, r, {}));
+    ++written;
+    if (written == 100) ASSERT_TRUE(rec.check());  // the 200 ms flush: every frame so far is in a whole chunk
+  });
+  // Read while it is still being written (as a crash would leave it): the 100 flushed frames, and a warning.
+  const fs::path copy = temp_path("cut.mcap");
+  fs::copy_file(file, copy);
+  {
+    const LogReader cut(copy);
+    EXPECT_EQ(cut.frame_count(), 100u);
+    EXPECT_NE(cut.warning().find("cut off"), std::string::npos) << cut.warning();
+  }
+  rec.close();
+  {
+    const LogReader whole(file);
+    EXPECT_EQ(whole.frame_count(), 120u);
+    EXPECT_EQ(whole.warning(), "");
+  }
+  // A recording whose file is deleted stops with that reason.
+  ASSERT_EQ(rec.start("paper.json", log_format::simulation_header(s, 1, "test"), RunLog::Format::mcap), "");
+  fs::remove(dir / rec.file_name());
+  bool stopped = false;
+  test::run_closed_loop(s, 3, [&](const Frame& f, const StepResult& r) { stopped = !rec.frame(f, r, {}) || !rec.check(); });
+  EXPECT_TRUE(stopped);
+  EXPECT_NE(rec.reason().find("deleted"), std::string::npos) << rec.reason();
+  fs::remove(copy);
+  fs::remove_all(dir);
 }
 
 TEST(Log, IndexAndSeekAtFirstLastAndRandomSteps) {

@@ -457,8 +457,9 @@ test('a new recording is listed without a reload', async () => {
 test('a recording as MCAP, chosen beside the Record button, replays like a JSON-lines log', async () => {
   // A live run to record (the last test left one running, or the shipped scenario).
   await page.selectOption('#source', 'scenario:paper');
-  await until('live', () => page.evaluate(() => { const s = window.encircle.latest(); return !s.replay && s.k > 3; }));
-  await page.click('#play');
+  await until('live', () => page.evaluate(() => { const s = window.encircle.latest(); return s && !s.replay && s.k !== null; }));
+  await page.click('#play');  // an earlier test may have left the run paused or finished
+  await until('playing', () => page.evaluate(() => { const s = window.encircle.latest(); return s.playing && s.k > 3; }));
   await page.selectOption('#record-format', 'mcap');
   await page.click('#record');
   await until('recording MCAP', () => page.evaluate(() => { const r = window.encircle.latest().recording; return r && r.file.endsWith('.mcap') && r.lines > 30; }));

@@ -6,7 +6,8 @@ const assert = require('node:assert');
 const path = require('node:path');
 const fs = require('node:fs');
 const os = require('node:os');
-const { execFileSync, spawnSync } = require('node:child_process');
+const { execFileSync, spawn, spawnSync } = require('node:child_process');
+const WebSocket = require('ws');
 const { McapIndexedReader, McapStreamReader } = require('@mcap/core');
 const { decompress } = require('fzstd');
 const schemas = require('@foxglove/schemas/jsonschema');
@@ -145,4 +146,109 @@ test('export refuses what it cannot do, naming it, and never overwrites', () => 
   assert.strictEqual(r.status, 1, r.stderr);
   assert.match(r.stderr, /bad\.jsonl:\d+/);
   assert.ok(!fs.existsSync(path.join(dir, 'bad.mcap')), 'the incomplete export is removed');
+});
+
+/// `encircle serve --log FILE --paused` on a free port; resolves to [process, port].
+async function serveLog(file) {
+  const child = spawn(binary, ['serve', '--port', '0', '--paused', '--log', file, '--logs', dir], { stdio: ['ignore', 'pipe', 'inherit'] });
+  const port = await new Promise((resolve, reject) => {
+    let out = '';
+    child.stdout.on('data', (d) => { out += d; const m = /127\.0\.0\.1:(\d+)\//.exec(out); if (m) resolve(Number(m[1])); });
+    child.on('exit', (code) => reject(new Error('server exited with ' + code)));
+  });
+  return [child, port];
+}
+
+/// The states a replay shows at each step of `steps`, sought one after another, and its whole history.
+async function statesOf(port, steps) {
+  const ws = new WebSocket(`ws://127.0.0.1:${port}/ws`);
+  const inbox = [];
+  ws.on('message', (d, binary) => { if (!binary) inbox.push(JSON.parse(d.toString())); });
+  await new Promise((r) => ws.on('open', r));
+  const next = (what, pred) => new Promise((resolve, reject) => {
+    const t0 = Date.now();
+    const poll = () => {
+      const i = inbox.findIndex(pred);
+      if (i >= 0) return resolve(inbox.splice(0, i + 1).pop());
+      if (Date.now() - t0 > 10000) return reject(new Error('timed out waiting for ' + what + ': ' + JSON.stringify(inbox.slice(-3)).slice(0, 600)));
+      setTimeout(poll, 10);
+    };
+    poll();
+  });
+  const hello = await next('hello', (m) => m.type === 'hello');
+  const states = [];
+  for (const k of steps) {
+    ws.send(JSON.stringify({ type: 'control', id: k, action: 'seek', value: k }));
+    await next(`the ack of seek ${k}`, (m) => m.type === 'ack' && m.id === k);
+    const s = await next(`the state at k = ${k}`, (m) => m.type === 'state' && m.k === k);
+    // What names the file or the moment differs; everything the replay shows must not.
+    delete s.server_time_us;
+    delete s.replay.log;
+    states.push(s);
+  }
+  ws.send(JSON.stringify({ type: 'history', id: 'h', from: 0 }));
+  // The parts are cut by the session's time slices, which differ from run to run: their series, joined, do not.
+  const history = {};
+  for (;;) {
+    const part = await next('history', (m) => m.type === 'history' && m.id === 'h');
+    for (const [name, column] of Object.entries(part.series)) {
+      // agent_error_norms is a pair of columns, [agent 1, agent 2]: joined column by column.
+      if (Array.isArray(column[0])) history[name] = column.map((c, i) => ((history[name] || [])[i] || []).concat(c));
+      else history[name] = (history[name] || []).concat(column);
+    }
+    if (part.done) break;
+  }
+  ws.close();
+  delete hello.source.name;
+  delete hello.sources;
+  return { hello, states, history };
+}
+
+test('round trip: JSONL -> MCAP -> replay shows the same states as the JSONL replay', async () => {
+  const mcap = path.join(dir, 'round-trip.mcap');
+  execFileSync(binary, ['export', log, '--mcap', mcap], { stdio: ['ignore', 'ignore', 'pipe'] });
+  const steps = [0, 1, 99, 100, 101, 175, frames[frames.length - 1].k, 3];
+  const seen = [];
+  for (const file of [log, mcap]) {
+    const [child, port] = await serveLog(file);
+    try {
+      seen.push(await statesOf(port, steps));
+    } finally {
+      child.kill('SIGTERM');
+    }
+  }
+  const [jsonl, fromMcap] = seen;
+  assert.strictEqual(jsonl.states.length, steps.length);
+  assert.deepStrictEqual(fromMcap.states, jsonl.states);
+  assert.strictEqual(jsonl.history.t.length, frames.length);
+  assert.strictEqual(jsonl.history.agent_error_norms[1].length, frames.length);
+  assert.deepStrictEqual(fromMcap.history, jsonl.history);
+  assert.deepStrictEqual(fromMcap.hello.gains, jsonl.hello.gains);
+  assert.deepStrictEqual(fromMcap.hello.source, jsonl.hello.source);
+  assert.ok(jsonl.states[2].k === 99 && jsonl.states[2].radius > 0);
+});
+
+test('an MCAP log cut off mid-write replays what it holds, with a warning; a foreign MCAP is refused by name', async () => {
+  const whole = fs.readFileSync(path.join(dir, 'flight-none.mcap'));
+  const cut = path.join(dir, 'cut.mcap');
+  fs.writeFileSync(cut, whole.subarray(0, Math.floor(whole.length * 0.6)));
+  const r = spawnSync(binary, ['export', cut, '--csv', '-'], { encoding: 'utf8', maxBuffer: 1 << 26 });
+  assert.strictEqual(r.status, 0, r.stderr);
+  const rows = r.stdout.trim().split('\n').length - 1;
+  assert.ok(rows > 0.4 * frames.length && rows < frames.length, `${rows} of ${frames.length} frames`);
+  assert.match(r.stderr, /cut\.mcap: offset \d+: the file ends inside a record/);
+  // An MCAP file without encircle's /log channel: written here with the official writer.
+  const { McapWriter } = require('@mcap/core');
+  const chunks = [];
+  const writer = new McapWriter({ writable: { position: () => BigInt(chunks.reduce((n, c) => n + c.length, 0)), write: async (b) => { chunks.push(Buffer.from(b)); } } });
+  await writer.start({ profile: '', library: 'test' });
+  const schema = await writer.registerSchema({ name: 'x', encoding: 'jsonschema', data: new TextEncoder().encode('{}') });
+  const channel = await writer.registerChannel({ topic: '/other', schemaId: schema, messageEncoding: 'json', metadata: new Map() });
+  await writer.addMessage({ channelId: channel, sequence: 0, logTime: 0n, publishTime: 0n, data: new TextEncoder().encode('{}') });
+  await writer.end();
+  const foreign = path.join(dir, 'foreign.mcap');
+  fs.writeFileSync(foreign, Buffer.concat(chunks));
+  const f = spawnSync(binary, ['export', foreign, '--csv', '-'], { encoding: 'utf8' });
+  assert.strictEqual(f.status, 1);
+  assert.match(f.stderr, /foreign\.mcap: an MCAP file without encircle's \/log channel/);
 });

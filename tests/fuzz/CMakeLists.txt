@@ -1,10 +1,11 @@
 # Fuzz harnesses. In every build each one is linked with driver.cpp into a test that replays its corpus and
 # every crash found so far; with -DENCIRCLE_FUZZ=ON (clang, scripts/dev fuzz) they link with libFuzzer instead.
 # Each harness links only what it drives.
-set(harnesses command scenario log loop pose rig marker clock http)
+set(harnesses command scenario log mcap loop pose rig marker clock http)
 set(fuzz_libs_command encircle_server)
 set(fuzz_libs_scenario encircle_sensors)
 set(fuzz_libs_log encircle_replay)
+set(fuzz_libs_mcap encircle_replay)
 set(fuzz_libs_loop encircle_core)
 set(fuzz_libs_pose encircle_sensors)
 set(fuzz_libs_rig encircle_sensors)

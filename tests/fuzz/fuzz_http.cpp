@@ -1,7 +1,7 @@
 // libFuzzer harness: bytes as an HTTP request head, parsed by Beast as the server does, then every decision the
 // server takes from a head alone (http_policy.h): Host, upload, upgrade, token, static file. Never crashes, and
 // what it lets through keeps the promises: a static file lies inside the web root and is never a package or test
-// file, an accepted upload name is a plain .jsonl name.
+// file, an accepted upload name is a plain .jsonl or .mcap name.
 #include "server/http_policy.h"
 
 #include <boost/beast/core/flat_buffer.hpp>
@@ -59,7 +59,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::string target(head.target());
   if (!http_policy::check_upload(policy, head)) {
     const auto name = http_policy::query_value(target, "name");
-    if (!name || !http_policy::is_plain_file_name(*name) || !name->ends_with(".jsonl")) std::abort();
+    if (!name || !http_policy::is_plain_file_name(*name) || !(name->ends_with(".jsonl") || name->ends_with(".mcap"))) std::abort();
   }
   (void)http_policy::token_in_query(policy, target);
   const fs::path file = http_policy::resolve_static(web_root(), target);
