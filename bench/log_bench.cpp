@@ -1,6 +1,6 @@
 // Opening (indexing) and seeking a log of 10^6 frames, beside the time to read the same file's bytes once
-// (the floor any indexer pays) as the baseline; and its export to MCAP beside reading every frame of it. The log
-// is written once into the system's temp folder.
+// (the floor any indexer pays) as the baseline; the same as an MCAP log; and its export to MCAP beside reading
+// every frame of it. The log and its MCAP are written once into the system's temp folder.
 #include "core/closed_loop.h"
 #include "replay/mcap_log.h"
 #include "replay/log_reader.h"
@@ -62,6 +62,20 @@ const std::filesystem::path& big_log() {
   return path;
 }
 
+/// The same log as an MCAP log (export, zstd), written once beside it.
+const std::filesystem::path& big_mcap() {
+  static const std::filesystem::path path = [] {
+    const auto p = std::filesystem::path(big_log()).replace_extension(".mcap");
+    if (std::filesystem::exists(p)) return p;
+    const auto partial = std::filesystem::path(p.string() + ".partial.mcap");
+    std::filesystem::remove(partial);
+    export_log(LogReader(big_log()), partial, mcap::Compression::zstd);
+    std::filesystem::rename(partial, p);
+    return p;
+  }();
+  return path;
+}
+
 void BM_ReadBytesOnce(benchmark::State& state) {  // baseline: every byte of the file read once
   const auto& path = big_log();
   std::vector<char> block(4u << 20);
@@ -86,8 +100,18 @@ void BM_OpenAndIndex(benchmark::State& state) {
 }
 BENCHMARK(BM_OpenAndIndex)->Unit(benchmark::kMillisecond)->Iterations(3);
 
+void BM_OpenAndIndexMcap(benchmark::State& state) {  // the same log in MCAP: every chunk decompressed once
+  const auto& path = big_mcap();
+  for (auto _ : state) {
+    LogReader r(path);
+    benchmark::DoNotOptimize(r.frame_count());
+  }
+  state.counters["bytes"] = static_cast<double>(std::filesystem::file_size(path));
+}
+BENCHMARK(BM_OpenAndIndexMcap)->Unit(benchmark::kMillisecond)->Iterations(3);
+
 void BM_SeekRandomFrame(benchmark::State& state) {  // read and decode one frame anywhere in the log
-  const LogReader r(big_log());
+  const LogReader r(state.range(0) ? big_mcap() : big_log());
   std::mt19937_64 rng(1);
   log_format::Record rec;
   for (auto _ : state) {
@@ -95,7 +119,8 @@ void BM_SeekRandomFrame(benchmark::State& state) {  // read and decode one frame
     benchmark::DoNotOptimize(rec.result.radius);
   }
 }
-BENCHMARK(BM_SeekRandomFrame)->Unit(benchmark::kMicrosecond);
+// 0: JSON lines; 1: MCAP (a random frame is in another chunk: one chunk decompressed per read).
+BENCHMARK(BM_SeekRandomFrame)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 
 void BM_ReadEveryFrame(benchmark::State& state) {  // the baseline of an export: every frame read and decoded
   const LogReader r(big_log());

@@ -57,6 +57,13 @@ std::string poses_schema() {
   return s.dump();
 }
 
+std::string compressed_image_schema() {
+  json s = object({{"timestamp", time_schema()}, {"frame_id", {{"type", "string"}}},
+                   {"data", {{"type", "string"}, {"contentEncoding", "base64"}}}, {"format", {{"type", "string"}}}});
+  s["title"] = "foxglove.CompressedImage";
+  return s.dump();
+}
+
 std::string state_schema() {
   const json nullable = {{"type", {"number", "null"}}};
   json s = object({{"k", {{"type", "integer"}}}, {"t", number()}, {"radius", number()}, {"radius_requirement", number()},
@@ -166,6 +173,8 @@ const std::vector<Topic>& topics() {
       {"/agents", "foxglove.PosesInFrame", poses_schema()},
       {"/targets", "foxglove.PosesInFrame", poses_schema()},
       {"/events", "encircle.Event", event_schema()},
+      {"/agent1/image", "foxglove.CompressedImage", compressed_image_schema()},
+      {"/agent2/image", "foxglove.CompressedImage", compressed_image_schema()},
   };
   return all;
 }
@@ -269,6 +278,31 @@ std::string agent_poses(const Frame& f) {
 }
 
 std::string target_poses(const Frame& f) { return poses(f.t, f.targets_true.data(), f.targets_true.size()); }
+
+std::string compressed_image(double t, int agent, std::string_view jpeg) {
+  static constexpr char kDigits[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  Text out;
+  out.out.reserve(jpeg.size() * 4 / 3 + 120);
+  out.raw("{\"timestamp\":").time(t).raw(",\"frame_id\":\"agent").integer(agent + 1).raw("_camera\",\"format\":\"jpeg\",\"data\":\"");
+  // Base64 (RFC 4648): bytes fields are base64 strings in the JSON encoding.
+  std::string& o = out.out;
+  std::size_t i = 0;
+  for (; i + 3 <= jpeg.size(); i += 3) {
+    const std::uint32_t v = std::uint32_t(static_cast<unsigned char>(jpeg[i])) << 16 |
+                            std::uint32_t(static_cast<unsigned char>(jpeg[i + 1])) << 8 | static_cast<unsigned char>(jpeg[i + 2]);
+    for (int shift : {18, 12, 6, 0}) o += kDigits[(v >> shift) & 63];
+  }
+  if (i < jpeg.size()) {
+    std::uint32_t v = std::uint32_t(static_cast<unsigned char>(jpeg[i])) << 16;
+    if (i + 1 < jpeg.size()) v |= std::uint32_t(static_cast<unsigned char>(jpeg[i + 1])) << 8;
+    o += kDigits[(v >> 18) & 63];
+    o += kDigits[(v >> 12) & 63];
+    o += i + 1 < jpeg.size() ? kDigits[(v >> 6) & 63] : '=';
+    o += '=';
+  }
+  o += "\"}";
+  return std::move(o);
+}
 
 json event(std::int64_t k, double t, const std::string& kind, const json& detail) {
   return {{"k", k}, {"t", t}, {"kind", kind}, {"detail", detail.is_object() ? detail : json::object()}};

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace encircle::foxglove {
@@ -20,9 +21,12 @@ struct Topic {
 };
 
 /// `/state` (encircle.State), `/scene` (foxglove.SceneUpdate), `/agents` and `/targets` (foxglove.PosesInFrame),
-/// `/events` (encircle.Event), in that order.
+/// `/events` (encircle.Event), and each agent's camera, `/agent1/image` and `/agent2/image`
+/// (foxglove.CompressedImage, camera rigs only), in that order.
 const std::vector<Topic>& topics();
-enum TopicIndex { kState = 0, kScene = 1, kAgents = 2, kTargets = 3, kEvents = 4 };
+enum TopicIndex { kState = 0, kScene = 1, kAgents = 2, kTargets = 3, kEvents = 4, kImage1 = 5, kImage2 = 6 };
+/// The topics a recorded run has (MCAP logs): all but the camera images.
+constexpr std::size_t kRecordedTopics = kEvents + 1;
 
 /// What a scene needs beyond one step: the clearance b the targets' discs are drawn with.
 struct SceneStyle {
@@ -39,6 +43,8 @@ std::string scene(const Frame& f, const StepResult& r, const SceneStyle& style);
 /// The agents' positions (truth when known), and the targets' (truth only; an empty list without).
 std::string agent_poses(const Frame& f);
 std::string target_poses(const Frame& f);
+/// A camera's image (JPEG bytes) of agent `agent` (0 or 1) at time t, frame "agent1_camera" or "agent2_camera".
+std::string compressed_image(double t, int agent, std::string_view jpeg);
 /// Something that happened between steps (a log's event line): its kind, step and detail.
 nlohmann::json event(std::int64_t k, double t, const std::string& kind, const nlohmann::json& detail);
 

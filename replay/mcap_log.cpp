@@ -18,7 +18,7 @@ McapLog::McapLog(const std::filesystem::path& path, mcap::Compression compressio
   log_channel_ = writer_.add_channel(writer_.add_schema(kLogSchemaName, "jsonschema", kLogSchema), kLogTopic, "json", metadata);
   std::map<std::string, std::uint16_t> schema_ids;  // /agents and /targets share theirs
   const auto& all = foxglove::topics();
-  for (std::size_t i = 0; i < all.size(); ++i) {
+  for (std::size_t i = 0; i < foxglove::kRecordedTopics; ++i) {
     auto [it, added] = schema_ids.emplace(all[i].schema_name, 0);
     if (added) it->second = writer_.add_schema(all[i].schema_name, "jsonschema", all[i].schema);
     channel_[i] = writer_.add_channel(it->second, all[i].name, "json", metadata);

@@ -44,7 +44,7 @@ class McapLog {
   mcap::Writer writer_;
   foxglove::SceneStyle style_;
   std::uint16_t log_channel_ = 0;
-  std::uint16_t channel_[5] = {};
+  std::uint16_t channel_[foxglove::kRecordedTopics] = {};
 };
 
 /// `log` whole as MCAP at `out`: each line on /log, each frame's topics, each event on /events, in the log's

@@ -3,4 +3,4 @@
 add_library(encircle_sensors STATIC scenario.cpp simulator.cpp tum.cpp range_noise.cpp pose_stream.cpp rig.cpp
   camera_source.cpp marker_edges.cpp rig_source.cpp)
 target_link_libraries(encircle_sensors PUBLIC encircle_core encircle_json encircle_net encircle_uplink Threads::Threads
-  opencv_core opencv_imgproc opencv_videoio opencv_calib3d opencv_aruco)
+  opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio opencv_calib3d opencv_aruco)

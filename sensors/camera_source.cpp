@@ -1,5 +1,7 @@
 #include "sensors/camera_source.h"
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "sensors/marker_edges.h"
 
 #include <opencv2/core/persistence.hpp>
@@ -185,7 +187,7 @@ void CameraSource::capture() {
       // The image shown at time t: skip the ones between loop steps (the video usually runs faster).
       const auto wanted = static_cast<std::int64_t>(std::llround(t * eye.fps));
       while (eye.next_index < wanted && eye.capture.grab()) ++eye.next_index;
-      got = eye.next_index == wanted && eye.capture.read(image_);
+      got = eye.next_index == wanted && eye.capture.read(eye.image);
       if (got) ++eye.next_index;
     } else {
       // The newest image, if younger than frame_timeout. Only the first step waits (up to frame_timeout: a device
@@ -196,7 +198,7 @@ void CameraSource::capture() {
         {
           std::lock_guard lock(eye.reader->mutex);
           if (eye.reader->serial > 0 && std::chrono::steady_clock::now() - eye.reader->newest_at < timeout) {
-            eye.reader->newest.copyTo(image_);
+            eye.reader->newest.copyTo(eye.image);
             eye.used_serial = eye.reader->serial;
             got = true;
           }
@@ -205,14 +207,16 @@ void CameraSource::capture() {
         std::this_thread::sleep_for(std::chrono::milliseconds(2));
       }
     }
-    if (!got || image_.empty()) {
+    if (!got || eye.image.empty()) {
       ++counts_.frames_missing;
       eye.stalled = true;
+      eye.image_k = -1;
       continue;  // this agent's ranges stay missing
     }
     eye.stalled = false;
+    eye.image_k = frame_.k;
     ++counts_.frames;
-    for (const MarkerSighting& s : eye.ranger->measure(image_)) {
+    for (const MarkerSighting& s : eye.ranger->measure(eye.image)) {
       const auto it = std::find(rig_.camera.marker_ids.begin(), rig_.camera.marker_ids.end(), s.id);
       if (it == rig_.camera.marker_ids.end()) {
         ++counts_.unknown_markers;
@@ -227,6 +231,21 @@ void CameraSource::capture() {
       frame_.range_valid[i * m + j] = 1;
       ++counts_.sightings;
     }
+  }
+}
+
+void CameraSource::newest_images(std::vector<CameraImage>& out) {
+  for (int i = 0; i < 2; ++i) {
+    Eye& eye = eyes_[i];
+    if (eye.image_k < 0 || eye.image_k == eye.given_k) continue;
+    CameraImage image;
+    image.agent = i;
+    image.t = static_cast<double>(eye.image_k) * rig_.dt;
+    std::vector<unsigned char> bytes;
+    if (!cv::imencode(".jpg", eye.image, bytes, {cv::IMWRITE_JPEG_QUALITY, 80})) continue;
+    image.jpeg.assign(bytes.begin(), bytes.end());
+    eye.given_k = eye.image_k;
+    out.push_back(std::move(image));
   }
 }
 

@@ -78,6 +78,7 @@ class CameraSource final : public RangeSource {
   std::string describe() const override;
   nlohmann::json status() const override;
   CameraCounts counts() const { return counts_; }
+  void newest_images(std::vector<CameraImage>& out) override;
   /// Starts again at step 0: video files from their first image, agents at agents_start.
   void restart();
 
@@ -103,13 +104,15 @@ class CameraSource final : public RangeSource {
     std::optional<MarkerRanger> ranger;
     std::string name;
     bool stalled = false;
+    cv::Mat image;                   ///< the image of the current step (reused: no copy per step)
+    std::int64_t image_k = -1;       ///< its step; -1: none
+    std::int64_t given_k = -1;       ///< the step of the last image newest_images() gave
   };
   Rig rig_;
   std::array<Eye, 2> eyes_;
   Frame frame_;
   std::int64_t length_ = -1;
   CameraCounts counts_;
-  cv::Mat image_;
 };
 
 }  // namespace encircle

@@ -8,8 +8,16 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace encircle {
+
+/// A camera's newest image, JPEG, for people to look at (the loop ranges the raw image, never this one).
+struct CameraImage {
+  int agent = 0;     ///< 0 or 1
+  double t = 0;      ///< the step's time [s]
+  std::string jpeg;
+};
 
 /// frame(): measurements (and truth, if known) at the current step. apply(): advances one step; closed-loop
 /// sources move the agents by the commands, open-loop ones ignore them (core/closed_loop.h).
@@ -27,6 +35,9 @@ class RangeSource : public LoopPort {
   virtual nlohmann::json status() const { return nullptr; }
   /// A one-line description for people ("simulator: scenarios/paper.json, seed 1").
   virtual std::string describe() const = 0;
+  /// Camera sources: each camera's image of the current step, JPEG-encoded, unless it was given already. An
+  /// encoding per image: the caller asks only while someone watches, and at most a few times a second.
+  virtual void newest_images(std::vector<CameraImage>&) {}
 };
 
 }  // namespace encircle

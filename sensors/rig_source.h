@@ -39,6 +39,9 @@ class RigSource final : public RangeSource {
   std::int64_t length() const override { return length_; }
   std::string describe() const override;
   nlohmann::json status() const override;
+  void newest_images(std::vector<CameraImage>& out) override {
+    if (cameras_) cameras_->newest_images(out);
+  }
 
   /// The UDP port poses are received on (0 when the rig has no live input); useful when the rig asked for port 0.
   unsigned short listen_port() const;

@@ -25,6 +25,7 @@ class ComputedRun : public Run {
   std::optional<std::int64_t> history(std::int64_t from, std::int64_t to, std::size_t max_rows, Clock::time_point deadline,
                        std::vector<StepRow>& out) const override;
   void rows_since(std::int64_t after_k, std::size_t max_rows, std::vector<StepRow>& out) const override;
+  void newest_images(std::vector<CameraImage>& out) override { source_->newest_images(out); }
 
  protected:
   /// `silence_wait`: how long a step waits for a live source that is not ready before it goes ahead [s].

@@ -12,12 +12,19 @@ namespace encircle {
 namespace fp = foxglove_protocol;
 using nlohmann::json;
 
+namespace {
+bool is_image(std::uint32_t channel) {
+  return channel == fp::channel_id(foxglove::kImage1) || channel == fp::channel_id(foxglove::kImage2);
+}
+}  // namespace
+
 FoxgloveSession::FoxgloveSession(boost::asio::ip::tcp::socket&& socket, Server::Context& context, ClientId id,
                                  bool can_control, std::string subprotocol)
     : WebSocketSession(std::move(socket), context, id, can_control, std::move(subprotocol)) {}
 
 FoxgloveSession::~FoxgloveSession() {
   if (counted_) --context_.foxglove_clients;
+  context_.image_subscriptions -= image_subscriptions_;
 }
 
 void FoxgloveSession::on_open() {
@@ -126,11 +133,17 @@ void FoxgloveSession::on_message(const std::string& data, bool text) {
           break;
         }
         subscriptions_[sub] = channel;
+        if (is_image(channel)) ++image_subscriptions_, ++context_.image_subscriptions;
       }
       if (last_frame_) deliver_topics(last_frame_);  // what the newest step shows, at once
       break;
     case Op::unsubscribe:
-      for (std::uint32_t sub : m.subscription_ids) subscriptions_.erase(sub);
+      for (std::uint32_t sub : m.subscription_ids) {
+        const auto it = subscriptions_.find(sub);
+        if (it == subscriptions_.end()) continue;
+        if (is_image(it->second)) --image_subscriptions_, --context_.image_subscriptions;
+        subscriptions_.erase(it);
+      }
       break;
     case Op::get_parameters:
       send_text(fp::parameter_values(current_gains(), m.names, m.id));

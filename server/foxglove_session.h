@@ -44,6 +44,7 @@ class FoxgloveSession : public WebSocketSession {
   std::int64_t next_command_ = 1;
   std::shared_ptr<const TopicFrame> last_frame_;
   bool counted_ = false;  ///< in Context::foxglove_clients
+  int image_subscriptions_ = 0;  ///< of subscriptions_, those to a camera image (in Context::image_subscriptions)
 };
 
 }  // namespace encircle

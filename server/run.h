@@ -4,6 +4,7 @@
 // and each answers for its kind. Session thread only.
 #include "core/types.h"
 #include "replay/log_format.h"
+#include "sensors/range_source.h"
 #include "server/protocol.h"
 #include "server/step_history.h"
 
@@ -106,6 +107,8 @@ class Run {
   virtual void describe(protocol::StateView& v) const = 0;
   /// A warning about the source to tell people as the run begins (a log cut off mid-line); empty: none.
   virtual std::string warning() const { return ""; }
+  /// A camera rig's newest images (sensors/range_source.h); others have none.
+  virtual void newest_images(std::vector<CameraImage>&) {}
   /// What came up since the last call that people should hear of, by step (a recorded frame that does not decode).
   std::vector<std::pair<std::int64_t, std::string>> take_warnings() { return std::exchange(warnings_, {}); }
 

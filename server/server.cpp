@@ -181,6 +181,10 @@ Server::Server(ServerOptions options) : context_(std::make_shared<Context>(std::
     auto c = weak.lock();
     return c && c->foxglove_clients.load() > 0;
   };
+  handlers.image_listeners = [weak] {
+    auto c = weak.lock();
+    return c && c->image_subscriptions.load() > 0;
+  };
   handlers.backlog = [weak](ClientId of) -> std::size_t {
     auto client = client_by_id(weak, of);
     return client ? client->backlog() : SIZE_MAX;

@@ -31,6 +31,7 @@ struct Server::Context {
   std::atomic<int> upload_threads{0};       ///< threads checking an upload; Server::stop waits for them
   std::atomic<std::size_t> http_connections{0};
   std::atomic<int> foxglove_clients{0};  ///< open Foxglove connections: the session builds topics only while > 0
+  std::atomic<int> image_subscriptions{0};  ///< Foxglove subscriptions to a camera image: encoded only while > 0
   /// When the server started [us since the epoch]: the Foxglove serverInfo's sessionId (a restart is a new one).
   const std::int64_t started_us = std::chrono::duration_cast<std::chrono::microseconds>(
       std::chrono::system_clock::now().time_since_epoch()).count();  ///< HttpSessions alive (ServerOptions::max_http_connections)

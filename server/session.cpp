@@ -314,6 +314,15 @@ void Session::publish_state() {
     topics->messages[foxglove::kScene] = text(foxglove::scene(f, res, {r.gains().b}));
     topics->messages[foxglove::kAgents] = text(foxglove::agent_poses(f));
     topics->messages[foxglove::kTargets] = text(foxglove::target_poses(f));
+    // Camera images, JPEG: at most kImagesPerSecond of each camera, encoded on this thread only for a subscriber.
+    const auto now = Clock::now();
+    if (handlers_.image_listeners && handlers_.image_listeners() && now - images_at_ >= std::chrono::milliseconds(1000 / kImagesPerSecond)) {
+      images_at_ = now;
+      images_.clear();
+      run_->newest_images(images_);  // the run on screen (r is it, seen as const)
+      for (const CameraImage& image : images_)
+        topics->messages[foxglove::kImage1 + image.agent] = text(foxglove::compressed_image(image.t, image.agent, image.jpeg));
+    }
     handlers_.topics(std::move(topics));
   }
   dirty_ = false;

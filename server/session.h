@@ -57,7 +57,9 @@ struct SessionOptions {
 /// for every Foxglove client.
 struct TopicFrame {
   std::uint64_t time_ns = 0;
-  std::array<SharedText, 4> messages;  ///< by foxglove::TopicIndex: kState, kScene, kAgents, kTargets
+  /// By foxglove::TopicIndex: kState, kScene, kAgents, kTargets every step; kImage1, kImage2 when a camera rig has a
+  /// new image for someone subscribed to it (a few a second); kEvents never (events come as they happen).
+  std::array<SharedText, 7> messages;
   /// The framed messages as the connections send them, kept by (subscription id, topic) and built once: clients
   /// that chose the same subscription ids (most do, counting from 0 or 1) share the very bytes. Any thread.
   mutable std::mutex framed_mutex;
@@ -79,6 +81,8 @@ struct SessionHandlers {
   /// The step's topics, to every Foxglove client; built only while topic_listeners() says one is connected.
   std::function<void(std::shared_ptr<const TopicFrame>)> topics;
   std::function<bool()> topic_listeners;
+  /// Whether a Foxglove client subscribes to a camera image: images are encoded only then.
+  std::function<bool()> image_listeners;
 };
 
 class Session {
@@ -184,6 +188,9 @@ class Session {
   };
   std::vector<HistoryJob> history_jobs_;
   std::vector<StepRow> rows_;  ///< scratch for states and history parts
+  static constexpr int kImagesPerSecond = 2;  ///< of each camera, to Foxglove clients that subscribe
+  std::vector<CameraImage> images_;           ///< scratch
+  Clock::time_point images_at_{};             ///< when images were last taken
   std::string announced_sources_;  ///< the names of the list clients were last told of
   bool sources_dirty_ = false;     ///< a recording began: look at the folders again on this turn
 

@@ -3,7 +3,13 @@
 // dashboard client, clients coming and going while topics are published. The official client's view is
 // tests/e2e/foxglove.test.js.
 #include "server_support.h"
+#include "marker_render.h"
 #include "server/foxglove_protocol.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
+
+#include <fstream>
 
 #include <cstring>
 
@@ -96,8 +102,10 @@ TEST_F(ServerTest, AFoxgloveClientGetsTheChannelsAndEachStepOnItsSubscriptions) 
   ASSERT_TRUE(fox.read_raw(data, text));
   const json advertise = json::parse(data);
   ASSERT_EQ(advertise["op"], "advertise");
-  ASSERT_EQ(advertise["channels"].size(), 5u);
+  ASSERT_EQ(advertise["channels"].size(), 7u);
   EXPECT_EQ(advertise["channels"][0]["topic"], "/state");
+  EXPECT_EQ(advertise["channels"][5]["topic"], "/agent1/image");
+  EXPECT_EQ(advertise["channels"][6]["schemaName"], "foxglove.CompressedImage");
   EXPECT_EQ(advertise["channels"][1]["schemaName"], "foxglove.SceneUpdate");
 
   fox.send({{"op", "subscribe"}, {"subscriptions", {{{"id", 7}, {"channelId", 1}}, {{"id", 8}, {"channelId", 2}}}}});
@@ -134,6 +142,85 @@ TEST_F(ServerTest, AFoxgloveClientGetsTheChannelsAndEachStepOnItsSubscriptions) 
   EXPECT_GE(scenes, 20);
   EXPECT_GE(times, 20);
   EXPECT_GT(last_k, first_k);
+}
+
+TEST_F(ServerTest, ACameraRigsImagesReachASubscribedFoxgloveClientAsJpegAFewASecond) {
+  // A camera rig of two rendered videos (a marker at 2.5 m), 10 s at 10 frames a second.
+  const auto dir = std::filesystem::temp_directory_path() / ("encircle_fox_camera_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const cv::Mat k = test::pinhole();
+  {
+    cv::FileStorage fs((dir / "cam.yaml").string(), cv::FileStorage::WRITE);
+    fs << "image_width" << 640 << "image_height" << 480 << "camera_matrix" << k
+       << "distortion_coefficients" << cv::Mat::zeros(1, 5, CV_64F);
+  }
+  for (const char* name : {"agent1.avi", "agent2.avi"}) {
+    cv::VideoWriter video((dir / name).string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10.0, cv::Size(640, 480), false);
+    ASSERT_TRUE(video.isOpened());
+    for (int f = 0; f < 100; ++f) video.write(test::render_markers({{3, Vec3(0.1, 0, 2.5), 0.2, 0}}, 0.2, k));
+  }
+  std::ofstream(dir / "camera.json") << json({{"type", "camera"}, {"dt", 0.1}, {"targets", {"card3"}},
+                                              {"agents_start", {{0, 3, 1}, {0, -3, 1}}},
+                                              {"camera", {{"agents", {{{"video", "agent1.avi"}, {"intrinsics", "cam.yaml"}},
+                                                                      {{"video", "agent2.avi"}, {"intrinsics", "cam.yaml"}}}},
+                                                          {"marker_size", 0.2}, {"marker_ids", {3}}}}}).dump();
+  ServerOptions o = options();
+  o.session.rig = dir / "camera.json";
+  const auto port = start(o);
+  Client fox(port, "/", "", true, "", "foxglove.websocket.v1");
+  std::string data;
+  bool text = false;
+  ASSERT_TRUE(fox.read_raw(data, text));  // serverInfo
+  ASSERT_TRUE(fox.read_raw(data, text));  // advertise
+  fox.send({{"op", "subscribe"}, {"subscriptions", {{{"id", 1}, {"channelId", 6}}, {{"id", 2}, {"channelId", 7}}, {{"id", 3}, {"channelId", 1}}}}});
+  int images[2] = {0, 0}, states = 0;
+  std::uint64_t first_image_time = 0, last_image_time = 0;
+  for (int i = 0; i < 5000 && (images[0] < 3 || images[1] < 3); ++i) {
+    ASSERT_TRUE(fox.read_raw(data, text)) << fox.error().message();
+    if (text || data[0] != '\x01') continue;
+    const std::uint32_t sub = u32_at(data, 1);
+    if (sub == 3) {
+      ++states;
+      continue;
+    }
+    ASSERT_TRUE(sub == 1 || sub == 2);
+    const json image = json::parse(data.substr(13));
+    EXPECT_EQ(image["format"], "jpeg");
+    EXPECT_EQ(image["frame_id"], sub == 1 ? "agent1_camera" : "agent2_camera");
+    ASSERT_TRUE(image["timestamp"].contains("sec") && image["timestamp"].contains("nsec"));
+    // The data: base64 of a JPEG that decodes to the camera's 640 x 480 image.
+    const std::string b64 = image["data"];
+    std::vector<unsigned char> bytes;
+    int bits = 0;
+    std::uint32_t acc = 0;
+    for (char c : b64) {
+      const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+      if (c == '=') break;
+      const char* at = std::strchr(digits, c);
+      ASSERT_NE(at, nullptr) << "not base64: " << c;
+      acc = acc << 6 | static_cast<std::uint32_t>(at - digits);
+      bits += 6;
+      if (bits >= 8) {
+        bits -= 8;
+        bytes.push_back(static_cast<unsigned char>(acc >> bits));
+      }
+    }
+    const cv::Mat decoded = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
+    ASSERT_FALSE(decoded.empty());
+    EXPECT_EQ(decoded.cols, 640);
+    EXPECT_EQ(decoded.rows, 480);
+    const std::uint64_t time = u64_at(data, 5);
+    if (images[0] + images[1] == 0) first_image_time = time;
+    last_image_time = time;
+    ++images[sub - 1];
+  }
+  EXPECT_GE(images[0], 3);
+  EXPECT_GE(images[1], 3);
+  // A few a second of wall time, each step's state meanwhile.
+  EXPECT_GT(states, images[0] + images[1]);
+  EXPECT_GT(last_image_time, first_image_time);
+  std::filesystem::remove_all(dir);
 }
 
 TEST_F(ServerTest, FoxgloveParametersAreTheGainsSetAsTheDashboardSetsThem) {

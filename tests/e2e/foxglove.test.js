@@ -75,15 +75,21 @@ const channel = (got, topic) => got.channels.find((c) => c.topic === topic);
 
 test('a Foxglove client connects at / with foxglove.websocket.v1 and gets serverInfo and the channels', async () => {
   const { client, got } = connect();
-  await until('channels', () => got.serverInfo && got.channels.length === 5);
+  await until('channels', () => got.serverInfo && got.channels.length === 7);
   assert.strictEqual(got.ws.protocol, 'foxglove.websocket.v1');
   assert.deepStrictEqual([...got.serverInfo.capabilities].sort(), ['parameters', 'parametersSubscribe', 'time']);
   assert.strictEqual(got.serverInfo.metadata.source, 'paper');
   assert.deepStrictEqual(got.channels.map((c) => [c.topic, c.schemaName, c.encoding, c.schemaEncoding]), [
     ['/state', 'encircle.State', 'json', 'jsonschema'], ['/scene', 'foxglove.SceneUpdate', 'json', 'jsonschema'],
     ['/agents', 'foxglove.PosesInFrame', 'json', 'jsonschema'], ['/targets', 'foxglove.PosesInFrame', 'json', 'jsonschema'],
-    ['/events', 'encircle.Event', 'json', 'jsonschema']]);
+    ['/events', 'encircle.Event', 'json', 'jsonschema'], ['/agent1/image', 'foxglove.CompressedImage', 'json', 'jsonschema'],
+    ['/agent2/image', 'foxglove.CompressedImage', 'json', 'jsonschema']]);
   for (const c of got.channels) JSON.parse(c.schema);  // each schema is JSON Schema text
+  // The camera images' schema has the official message's fields, data as base64 (a camera rig sends them:
+  // ServerTest.ACameraRigsImagesReachASubscribedFoxgloveClientAsJpegAFewASecond).
+  const image = JSON.parse(channel(got, '/agent1/image').schema);
+  assert.deepStrictEqual(Object.keys(image.properties).sort(), Object.keys(schemas.CompressedImage.properties).sort());
+  assert.strictEqual(image.properties.data.contentEncoding, schemas.CompressedImage.properties.data.contentEncoding);
   client.close();
 });
 
@@ -103,7 +109,7 @@ test('the SDK subprotocol alone, at /ws too, is accepted and echoed', async () =
 
 test('subscribed scenes validate against the official SceneUpdate schema and draw the circle; /state plots', async () => {
   const { client, got } = connect();
-  await until('channels', () => got.channels.length === 5);
+  await until('channels', () => got.channels.length === 7);
   const sceneSub = client.subscribe(channel(got, '/scene').id);
   const stateSub = client.subscribe(channel(got, '/state').id);
   await until('20 scenes and states', () => got.messages.filter((m) => m.sub === sceneSub).length >= 20 &&
@@ -169,7 +175,7 @@ test('gains are parameters: get, set, refused with a status, and the change seen
 
 test('session events come as /events messages and as status: a gain change, a source switch', async () => {
   const { client, got } = connect();
-  await until('channels', () => got.channels.length === 5);
+  await until('channels', () => got.channels.length === 7);
   const sub = client.subscribe(channel(got, '/events').id);
   const dashboard = new WebSocket(`ws://127.0.0.1:${port}/ws`);
   await new Promise((r) => dashboard.on('open', r));
@@ -187,7 +193,7 @@ test('session events come as /events messages and as status: a gain change, a so
 
 test('bad messages get an error status and the connection goes on', async () => {
   const { client, got } = connect();
-  await until('channels', () => got.channels.length === 5);
+  await until('channels', () => got.channels.length === 7);
   const ws = got.ws;
   ws.send('not json');
   ws.send(JSON.stringify({ op: 'subscribe', subscriptions: [{ id: -1, channelId: 1 }] }));
@@ -242,7 +248,7 @@ test('a replay offers playback control: pause, seek, speed and play from the cli
   const [replay, at] = await serve(['--log', log, '--logs', dir]);
   try {
     const { client, got } = connect('/', [FoxgloveClient.SUPPORTED_SUBPROTOCOL], at);
-    await until('channels', () => got.serverInfo && got.channels.length === 5);
+    await until('channels', () => got.serverInfo && got.channels.length === 7);
     assert.ok(got.serverInfo.capabilities.includes('playbackControl'));
     // The log's first and last frame's time.
     const frames = fs.readFileSync(log, 'utf8').trim().split('\n').map((l) => JSON.parse(l)).filter((l) => l.type === 'frame');
