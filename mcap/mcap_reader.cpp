@@ -72,6 +72,16 @@ class Cursor {
   std::size_t at_ = 0;
 };
 
+/// A message record's fixed fields (22 bytes); its data is what follows.
+Reader::Message message_head(Cursor& c) {
+  Reader::Message m;
+  m.channel = c.u16("message channel");
+  m.sequence = c.u32("message sequence");
+  m.log_time = c.u64("message log time");
+  m.publish_time = c.u64("message publish time");
+  return m;
+}
+
 }  // namespace
 
 bool Reader::is_mcap(std::string_view first_bytes) { return first_bytes.substr(0, kMagic.size()) == kMagic; }
@@ -320,12 +330,9 @@ void Reader::scan(bool cut) {
       }
       case kMessage: {
         if (length < 22) fail(pos, "a message record of " + std::to_string(length) + " bytes (at least 22)");
-        Cursor c(pread_exact(content_at, 22));
-        Message m;
-        m.channel = c.u16("message channel");
-        m.sequence = c.u32("message sequence");
-        m.log_time = c.u64("message log time");
-        m.publish_time = c.u64("message publish time");
+        const std::string head = pread_exact(content_at, 22);
+        Cursor c(head);
+        Message m = message_head(c);
         m.offset = content_at + 22;
         m.length = length - 22;
         if (!channels_.count(m.channel)) fail(pos, "a message on channel " + std::to_string(m.channel) + ", defined by no channel record before it");
@@ -387,11 +394,7 @@ void Reader::for_each(const std::function<void(const Message&, std::string_view 
       try {
         if (op == kMessage) {
           Cursor c(content);
-          Message m;
-          m.channel = c.u16("message channel");
-          m.sequence = c.u32("message sequence");
-          m.log_time = c.u64("message log time");
-          m.publish_time = c.u64("message publish time");
+          Message m = message_head(c);
           m.chunk = static_cast<std::uint32_t>(item.index);
           m.offset = pos + kRecordHead + 22;
           m.length = length - 22;

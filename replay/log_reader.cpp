@@ -178,6 +178,8 @@ void LogReader::index_mcap() {
   try {
     mcap_ = std::make_unique<mcap::Reader>(path_);
     const auto channel = mcap_->channel_id(kLogTopic);
+    if (!channel && mcap_->channels().empty() && !mcap_->warning().empty())
+      throw LogError(mcap_->warning() + "; nothing of the log was written before it");
     if (!channel)
       throw LogError(path_.string() + ": an MCAP file without encircle's /log channel; encircle replays the MCAP files it "
                                       "records or exports (docs/log-format.md)");

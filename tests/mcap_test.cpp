@@ -192,6 +192,47 @@ TEST(McapReader, ADamagedOrForeignFileIsRefusedWithItsOffsetAndReason) {
   std::filesystem::remove(path);
 }
 
+TEST(McapReader, AFileWithoutSummaryOrChunksIsReadRecordByRecord) {
+  // As another writer may make one: messages outside chunks, a footer with no summary.
+  auto le = [](std::string& o, std::uint64_t v, int n) { for (int i = 0; i < n; ++i) o += static_cast<char>(v >> (8 * i)); };
+  auto str = [&](std::string& o, std::string_view v) { le(o, v.size(), 4); o += v; };
+  auto record = [&](std::string& o, int op, const std::string& content) { o += static_cast<char>(op); le(o, content.size(), 8); o += content; };
+  std::string file("\x89MCAP0\r\n", 8), c;
+  str(c, ""); str(c, "hand");
+  record(file, 0x01, c);
+  c.clear(); le(c, 1, 2); str(c, "s"); str(c, "jsonschema"); str(c, "{}");
+  record(file, 0x03, c);
+  c.clear(); le(c, 4, 2); le(c, 1, 2); str(c, "/x"); str(c, "json"); le(c, 0, 4);
+  record(file, 0x04, c);
+  for (int i = 0; i < 3; ++i) {
+    c.clear(); le(c, 4, 2); le(c, i, 4); le(c, 100 + i, 8); le(c, 100 + i, 8); c += "{\"i\":" + std::to_string(i) + "}";
+    record(file, 0x05, c);
+  }
+  c.clear(); le(c, 0, 4);
+  record(file, 0x0F, c);
+  c.clear(); le(c, 0, 8); le(c, 0, 8); le(c, 0, 4);
+  record(file, 0x02, c);
+  file += std::string("\x89MCAP0\r\n", 8);
+  const auto path = std::filesystem::temp_directory_path() / "encircle_mcap_loose.mcap";
+  spit(path, file);
+  mcap::Reader r(path);
+  EXPECT_EQ(r.warning(), "");
+  const auto messages = all_messages(r);
+  ASSERT_EQ(messages.size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(messages[i].first.chunk, mcap::Reader::Message::kNoChunk);
+    EXPECT_EQ(messages[i].first.log_time, 100u + i);
+    EXPECT_EQ(messages[i].second, "{\"i\":" + std::to_string(i) + "}");
+    EXPECT_EQ(r.read(messages[i].first), messages[i].second);
+  }
+  // Cut inside the last message: the two before it, and a warning.
+  spit(path, file.substr(0, file.find("{\"i\":2}") + 3));
+  mcap::Reader cut(path);
+  EXPECT_EQ(all_messages(cut).size(), 2u);
+  EXPECT_NE(cut.warning().find("the file ends inside a record"), std::string::npos) << cut.warning();
+  std::filesystem::remove(path);
+}
+
 TEST(Foxglove, TimesAreSecondsAndNanosecondsNeverNegative) {
   EXPECT_EQ(foxglove::nanoseconds(1.5), 1'500'000'000u);
   EXPECT_EQ(foxglove::nanoseconds(-2.0), 0u);
