@@ -17,7 +17,7 @@ namespace {
 
 enum Op : std::uint8_t {
   kHeader = 0x01, kFooter = 0x02, kSchema = 0x03, kChannel = 0x04, kMessage = 0x05, kChunk = 0x06,
-  kChunkIndex = 0x08, kStatistics = 0x0B, kDataEnd = 0x0F,
+  kMessageIndex = 0x07, kChunkIndex = 0x08, kStatistics = 0x0B, kDataEnd = 0x0F,
 };
 constexpr std::string_view kMagic("\x89MCAP0\r\n", 8);
 constexpr std::uint64_t kRecordHead = 9;           // opcode, u64 length
@@ -199,10 +199,32 @@ void Reader::summary_record(std::uint8_t op, std::string_view content, std::uint
         if (chunk_offset < kMagic.size() || chunk_offset > data_end_ || chunk_length > data_end_ - chunk_offset)
           fail(offset, "a chunk index points at " + std::to_string(chunk_offset) + " (+" + std::to_string(chunk_length) +
                            " bytes), outside the data section");
-        chunks_.push_back(chunk_at(chunk_offset, chunk_length));
+        Chunk chunk = chunk_at(chunk_offset, chunk_length);
+        Cursor channels(c.bytes(c.u32("message index offsets"), "message index offsets"));
+        while (!channels.done()) {
+          chunk.channels.push_back(channels.u16("message index channel"));
+          channels.u64("message index offset");
+        }
+        chunk.channels_known = true;
+        chunks_.push_back(std::move(chunk));
         break;
       }
-      case kStatistics: counted_messages_ = c.u64("message count"); break;
+      case kStatistics: {
+        counted_messages_ = c.u64("message count");
+        c.u16("schema count");
+        c.u32("channel count");
+        c.u32("attachment count");
+        c.u32("metadata count");
+        c.u32("chunk count");
+        c.u64("message start time");
+        c.u64("message end time");
+        Cursor counts(c.bytes(c.u32("channel message counts"), "channel message counts"));
+        while (!counts.done()) {
+          const std::uint16_t channel = counts.u16("channel message count's channel");
+          counted_by_channel_[channel] = counts.u64("channel message count");
+        }
+        break;
+      }
       default: break;  // summary offsets, metadata and attachment indexes: not needed to read messages
     }
   } catch (const Short& s) {
@@ -344,6 +366,14 @@ void Reader::scan(bool cut) {
         chunks_.push_back(chunk_at(pos, kRecordHead + length));
         items_.push_back({true, chunks_.size() - 1});
         break;
+      case kMessageIndex:
+        // The indexes after a chunk name the channels it holds.
+        if (!items_.empty() && items_.back().is_chunk && length >= 2) {
+          Cursor c(pread_exact(content_at, 2));
+          chunks_.back().channels.push_back(c.u16("message index channel"));
+          chunks_.back().channels_known = true;
+        }
+        break;
       default: break;  // indexes, attachments, metadata: not needed to read messages in order
     }
     ++records;
@@ -369,16 +399,19 @@ std::string Reader::decompress(std::size_t index) const {
   return records;
 }
 
-void Reader::for_each(const std::function<void(const Message&, std::string_view data)>& visit) {
+void Reader::for_each(const std::function<void(const Message&, std::string_view data)>& visit,
+                      std::optional<std::uint16_t> only) {
   std::uint64_t seen = 0;
   for (const Item& item : items_) {
     if (!item.is_chunk) {
       const Message& m = loose_[item.index];
       visit(m, pread_exact(m.offset, m.length));
-      ++seen;
+      seen += !only || m.channel == *only;
       continue;
     }
     const Chunk& chunk = chunks_[item.index];
+    if (only && chunk.channels_known && std::find(chunk.channels.begin(), chunk.channels.end(), *only) == chunk.channels.end())
+      continue;
     const std::string records = decompress(item.index);
     std::uint64_t pos = 0;
     while (pos < records.size()) {
@@ -400,7 +433,7 @@ void Reader::for_each(const std::function<void(const Message&, std::string_view 
           m.length = length - 22;
           if (!channels_.count(m.channel)) where("a message on channel " + std::to_string(m.channel) + ", defined by no channel record");
           visit(m, c.rest());
-          ++seen;
+          seen += !only || m.channel == *only;
         } else if (op == kSchema) {
           define_schema(content, chunk.offset);
         } else if (op == kChannel) {
@@ -414,8 +447,13 @@ void Reader::for_each(const std::function<void(const Message&, std::string_view 
       pos += kRecordHead + length;
     }
   }
-  if (counted_messages_ && *counted_messages_ != seen)
-    fail(data_end_, "the summary counts " + std::to_string(*counted_messages_) + " messages, the chunks hold " +
+  const auto counted = !counted_messages_ ? std::nullopt
+                     : !only                ? counted_messages_
+                     : counted_by_channel_.count(*only) ? std::optional<std::uint64_t>(counted_by_channel_.at(*only))
+                                                        : std::nullopt;
+  if (counted && *counted != seen)
+    fail(data_end_, "the summary counts " + std::to_string(*counted) + " messages" +
+                        (only ? " on channel " + std::to_string(*only) : std::string()) + ", the chunks hold " +
                         std::to_string(seen) + " (the file is damaged, or has messages outside its chunks)");
 }
 

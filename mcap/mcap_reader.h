@@ -64,9 +64,11 @@ class Reader {
   const std::map<std::uint16_t, Channel>& channels() const { return channels_; }
   std::optional<std::uint16_t> channel_id(std::string_view topic) const;
 
-  /// Every message in the file's order with its data (valid during the call). Throws ReadError at a damaged
-  /// chunk, and when the summary's statistics count other messages than the chunks hold.
-  void for_each(const std::function<void(const Message&, std::string_view data)>& visit);
+  /// Every message in the file's order with its data (valid during the call); with `only`, at least those of
+  /// that channel (chunks known, from their indexes, to hold none of it are not even decompressed). Throws
+  /// ReadError at a damaged chunk, and when the summary's statistics count other messages than the chunks hold.
+  void for_each(const std::function<void(const Message&, std::string_view data)>& visit,
+                std::optional<std::uint16_t> only = std::nullopt);
   /// The data of a message for_each met; the last chunk read is kept, so messages in order cost one
   /// decompression per chunk. Safe to call from several threads.
   std::string read(const Message& m) const;
@@ -82,6 +84,8 @@ class Reader {
     std::uint64_t records_length = 0, uncompressed_size = 0;
     std::uint32_t crc = 0;
     bool zstd = false;
+    std::vector<std::uint16_t> channels;  ///< those it holds, from its message indexes ...
+    bool channels_known = false;          ///< ... if it has any
   };
   /// A record of the data section outside chunks, in file order: a chunk, or a message outside any chunk.
   struct Item {
@@ -113,7 +117,8 @@ class Reader {
   std::vector<Chunk> chunks_;
   std::vector<Message> loose_;
   std::vector<Item> items_;
-  std::optional<std::uint64_t> counted_messages_;  ///< the Statistics record's message count
+  std::optional<std::uint64_t> counted_messages_;  ///< the Statistics record's message count ...
+  std::map<std::uint16_t, std::uint64_t> counted_by_channel_;  ///< ... and per channel
   std::string warning_;
 
   mutable std::mutex cache_mutex_;

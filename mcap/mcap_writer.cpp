@@ -1,8 +1,10 @@
 #include "mcap/mcap_writer.h"
 
+#include <zlib.h>
 #include <zstd.h>
 
-#include <array>
+#include <algorithm>
+
 #include <cerrno>
 #include <cstring>
 #include <fcntl.h>
@@ -54,22 +56,19 @@ void id_offset_map(std::string& o, const std::map<std::uint16_t, std::uint64_t>&
   }
 }
 
-const std::array<std::uint32_t, 256> kCrcTable = [] {
-  std::array<std::uint32_t, 256> t{};
-  for (std::uint32_t i = 0; i < 256; ++i) {
-    std::uint32_t c = i;
-    for (int b = 0; b < 8; ++b) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-    t[i] = c;
-  }
-  return t;
-}();
+
 
 }  // namespace
 
 std::uint32_t crc32(std::string_view bytes, std::uint32_t crc) {
-  crc = ~crc;
-  for (unsigned char b : bytes) crc = kCrcTable[(crc ^ b) & 0xFF] ^ (crc >> 8);
-  return ~crc;
+  // zlib's (several times faster than a byte table: every byte of a file passes through it twice), in pieces
+  // that fit its length type.
+  while (!bytes.empty()) {
+    const std::size_t n = std::min<std::size_t>(bytes.size(), 1u << 30);
+    crc = static_cast<std::uint32_t>(::crc32(crc, reinterpret_cast<const Bytef*>(bytes.data()), static_cast<uInt>(n)));
+    bytes.remove_prefix(n);
+  }
+  return crc;
 }
 
 Writer::Writer(const std::filesystem::path& path, Compression compression, std::string_view library)
@@ -119,16 +118,18 @@ std::string Writer::channel_record(const Channel& ch) const {
 }
 
 std::uint16_t Writer::add_schema(std::string_view name, std::string_view encoding, std::string_view data) {
-  flush_chunk();  // a schema precedes, in the file, every message that needs it
+  flush_chunks();  // a schema precedes, in the file, every message that needs it
   schemas_.push_back({static_cast<std::uint16_t>(schemas_.size() + 1), std::string(name), std::string(encoding), std::string(data)});
   emit(schema_record(schemas_.back()));
   return schemas_.back().id;
 }
 
 std::uint16_t Writer::add_channel(std::uint16_t schema_id, std::string_view topic, std::string_view message_encoding,
-                                  const std::map<std::string, std::string>& metadata) {
+                                  const std::map<std::string, std::string>& metadata, bool own_chunks) {
   if (schema_id > schemas_.size()) throw std::invalid_argument("mcap: channel " + std::string(topic) + " names no schema");
-  flush_chunk();
+  flush_chunks();
+  if (own_chunks) open_.emplace_back();
+  chunk_of_channel_.push_back(own_chunks ? open_.size() - 1 : 0);
   Channel ch;
   ch.id = static_cast<std::uint16_t>(channels_.size());
   ch.schema_id = schema_id;
@@ -143,10 +144,11 @@ std::uint16_t Writer::add_channel(std::uint16_t schema_id, std::string_view topi
 void Writer::write(std::uint16_t channel_id, std::uint64_t log_time_ns, std::string_view data) {
   if (channel_id >= channels_.size()) throw std::invalid_argument("mcap: no channel " + std::to_string(channel_id));
   Channel& ch = channels_[channel_id];
-  if (chunk_.empty()) chunk_start_ = chunk_end_ = log_time_ns;
-  chunk_start_ = std::min(chunk_start_, log_time_ns);
-  chunk_end_ = std::max(chunk_end_, log_time_ns);
-  chunk_message_index_[channel_id].emplace_back(log_time_ns, chunk_.size());
+  OpenChunk& chunk = open_[chunk_of_channel_[channel_id]];
+  if (chunk.records.empty()) chunk.start = chunk.end = log_time_ns;
+  chunk.start = std::min(chunk.start, log_time_ns);
+  chunk.end = std::max(chunk.end, log_time_ns);
+  chunk.message_index[channel_id].emplace_back(log_time_ns, chunk.records.size());
   std::string c;
   c.reserve(22 + data.size());
   u16(c, channel_id);
@@ -154,39 +156,45 @@ void Writer::write(std::uint16_t channel_id, std::uint64_t log_time_ns, std::str
   u64(c, log_time_ns);
   u64(c, log_time_ns);  // publish time: the same, as nothing else published it
   c += data;
-  chunk_ += record(kMessage, c);
+  chunk.records += record(kMessage, c);
   ++ch.messages;
   if (message_count_ == 0) first_time_ = last_time_ = log_time_ns;
   first_time_ = std::min(first_time_, log_time_ns);
   last_time_ = std::max(last_time_, log_time_ns);
   ++message_count_;
-  if (chunk_.size() >= kChunkBytes) flush_chunk();
+  // All chunks are ended together, so that a file cut off anywhere still holds every channel up to about there.
+  if (chunk.records.size() >= kChunkBytes) flush_chunks();
 }
 
-void Writer::flush_chunk() {
-  if (chunk_.empty()) return;
+void Writer::flush_chunks() {
+  for (OpenChunk& chunk : open_) flush_chunk(chunk);
+}
+
+void Writer::flush_chunk(OpenChunk& chunk) {
+  if (chunk.records.empty()) return;
+  const std::string& records = chunk.records;
   std::string packed;
   if (compression_ == Compression::zstd) {
-    packed.resize(ZSTD_compressBound(chunk_.size()));
-    const std::size_t n = ZSTD_compress(packed.data(), packed.size(), chunk_.data(), chunk_.size(), 3);
+    packed.resize(ZSTD_compressBound(records.size()));
+    const std::size_t n = ZSTD_compress(packed.data(), packed.size(), records.data(), records.size(), 3);
     if (ZSTD_isError(n)) throw WriteError(path_.string() + ": zstd: " + ZSTD_getErrorName(n));
     packed.resize(n);
   }
-  const std::string_view body = compression_ == Compression::zstd ? std::string_view(packed) : std::string_view(chunk_);
+  const std::string_view body = compression_ == Compression::zstd ? std::string_view(packed) : std::string_view(records);
   std::string c;
-  u64(c, chunk_start_);
-  u64(c, chunk_end_);
-  u64(c, chunk_.size());
-  u32(c, crc32(chunk_));
+  u64(c, chunk.start);
+  u64(c, chunk.end);
+  u64(c, records.size());
+  u32(c, crc32(records));
   str(c, compression_ == Compression::zstd ? "zstd" : "");
   u64(c, body.size());
   c += body;
-  ChunkIndex index{chunk_start_, chunk_end_, offset_, 0, {}, 0, body.size(), chunk_.size()};
+  ChunkIndex index{chunk.start, chunk.end, offset_, 0, {}, 0, body.size(), records.size()};
   const std::string chunk_record = record(kChunk, c);
   index.length = chunk_record.size();
   emit(chunk_record);
   const std::uint64_t indexes_start = offset_;
-  for (const auto& [channel, entries] : chunk_message_index_) {
+  for (const auto& [channel, entries] : chunk.message_index) {
     std::string m;
     u16(m, channel);
     u32(m, static_cast<std::uint32_t>(entries.size() * 16));
@@ -199,13 +207,13 @@ void Writer::flush_chunk() {
   }
   index.message_index_length = offset_ - indexes_start;
   chunk_indexes_.push_back(std::move(index));
-  chunk_.clear();
-  chunk_message_index_.clear();
+  chunk.records.clear();
+  chunk.message_index.clear();
 }
 
 void Writer::flush() {
   if (closed_) return;
-  flush_chunk();
+  flush_chunks();
   if (std::fflush(file_) != 0) throw WriteError(path_.string() + ": write failed at byte " + std::to_string(offset_) + " (" + std::strerror(errno) + ")");
 }
 
@@ -216,7 +224,7 @@ bool Writer::still_linked() const {
 
 void Writer::close() {
   if (closed_) return;
-  flush_chunk();
+  flush_chunks();
   {
     std::string c;
     u32(c, data_crc_);  // every byte before this record

@@ -24,7 +24,7 @@ struct WriteError : std::runtime_error {
 
 class Writer {
  public:
-  /// A chunk is closed once its records reach this many bytes (uncompressed).
+  /// Chunks are closed once one's records reach this many bytes (uncompressed), all together.
   static constexpr std::size_t kChunkBytes = 1u << 20;
 
   /// Creates `path`; an existing file is never overwritten (WriteError). `library` names the writer in the
@@ -37,9 +37,10 @@ class Writer {
 
   /// A schema (`encoding` e.g. "jsonschema", `data` its text); its id, from 1.
   std::uint16_t add_schema(std::string_view name, std::string_view encoding, std::string_view data);
-  /// A channel on `topic` with messages in `message_encoding` (e.g. "json"); its id, from 0.
+  /// A channel on `topic` with messages in `message_encoding` (e.g. "json"); its id, from 0. `own_chunks`: its
+  /// messages go into chunks of their own, so that a reader after this channel alone decompresses only those.
   std::uint16_t add_channel(std::uint16_t schema_id, std::string_view topic, std::string_view message_encoding,
-                            const std::map<std::string, std::string>& metadata = {});
+                            const std::map<std::string, std::string>& metadata = {}, bool own_chunks = false);
   /// One message at `log_time_ns` (also its publish time); the channel's own sequence number counts from 0.
   void write(std::uint16_t channel_id, std::uint64_t log_time_ns, std::string_view data);
   /// Ends the open chunk and hands everything to the file, so that the file cut off here (a crash) still holds
@@ -72,7 +73,14 @@ class Writer {
   };
 
   void emit(std::string_view bytes);  ///< to the file, counted in the offset (and the data CRC before DataEnd)
-  void flush_chunk();
+  /// Chunks being filled: one for the channels that share, one for each channel with its own.
+  struct OpenChunk {
+    std::string records;  ///< uncompressed
+    std::uint64_t start = 0, end = 0;
+    std::map<std::uint16_t, std::vector<std::pair<std::uint64_t, std::uint64_t>>> message_index;
+  };
+  void flush_chunk(OpenChunk& chunk);
+  void flush_chunks();
   std::string schema_record(const Schema& s) const;
   std::string channel_record(const Channel& c) const;
 
@@ -87,9 +95,8 @@ class Writer {
   std::vector<Channel> channels_;
   std::vector<ChunkIndex> chunk_indexes_;
 
-  std::string chunk_;  ///< the open chunk's records, uncompressed
-  std::uint64_t chunk_start_ = 0, chunk_end_ = 0;
-  std::map<std::uint16_t, std::vector<std::pair<std::uint64_t, std::uint64_t>>> chunk_message_index_;
+  std::vector<OpenChunk> open_ = std::vector<OpenChunk>(1);  ///< [0]: the shared one
+  std::vector<std::size_t> chunk_of_channel_;                 ///< by channel id: its entry of open_
   std::uint64_t message_count_ = 0, first_time_ = 0, last_time_ = 0;
 };
 

@@ -190,7 +190,7 @@ void LogReader::index_mcap() {
       if (m.channel != *channel) return;
       mcap_lines_.push_back(m);
       index_line(data, mcap_lines_.size() - 1, ++line);
-    });
+    }, channel);  // the log's own chunks only
     if (line == 0) throw LogError(path_.string() + ": the /log channel has no header line");
     if (!mcap_->warning().empty())
       warning_ = mcap_->warning() + " (" + std::to_string(frames_.size()) + " frames read)";

@@ -15,7 +15,9 @@ McapLog::McapLog(const std::filesystem::path& path, mcap::Compression compressio
                  std::string_view header_line, const std::map<std::string, std::string>& metadata)
     : writer_(path, compression, "encircle " ENCIRCLE_VERSION) {
   style_.b = header.gains.b;
-  log_channel_ = writer_.add_channel(writer_.add_schema(kLogSchemaName, "jsonschema", kLogSchema), kLogTopic, "json", metadata);
+  // In chunks of its own: a replay indexes the log from them without decompressing the topics.
+  log_channel_ = writer_.add_channel(writer_.add_schema(kLogSchemaName, "jsonschema", kLogSchema), kLogTopic, "json",
+                                     metadata, true);
   std::map<std::string, std::uint16_t> schema_ids;  // /agents and /targets share theirs
   const auto& all = foxglove::topics();
   for (std::size_t i = 0; i < foxglove::kRecordedTopics; ++i) {

@@ -117,9 +117,9 @@ for (const compression of ['zstd', 'none']) {
   });
 }
 
-test('zstd makes the file smaller than the log, and a third of the uncompressed file at most', () => {
+test('zstd keeps the file, log and topics, near the log\'s size, and a third of the uncompressed file at most', () => {
   const zstd = fs.statSync(path.join(dir, 'flight-zstd.mcap')).size, none = fs.statSync(path.join(dir, 'flight-none.mcap')).size;
-  assert.ok(zstd < fs.statSync(log).size, `${zstd} bytes against the log's ${fs.statSync(log).size}`);
+  assert.ok(zstd < 1.25 * fs.statSync(log).size, `${zstd} bytes against the log's ${fs.statSync(log).size}`);
   assert.ok(zstd * 3 < none, `${zstd} against ${none}`);
 });
 
