@@ -265,6 +265,14 @@ json LogReader::read_event(std::size_t index) const {
 void LogReader::validate_all() const {
   log_format::Record r;
   for (std::size_t i = 0; i < frames_.size(); ++i) read(i, r);
+  if (!mcap_) return;
+  // An MCAP log's other chunks (the topics, which a replay never reads) must be whole too: an upload or an export
+  // of a file other tools will open.
+  try {
+    mcap_->for_each([](const mcap::Reader::Message&, std::string_view) {});
+  } catch (const mcap::ReadError& e) {
+    throw LogError(e.what());
+  }
 }
 
 }  // namespace encircle

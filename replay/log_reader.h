@@ -69,7 +69,8 @@ class LogReader {
   /// Set when the last line was cut off (a recording that stopped mid-write); the rest reads normally.
   const std::string& warning() const { return warning_; }
 
-  /// Decodes every frame once; throws LogError at the first bad one. For export and uploads.
+  /// Decodes every frame once (an MCAP log: and checks every chunk of the file); throws LogError at the first bad
+  /// one. For export and uploads.
   void validate_all() const;
 
  private:

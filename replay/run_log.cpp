@@ -22,10 +22,11 @@ bool RunLog::open(const std::filesystem::path& path, const log_format::Header& h
   close();
   error_.clear();
   path_ = path;
+  format_ = format_of(path);
   lines_ = 0;
   dt_ = header.dt;
   t_ = 0;
-  if (format_of(path) == Format::jsonl) {
+  if (format_ == Format::jsonl) {
     jsonl_.flush_interval = flush_interval;
     if (!jsonl_.open(path) || !jsonl_.write(log_format::header(header))) return false;
     lines_ = 1;

@@ -40,7 +40,7 @@ class RunLog {
   void close();
 
   bool is_open() const { return jsonl_.is_open() || mcap_ != nullptr; }
-  const std::string& error() const { return error_.empty() ? jsonl_.error() : error_; }
+  const std::string& error() const { return format_ == Format::mcap ? error_ : jsonl_.error(); }
   std::uint64_t lines() const { return lines_; }
   std::uint64_t bytes() const { return mcap_ ? mcap_->bytes() : jsonl_.bytes(); }
   const std::filesystem::path& path() const { return path_; }
@@ -52,6 +52,7 @@ class RunLog {
   bool maybe_flush();
 
   std::filesystem::path path_;
+  Format format_ = Format::jsonl;  ///< of the file open now, or last
   LogWriter jsonl_;
   std::unique_ptr<McapLog> mcap_;
   double dt_ = 0.1;

@@ -131,9 +131,15 @@ test('subscribed scenes validate against the official SceneUpdate schema and dra
   assert.ok(got.times.length >= 20, 'time messages come with the steps');
   client.unsubscribe(sceneSub);
   client.unsubscribe(stateSub);
+  // What was already on its way still lands (a loaded machine: a few frames); then nothing more comes.
+  let last = got.messages.length, quietSince = Date.now();
+  await until('the messages on their way to land', () => {
+    if (got.messages.length !== last) { last = got.messages.length; quietSince = Date.now(); }
+    return Date.now() - quietSince > 200;
+  }, 5000);
   const n = got.messages.length;
   await new Promise((r) => setTimeout(r, 400));
-  assert.ok(got.messages.length <= n + 2, 'unsubscribed: no more messages');
+  assert.strictEqual(got.messages.length, n, 'unsubscribed: no more messages');
   client.close();
 });
 
