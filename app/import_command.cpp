@@ -3,7 +3,7 @@
 #include "app/cli_args.h"
 #include "core/closed_loop.h"
 #include "replay/log_format.h"
-#include "replay/log_writer.h"
+#include "replay/run_log.h"
 #include "sensors/range_noise.h"
 #include "sensors/tum.h"
 
@@ -121,7 +121,7 @@ class TumFlight final : public LoopPort {
 void usage(std::FILE* to) {
   std::fprintf(to,
                "usage: encircle import tum --agent1 FILE[@dx,dy,dz] --agent2 FILE[@dx,dy,dz]\n"
-               "                           --target FILE[@dx,dy,dz] [--target ...] --out LOG.jsonl\n"
+               "                           --target FILE[@dx,dy,dz] [--target ...] --out LOG.jsonl|LOG.mcap\n"
                "                           [--dt S] [--max-gap S] [--range-sigma M] [--seed N] [--center-estimate x,y,z]\n"
                "  Each file's first pose is time 0; step k is at k dt (default 1/7 s, the paper's flight rate).\n"
                "  Positions are interpolated linearly, never extrapolated, and not across gaps over --max-gap\n"
@@ -219,12 +219,8 @@ int import_tum(const std::vector<std::string>& args) {
   }
   h.setup.center_estimate = center.value_or(Vec3(0.5 * (*a0 + *a1)));
   h.setup.target_weights.assign(m, 1.0 / m);
-  LogWriter log;
-  if (!log.open(out)) {
-    std::fprintf(stderr, "encircle import tum: %s\n", log.error().c_str());
-    return 1;
-  }
-  if (!log.write(log_format::header(h))) {
+  RunLog log;  // JSON lines, or MCAP for a name ending in .mcap
+  if (!log.open(out, h)) {
     std::fprintf(stderr, "encircle import tum: %s\n", log.error().c_str());
     return 1;
   }
@@ -235,7 +231,7 @@ int import_tum(const std::vector<std::string>& args) {
   for (std::int64_t k = 0; k < steps && log.is_open(); ++k)
     closed.step(flight, [&](const Frame& f, const StepResult& r) {
       missing += std::count(f.range_valid.begin(), f.range_valid.end(), 0);
-      if (!log.write(log_format::frame(f, r, {}))) log.close();  // the error is kept for the report below
+      if (!log.frame(f, r, {})) log.close();  // the error is kept for the report below
     });
   log.close();
   if (!log.error().empty()) {

@@ -32,6 +32,7 @@ struct Short {
 class Cursor {
  public:
   explicit Cursor(std::string_view bytes) : bytes_(bytes) {}
+  explicit Cursor(std::string&&) = delete;  // a view of a temporary would dangle (found by ASan, twice)
   std::uint64_t le(int n, const char* what) {
     need(static_cast<std::size_t>(n), what);
     std::uint64_t v = 0;
@@ -369,7 +370,8 @@ void Reader::scan(bool cut) {
       case kMessageIndex:
         // The indexes after a chunk name the channels it holds.
         if (!items_.empty() && items_.back().is_chunk && length >= 2) {
-          Cursor c(pread_exact(content_at, 2));
+          const std::string channel = pread_exact(content_at, 2);  // held: a Cursor only views its bytes
+          Cursor c(channel);
           chunks_.back().channels.push_back(c.u16("message index channel"));
           chunks_.back().channels_known = true;
         }

@@ -9,6 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
+#include <chrono>
 #include <fstream>
 
 #include <cstring>
@@ -176,6 +177,7 @@ TEST_F(ServerTest, ACameraRigsImagesReachASubscribedFoxgloveClientAsJpegAFewASec
   fox.send({{"op", "subscribe"}, {"subscriptions", {{{"id", 1}, {"channelId", 6}}, {{"id", 2}, {"channelId", 7}}, {{"id", 3}, {"channelId", 1}}}}});
   int images[2] = {0, 0}, states = 0;
   std::uint64_t first_image_time = 0, last_image_time = 0;
+  std::chrono::steady_clock::time_point first_image_at{};
   for (int i = 0; i < 5000 && (images[0] < 3 || images[1] < 3); ++i) {
     ASSERT_TRUE(fox.read_raw(data, text)) << fox.error().message();
     if (text || data[0] != '\x01') continue;
@@ -211,14 +213,20 @@ TEST_F(ServerTest, ACameraRigsImagesReachASubscribedFoxgloveClientAsJpegAFewASec
     EXPECT_EQ(decoded.cols, 640);
     EXPECT_EQ(decoded.rows, 480);
     const std::uint64_t time = u64_at(data, 5);
-    if (images[0] + images[1] == 0) first_image_time = time;
+    if (images[0] + images[1] == 0) {
+      first_image_time = time;
+      first_image_at = std::chrono::steady_clock::now();
+    }
     last_image_time = time;
     ++images[sub - 1];
   }
   EXPECT_GE(images[0], 3);
   EXPECT_GE(images[1], 3);
-  // A few a second of wall time, each step's state meanwhile.
-  EXPECT_GT(states, images[0] + images[1]);
+  EXPECT_GT(states, 0);
+  // At most 2 a second of each camera, however fast or slow the machine runs the loop.
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - first_image_at).count();
+  EXPECT_LE(images[0], 2 * seconds + 2);
+  EXPECT_LE(images[1], 2 * seconds + 2);
   EXPECT_GT(last_image_time, first_image_time);
   std::filesystem::remove_all(dir);
 }
