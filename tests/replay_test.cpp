@@ -188,12 +188,14 @@ TEST(McapLog, ARecordingCutOffReadsEveryFlushAndADeletedOneStops) {
     ++written;
     if (written == 100) ASSERT_TRUE(rec.check());  // the 200 ms flush: every frame so far is in a whole chunk
   });
-  // Read while it is still being written (as a crash would leave it): the 100 flushed frames, and a warning.
+  // Read while it is still being written (as a crash would leave it): every flushed frame (the 100 of the check,
+  // and those of any 200 ms flush since on a slow machine), and a warning.
   const fs::path copy = temp_path("cut.mcap");
   fs::copy_file(file, copy);
   {
     const LogReader cut(copy);
-    EXPECT_EQ(cut.frame_count(), 100u);
+    EXPECT_GE(cut.frame_count(), 100u);
+    EXPECT_LE(cut.frame_count(), 120u);
     EXPECT_NE(cut.warning().find("cut off"), std::string::npos) << cut.warning();
   }
   rec.close();
