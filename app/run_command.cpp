@@ -11,8 +11,10 @@
 #include "sensors/rig_source.h"
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include <chrono>
+#include <filesystem>
 #include <cstdio>
 #include <optional>
 #include <thread>
@@ -26,6 +28,7 @@ struct RunOptions {
   std::string scenario;
   std::string rig;
   std::string out;
+  std::string save_frames;
   std::optional<std::int64_t> steps;
   std::optional<std::uint64_t> seed;
   std::string estimator;
@@ -51,6 +54,8 @@ std::optional<RunOptions> parse(const std::vector<std::string>& args) {
       auto v = value(); if (!v) return std::nullopt; o.rig = *v;
     } else if (a == "--out") {
       auto v = value(); if (!v) return std::nullopt; o.out = *v;
+    } else if (a == "--save-frames") {
+      auto v = value(); if (!v) return std::nullopt; o.save_frames = *v;
     } else if (a == "--steps") {
       auto v = value(); if (!v) return std::nullopt;
       if (!parse_integer(*v, 1, kMaxSteps, n)) {
@@ -85,6 +90,10 @@ std::optional<RunOptions> parse(const std::vector<std::string>& args) {
     std::fprintf(stderr, "encircle run: give --scenario FILE or --rig FILE, one of them (see encircle run --help)\n");
     return std::nullopt;
   }
+  if (!o.save_frames.empty() && o.scenario.empty()) {
+    std::fprintf(stderr, "encircle run: --save-frames needs a --scenario with a camera sensor\n");
+    return std::nullopt;
+  }
   return o;
 }
 
@@ -99,7 +108,7 @@ void progress(std::int64_t done, std::int64_t total, double seconds) {
 void print_run_help(std::FILE* to) {
   std::fprintf(to,
                "usage: encircle run (--scenario FILE.json | --rig FILE.json) [--out LOG.jsonl|LOG.mcap] [--steps N] [--seed S]\n"
-               "                    [--estimator NAME] [--settle K] [--summary]\n"
+               "                    [--estimator NAME] [--settle K] [--summary] [--save-frames DIR]\n"
                "  --scenario FILE   a simulated run (docs/scenario-format.md)\n"
                "  --rig FILE        ranges from outside: pose streams (UDP, TUM files) or cameras (docs/sources.md);\n"
                "                    a live rig waits for its poses and needs --steps\n"
@@ -112,7 +121,9 @@ void print_run_help(std::FILE* to) {
                "                      kalman  constant-velocity Kalman filter on [C, h], same measurement (9)\n"
                "                    (default: the scenario's gains.estimator, else paper)\n"
                "  --settle K        summary errors count from step K on (default 50)\n"
-               "  --summary         print one JSON object of headline figures to stdout\n");
+               "  --summary         print one JSON object of headline figures to stdout\n"
+               "  --save-frames DIR a scenario with a camera sensor: write each agent's rendered image of each step, the\n"
+               "                    markers found drawn, as DIR/k000123-agent1.jpg (DIR new or empty; at most 100000 images)\n");
 }
 
 int run_command(const std::vector<std::string>& args) {
@@ -175,6 +186,55 @@ int run_command(const std::vector<std::string>& args) {
     return 2;
   }
 
+  const Simulator* simulator = dynamic_cast<const Simulator*>(source.get());
+  const CameraSensor* camera = simulator ? simulator->camera() : nullptr;
+  const std::filesystem::path frames_dir = opt->save_frames;
+  if (!frames_dir.empty()) {
+    if (!camera) {
+      std::fprintf(stderr, "encircle run: --save-frames: %s has no camera sensor (\"sensor\": {\"type\": \"camera\"})\n", opt->scenario.c_str());
+      return 2;
+    }
+    std::error_code ec;
+    std::filesystem::create_directories(frames_dir, ec);
+    if (ec || !std::filesystem::is_directory(frames_dir)) {
+      std::fprintf(stderr, "encircle run: --save-frames %s: cannot make the folder (%s)\n", frames_dir.c_str(), ec.message().c_str());
+      return 1;
+    }
+    if (!std::filesystem::is_empty(frames_dir, ec)) {
+      std::fprintf(stderr, "encircle run: --save-frames %s: the folder is not empty; frames are never written over others\n", frames_dir.c_str());
+      return 1;
+    }
+  }
+  constexpr std::uint64_t kMaxSavedFrames = 100'000;
+  std::uint64_t frames_saved = 0;
+  bool frames_failed = false;
+  auto save_frames = [&](std::int64_t k) {
+    if (frames_dir.empty() || frames_failed || camera->image_step() != k) return;
+    if (frames_saved >= kMaxSavedFrames) {
+      frames_failed = true;
+      std::fprintf(stderr, "encircle run: --save-frames: %llu images written, the limit; the run goes on without more\n",
+                   static_cast<unsigned long long>(frames_saved));
+      return;
+    }
+    for (int i = 0; i < 2; ++i) {
+      char name[64];
+      std::snprintf(name, sizeof name, "k%06lld-agent%d.jpg", static_cast<long long>(k), i + 1);
+      const std::filesystem::path file = frames_dir / name;
+      bool ok = false;
+      try {
+        ok = cv::imwrite(file.string(), camera->annotated(i), {cv::IMWRITE_JPEG_QUALITY, 85});
+      } catch (const cv::Exception&) {
+        ok = false;
+      }
+      if (!ok) {
+        frames_failed = true;
+        std::fprintf(stderr, "encircle run: --save-frames: cannot write %s; the run goes on without frames\n", file.c_str());
+        return;
+      }
+      ++frames_saved;
+    }
+  };
+
   RunLog log;  // JSON lines, or MCAP for a name ending in .mcap
   if (!opt->out.empty() && !log.open(opt->out, header)) {
     std::fprintf(stderr, "encircle run: %s\n", log.error().c_str());
@@ -182,6 +242,7 @@ int run_command(const std::vector<std::string>& args) {
   }
 
   ClosedLoop closed(gains, setup, opt->settle);
+  RangeStatistics ranges;
   std::vector<std::string> outside;
   for (const auto& p : validate(gains))
     if (p.severity == GainProblem::Severity::outside_proof) {
@@ -213,6 +274,8 @@ int run_command(const std::vector<std::string>& args) {
         std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
     closed.step(*source, [&](const Frame& f, const StepResult& r) {
+      save_frames(f.k);
+      ranges.add(f);
       if (log.is_open() && !log.frame(f, r, outside) && !log_failed) {
         log_failed = true;
         std::fprintf(stderr, "encircle run: %s; the run goes on without it\n", log.error().c_str());
@@ -256,6 +319,12 @@ int run_command(const std::vector<std::string>& args) {
                      {"measured_steps", stats.measured_steps},
                      {"steps_per_second", seconds > 0 ? stats.steps / seconds : 0.0}};
     if (rig) s["source_status"] = rig->status();
+    if (ranges.measured + ranges.missing > 0) {
+      s["ranges_missing_share"] = ranges.missing_share();
+      s["range_error_median"] = finite_or_null(ranges.relative_error_quantile(0.5));
+      s["range_error_p95"] = finite_or_null(ranges.relative_error_quantile(0.95));
+    }
+    if (camera) s["camera"] = simulator->status();
     std::printf("%s\n", s.dump(2).c_str());
   }
   return log_failed ? 1 : 0;

@@ -42,6 +42,7 @@ RunRow run_one(const Scenario& s, const std::string& name, EstimatorKind estimat
   row.seed = s.noise.seed + static_cast<std::uint64_t>(seed_index);
   Simulator sim(s, row.seed);
   ClosedLoop closed(g, {s.center_estimate, s.target_weights()}, settle);
+  RangeStatistics ranges;
   std::optional<Vec3> center_start;
   // The time of a whole closed-loop step (the simulator's world included) over the steps: the table's ns/step.
   const auto t0 = std::chrono::steady_clock::now();
@@ -50,6 +51,7 @@ RunRow run_one(const Scenario& s, const std::string& name, EstimatorKind estimat
       // Moving: the true centre travels more than a centimetre from where it started.
       if (!center_start) center_start = f.center_true;
       if ((f.center_true - *center_start).norm() > 0.01) row.moving = true;
+      ranges.add(f);
     });
   const std::chrono::nanoseconds in_loop = std::chrono::steady_clock::now() - t0;
   const RunStatistics& stats = closed.statistics();
@@ -63,6 +65,10 @@ RunRow run_one(const Scenario& s, const std::string& name, EstimatorKind estimat
   row.steps_under_b = stats.steps_under_b;
   row.radius_changes = loop.radius_changes();
   row.ns_per_step = stats.steps ? static_cast<double>(in_loop.count()) / stats.steps : 0.0;
+  row.missing_share = ranges.missing_share();
+  const double median = ranges.relative_error_quantile(0.5), p95 = ranges.relative_error_quantile(0.95);
+  row.range_error_median = std::isfinite(median) ? median : 0.0;
+  row.range_error_p95 = std::isfinite(p95) ? p95 : 0.0;
   return row;
 }
 

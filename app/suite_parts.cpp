@@ -26,14 +26,16 @@ std::string format(const char* f, ...) {
 
 constexpr const char* kRunColumns =
     "scenario,estimator,seed_index,seed,steps,moving,as_error_mean,as_error_max,center_error_mean,"
-    "converged_from_step,clearance_min,steps_under_b,radius_changes,ns_per_step";
+    "converged_from_step,clearance_min,steps_under_b,radius_changes,ns_per_step,missing_share,range_error_median,"
+    "range_error_p95";
 
 std::string format_row(const RunRow& r) {
   char buf[512];
-  std::snprintf(buf, sizeof buf, "%s,%s,%d,%llu,%lld,%d,%.9g,%.9g,%.9g,%lld,%.9g,%lld,%d,%.1f", r.scenario.c_str(),
+  std::snprintf(buf, sizeof buf, "%s,%s,%d,%llu,%lld,%d,%.9g,%.9g,%.9g,%lld,%.9g,%lld,%d,%.1f,%.6g,%.6g,%.6g", r.scenario.c_str(),
                 r.estimator.c_str(), r.seed_index, (unsigned long long)r.seed, (long long)r.steps, r.moving ? 1 : 0,
                 r.as_error_mean, r.as_error_max, r.center_error_mean, (long long)r.converged_from_step,
-                r.clearance_min, (long long)r.steps_under_b, r.radius_changes, r.ns_per_step);
+                r.clearance_min, (long long)r.steps_under_b, r.radius_changes, r.ns_per_step, r.missing_share,
+                r.range_error_median, r.range_error_p95);
   return buf;
 }
 
@@ -42,7 +44,7 @@ std::string parse_row(const std::string& line, RunRow& r) {
   std::vector<std::string> f;
   std::stringstream ss(line);
   for (std::string cell; std::getline(ss, cell, ',');) f.push_back(cell);
-  if (f.size() != 14) return "expected 14 comma-separated fields (" + std::string(kRunColumns) + "), got " + std::to_string(f.size());
+  if (f.size() != 17) return "expected 17 comma-separated fields (" + std::string(kRunColumns) + "), got " + std::to_string(f.size());
   auto number = [&](std::size_t i, double& out) {
     try {
       std::size_t used = 0;
@@ -52,8 +54,8 @@ std::string parse_row(const std::string& line, RunRow& r) {
       return false;
     }
   };
-  double v[12];
-  for (std::size_t i = 2; i < 14; ++i)
+  double v[15];
+  for (std::size_t i = 2; i < 17; ++i)
     if (!number(i, v[i - 2])) return "field " + std::to_string(i + 1) + " '" + f[i] + "' is not a finite number";
   r.scenario = f[0];
   r.estimator = f[1];
@@ -71,6 +73,9 @@ std::string parse_row(const std::string& line, RunRow& r) {
   r.steps_under_b = static_cast<std::int64_t>(v[9]);
   r.radius_changes = static_cast<int>(v[10]);
   r.ns_per_step = v[11];
+  r.missing_share = v[12];
+  r.range_error_median = v[13];
+  r.range_error_p95 = v[14];
   if (v[0] < 0 || v[0] >= kMaxSeeds) return "seed_index out of range";
   return "";
 }

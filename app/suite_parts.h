@@ -29,6 +29,9 @@ struct RunRow {
   std::int64_t steps_under_b = 0;         ///< after settling
   int radius_changes = 0;
   double ns_per_step = 0;                 ///< one closed-loop step, the simulated world included
+  double missing_share = 0;               ///< of the ranges, the whole run (a camera's unseen targets, dropouts)
+  double range_error_median = 0;          ///< relative error of the measured ranges, the whole run
+  double range_error_p95 = 0;
 };
 
 /// What a suite is: the same fingerprint in every part means the parts can be joined.

@@ -46,11 +46,12 @@ struct Aggregate {
   std::int64_t steps_under_b = 0;
   double radius_changes_mean = 0;
   double ns_per_step_median = 0;
+  double missing_share_mean = 0, range_error_median = 0, range_error_p95 = 0;  ///< the last two: medians over runs
 };
 
 Aggregate aggregate(const std::vector<const RunRow*>& rows) {
   Aggregate a;
-  std::vector<double> converged, ns;
+  std::vector<double> converged, ns, range_median, range_p95;
   for (const RunRow* r : rows) {
     ++a.runs;
     a.moving = a.moving || r->moving;
@@ -65,11 +66,17 @@ Aggregate aggregate(const std::vector<const RunRow*>& rows) {
     a.steps_under_b += r->steps_under_b;
     a.radius_changes_mean += r->radius_changes;
     ns.push_back(r->ns_per_step);
+    a.missing_share_mean += r->missing_share;
+    range_median.push_back(r->range_error_median);
+    range_p95.push_back(r->range_error_p95);
   }
   if (a.runs) {
     a.as_error_mean /= a.runs;
     a.center_error_mean /= a.runs;
     a.radius_changes_mean /= a.runs;
+    a.missing_share_mean /= a.runs;
+    a.range_error_median = median(range_median);
+    a.range_error_p95 = median(range_p95);
   }
   if (!converged.empty()) a.converged_median = median(converged);
   a.ns_per_step_median = median(ns);
@@ -97,10 +104,11 @@ Tables make_tables(const SuiteSpec& spec, const std::vector<RunRow>& rows, const
 
   std::ostringstream rows_md, csv;
   rows_md << "| scenario | estimator | mean AS [m] | max AS [m] | mean centre err [m] | converged from step | least "
-             "clearance [m] | steps < b | radius changes | ns/step |\n"
-          << "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+             "clearance [m] | steps < b | radius changes | missing ranges | range err median | range err 95 % | ns/step |\n"
+          << "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   csv << "scenario,estimator,runs,moving,as_error_mean,as_error_max,center_error_mean,converged_median,"
-         "never_converged,clearance_min,steps_under_b,radius_changes_mean,ns_per_step_median\n";
+         "never_converged,clearance_min,steps_under_b,radius_changes_mean,ns_per_step_median,missing_share_mean,"
+         "range_error_median,range_error_p95\n";
   for (const auto& sc : spec.scenarios)
     for (EstimatorKind e : spec.estimators) {
       const auto a = agg_of(sc.name, e);
@@ -110,12 +118,15 @@ Tables make_tables(const SuiteSpec& spec, const std::vector<RunRow>& rows, const
       rows_md << "| " << sc.name << " | " << choice_name(e) << " | " << metres(a->as_error_mean) << " | "
               << metres(a->as_error_max) << " | " << metres(a->center_error_mean) << " | " << conv << " | "
               << fmt("%.3f", a->clearance_min) << " | " << a->steps_under_b << " | " << fmt("%.1f", a->radius_changes_mean)
-              << " | " << fmt("%.0f", a->ns_per_step_median) << " |\n";
+              << " | " << fmt("%.1f %%", 100 * a->missing_share_mean) << " | " << fmt("%.2f %%", 100 * a->range_error_median)
+              << " | " << fmt("%.2f %%", 100 * a->range_error_p95) << " | " << fmt("%.0f", a->ns_per_step_median) << " |\n";
       csv << sc.name << "," << choice_name(e) << "," << a->runs << "," << (a->moving ? 1 : 0) << ","
           << fmt("%.9g", a->as_error_mean) << "," << fmt("%.9g", a->as_error_max) << ","
           << fmt("%.9g", a->center_error_mean) << "," << fmt("%.1f", a->converged_median) << "," << a->never_converged
           << "," << fmt("%.9g", a->clearance_min) << "," << a->steps_under_b << ","
-          << fmt("%.3f", a->radius_changes_mean) << "," << fmt("%.1f", a->ns_per_step_median) << "\n";
+          << fmt("%.3f", a->radius_changes_mean) << "," << fmt("%.1f", a->ns_per_step_median) << ","
+          << fmt("%.6g", a->missing_share_mean) << "," << fmt("%.6g", a->range_error_median) << ","
+          << fmt("%.6g", a->range_error_p95) << "\n";
     }
 
   // Each estimator beyond the paper's against the paper's, scenario by scenario.

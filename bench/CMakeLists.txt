@@ -12,6 +12,7 @@ target_link_libraries(encircle_pose_bench PRIVATE encircle_sensors benchmark::be
 
 add_executable(encircle_camera_bench camera_bench.cpp)
 target_link_libraries(encircle_camera_bench PRIVATE encircle_sensors benchmark::benchmark)
+target_compile_definitions(encircle_camera_bench PRIVATE ENCIRCLE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(encircle_abuse abuse.cpp)
 target_link_libraries(encircle_abuse PRIVATE Boost::boost Threads::Threads)

@@ -2,7 +2,9 @@
 // video file: each iteration decodes the next image and ranges the markers in it. Baseline in the same run:
 // decoding alone, so that the detector's own share is the difference.
 #include "../tests/marker_render.h"
+#include "core/closed_loop.h"
 #include "sensors/camera_source.h"
+#include "sensors/simulator.h"
 
 #include <benchmark/benchmark.h>
 #include <opencv2/core/utility.hpp>
@@ -101,3 +103,66 @@ int main(int argc, char** argv) {
   std::filesystem::remove(video());
   return 0;
 }
+
+// ---- The simulated camera in the loop (issue 16): render + detect + range per agent per step, against detection
+// alone on the same rendered views. Target: the headless camera loop at 10 steps per second or more on one core.
+
+namespace camera_loop {
+
+encircle::Scenario paper_camera() {
+  return encircle::load_scenario(std::string(ENCIRCLE_SOURCE_DIR) + "/scenarios/paper-camera.json");
+}
+
+/// The views of the first 60 steps of the paper-camera run, both agents: the same images the loop ranged.
+const std::vector<cv::Mat>& views() {
+  static const std::vector<cv::Mat> images = [] {
+    std::vector<cv::Mat> out;
+    const encircle::Scenario s = paper_camera();
+    encircle::Simulator sim(s);
+    encircle::ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()});
+    for (int k = 0; k < 60; ++k) {
+      closed.step(sim);
+      for (int i = 0; i < 2; ++i) out.push_back(sim.camera()->image(i).clone());
+    }
+    return out;
+  }();
+  return images;
+}
+
+}  // namespace camera_loop
+
+void CameraLoopStep(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const encircle::Scenario s = camera_loop::paper_camera();
+  auto sim = std::make_unique<encircle::Simulator>(s);
+  auto closed = std::make_unique<encircle::ClosedLoop>(s.gains, encircle::LoopSetup{s.center_estimate, s.target_weights()});
+  std::int64_t k = 0;
+  for (auto _ : state) {
+    if (++k == s.steps) {  // start the run again, so every iteration is a step of the paper-camera run
+      state.PauseTiming();
+      sim = std::make_unique<encircle::Simulator>(s);
+      closed = std::make_unique<encircle::ClosedLoop>(s.gains, encircle::LoopSetup{s.center_estimate, s.target_weights()});
+      k = 0;
+      state.ResumeTiming();
+    }
+    closed->step(*sim);
+  }
+  state.counters["steps_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(CameraLoopStep)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void DetectOnlyOnTheLoopsViews(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const auto& images = camera_loop::views();
+  const encircle::CameraSensorSpec spec;
+  encircle::MarkerRanger ranger(*encircle::aruco_dictionary(spec.dictionary), spec.marker_size,
+                                {encircle::render::pinhole(spec.width, spec.height, spec.fov_deg), cv::Mat::zeros(1, 5, CV_64F)});
+  std::size_t i = 0, seen = 0;
+  for (auto _ : state) {
+    seen += ranger.measure(images[i]).size();
+    i = (i + 1) % images.size();
+  }
+  state.counters["images_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["markers_per_image"] = static_cast<double>(seen) / static_cast<double>(state.iterations());
+}
+BENCHMARK(DetectOnlyOnTheLoopsViews)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -16,6 +16,9 @@ class LoopPort {
   virtual ~LoopPort() = default;
   virtual const Frame& frame() const = 0;
   virtual void apply(const std::array<Vec3, 2>& commands) = 0;
+  /// Where the agents believe the centre will be at the next step, C_hat(k) + h_hat(k) (§2.5), told before
+  /// apply(): a simulated camera yaws its agent towards it, as a drone keeping the group in view would.
+  virtual void aim(const Vec3& next_center_estimate) { (void)next_center_estimate; }
 };
 
 class ClosedLoop {
@@ -29,6 +32,7 @@ class ClosedLoop {
     const StepResult& result = loop_.step(frame);
     statistics_.add(result);
     observe(frame, result);
+    port.aim(result.center_estimate + result.displacement_prediction);
     port.apply(result.commands);
     return result;
   }

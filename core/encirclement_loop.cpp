@@ -69,9 +69,26 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   } else {
     out.radius_requirement = last_.radius_requirement;
     radius = radius_.hold();
+    if (!radius_.started()) {
+      // Decision (a blind start): before the first step with every range there is no requirement, and the paper's
+      // r = b would fly the agents to within b of a centre that is only a guess, through targets not yet seen.
+      // Until then the agents keep their distance from C_hat: r is their mean distance from it in the plane at the
+      // first such step, held.
+      if (!(blind_radius_ > 0)) {
+        const auto plane = [&](const Vec3& x) { return std::hypot(x.x() - center.x(), x.y() - center.y()); };
+        blind_radius_ = std::max(gains_.b, 0.5 * (plane(x1) + plane(x2)));
+      }
+      radius = blind_radius_;
+    }
     out.flags |= kRadiusHeld;
   }
 
+  if (gains_.radius_max > 0.0 && radius > gains_.radius_max) {
+    // Beyond the paper: a workspace bound (a room's walls, a camera's reach). Flagged: where the group needs more,
+    // the clearance b is not assured, and the loop says so rather than leave the room.
+    radius = gains_.radius_max;
+    out.flags |= kRadiusBound;
+  }
   out.upsilon = preset_trajectory(radius, gains_.rho, f.k, x1, center);
   if (gains_.vertical_excitation > 0.0) {
     // Beyond the paper: with both agents at one height p12 has no z component and C's z is never observed

@@ -48,6 +48,7 @@ class EncirclementLoop {
   RadiusRule radius_;
   RangeScreen screen_;
   std::vector<std::uint8_t> usable_;  ///< ranges that passed the screen this step
+  double blind_radius_ = 0.0;         ///< r before the first step with every range (0: not yet needed)
   StepResult last_;
 };
 

@@ -56,6 +56,7 @@ const std::vector<GainField>& gain_fields() {
       {"radius_fall_margin", &Gains::radius_fall_margin, "margin before the radius falls a level [m]"},
       {"radius_hold_steps", &Gains::radius_hold_steps, "steps the margin must hold before r falls"},
       {"radius_lead", &Gains::radius_lead, "r covers the farthest target this many steps ahead [steps]"},
+      {"radius_max", &Gains::radius_max, "workspace bound on the radius, flagged when it binds [m]; 0 = none"},
       {"conservative_mirror", &Gains::conservative_mirror, "take the larger mirror reading of d_j"},
       {"frozen_range_steps", &Gains::frozen_range_steps, "steps a bit-identical range marks a frozen sensor; 0 = off"},
       {"range_jump_limit", &Gains::range_jump_limit, "largest plausible target step; larger range changes are jumps [m]; 0 = off"},
@@ -158,6 +159,8 @@ std::vector<GainProblem> validate(const Gains& g) {
   else within("kalman_initial_center_std", g.kalman_initial_center_std, 1e-6, 1e4, " m");
   if (!(g.radius_lead >= 0.0 && g.radius_lead <= 100.0))
     error("radius_lead", "radius_lead = " + number(g.radius_lead) + " is outside [0, 100] steps");
+  if (!(g.radius_max == 0.0 || (g.radius_max >= g.b && g.radius_max <= 1e6)))
+    error("radius_max", "radius_max = " + number(g.radius_max) + " is neither 0 (no bound) nor in [b, 1e6] m");
   if (g.frozen_range_steps < 0 || g.frozen_range_steps > 1000000)
     error("frozen_range_steps", "frozen_range_steps = " + std::to_string(g.frozen_range_steps) + " is outside 0..1000000");
   if (!(g.range_jump_limit >= 0.0 && g.range_jump_limit <= 1e6))

@@ -54,6 +54,7 @@ struct Gains {
   double radius_fall_margin = 0.05; ///< r falls a level only when max d_j is this far below it [m]
   int radius_hold_steps = 20;       ///< ... for this many consecutive steps
   double radius_lead = 2.0;         ///< r covers max d_j this many steps ahead at its present growth [steps]
+  double radius_max = 0.0;          ///< workspace bound on r(k) [m]: a room, a camera's range; 0 = none (the paper)
   bool conservative_mirror = true;  ///< take the larger of the two acos readings of d_j
   // Beyond the paper: range screening (range_screen.h)
   int frozen_range_steps = 3;       ///< a range repeated bit for bit this many steps while its agent moves is frozen; 0 = off

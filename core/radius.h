@@ -33,6 +33,8 @@ class RadiusRule {
   double update(double requirement);
   /// r(k) = r(k-1) on a step without a requirement (missing ranges). Before any requirement: b.
   double hold() const { return started_ ? radius_ : g_.b; }
+  /// Whether any requirement has been given yet.
+  bool started() const { return started_; }
 
   int changes() const { return changes_; }
 

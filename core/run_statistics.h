@@ -3,6 +3,7 @@
 #include "core/types.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -50,6 +51,43 @@ struct RunStatistics {
   }
   double as_error_mean() const { return settled_steps ? as_error_sum / settled_steps : 0.0; }
   double center_error_mean() const { return settled_steps ? center_error_sum / settled_steps : 0.0; }
+};
+
+/// How measured ranges compare with the truth (simulated runs): the share missing, and quantiles of the relative
+/// error |l_ij - |x_i - s_j|| / |x_i - s_j| from a histogram of 0.01 % bins up to 100 % (constant memory at any
+/// run length; a quantile is exact to the bin).
+struct RangeStatistics {
+  static constexpr int kBins = 10'000;
+  static constexpr double kBinWidth = 1e-4;
+  std::int64_t measured = 0, missing = 0;
+  std::array<std::int64_t, kBins + 1> histogram{};  ///< the last bin: 100 % and more
+
+  void add(const Frame& f) {
+    if (!f.has_truth) return;
+    const std::size_t m = f.target_count();
+    for (int i = 0; i < 2; ++i)
+      for (std::size_t j = 0; j < m && j < f.targets_true.size(); ++j) {
+        if (!f.range_ok(i, j)) {
+          ++missing;
+          continue;
+        }
+        const double truth = (f.agents_true[i] - f.targets_true[j]).norm();
+        if (!(truth > 0)) continue;
+        const double relative = std::abs(f.range(i, j) - truth) / truth;
+        ++measured;
+        ++histogram[static_cast<std::size_t>(std::min<double>(kBins, std::floor(relative / kBinWidth)))];
+      }
+  }
+  double missing_share() const { return measured + missing ? double(missing) / double(measured + missing) : 0.0; }
+  /// The q-quantile (0 < q < 1) of the relative error, at the upper edge of its bin; NaN with nothing measured.
+  double relative_error_quantile(double q) const {
+    if (measured == 0) return std::numeric_limits<double>::quiet_NaN();
+    const auto wanted = static_cast<std::int64_t>(std::ceil(q * static_cast<double>(measured)));
+    std::int64_t seen = 0;
+    for (int b = 0; b <= kBins; ++b)
+      if ((seen += histogram[static_cast<std::size_t>(b)]) >= std::max<std::int64_t>(wanted, 1)) return (b + 1) * kBinWidth;
+    return (kBins + 1) * kBinWidth;
+  }
 };
 
 }  // namespace encircle

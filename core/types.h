@@ -22,6 +22,13 @@ constexpr double kMaxMetres = 1e6;
 constexpr double kMinStepSeconds = 1e-3;
 constexpr double kMaxStepSeconds = 3600.0;
 
+/// What a camera sensor saw of one target this step, for logs and people (the loop reads only the range).
+struct RangeDetection {
+  std::uint8_t seen = 0;           ///< 1: some marker of the target was found and gave a range
+  std::uint8_t faces = 0;          ///< markers of the target found (a cube shows one to three)
+  float reprojection_error = 0.f;  ///< mean RMS corner error of those markers [px]; 0 when not seen
+};
+
 struct Frame {
   std::int64_t k = 0;
   double t = 0.0;                          ///< seconds since the run started
@@ -29,6 +36,7 @@ struct Frame {
   std::array<Vec3, 2> displacements{Vec3::Zero(), Vec3::Zero()};  ///< measured w_i(k-1) (7); zero at k = 0
   std::vector<double> ranges;              ///< l_ij(k) (7) at [i * M + j]; NaN where not measured
   std::vector<std::uint8_t> range_valid;   ///< 1 where ranges[i * M + j] was measured, same layout
+  std::vector<RangeDetection> detections;  ///< camera sensors only, same layout; empty otherwise
 
   bool has_truth = false;
   std::array<Vec3, 2> agents_true{Vec3::Zero(), Vec3::Zero()};    ///< true x_i(k)
@@ -56,6 +64,7 @@ enum StepFlag : std::uint32_t {
   kInputRejected = 1u << 7,       ///< agent positions not finite or beyond kMaxMetres: nothing was updated
   kRangeFrozen = 1u << 8,         ///< a range repeated bit for bit while its agent moved: treated as missing
   kRangeJump = 1u << 9,           ///< a range changed more than motion allows: treated as missing this step
+  kRadiusBound = 1u << 10,        ///< r(k) was cut to gains.radius_max: the clearance b is not assured this step
 };
 
 /// Everything the loop computed at step k, and the errors of ALGORITHM.md §3.

@@ -26,6 +26,7 @@ const std::pair<std::uint32_t, const char*> kFlagNames[] = {
     {kAgent2Saturated, "agent2_saturated"},   {kClearanceUnderB, "clearance_under_b"},
     {kFwnnStepConditionViolated, "fwnn_step_condition_violated"}, {kInputRejected, "input_rejected"},
     {kRangeFrozen, "range_frozen"},           {kRangeJump, "range_jump"},
+    {kRadiusBound, "radius_bound"},
 };
 
 // Reading helpers: each names the JSON path of what it reads.
@@ -164,6 +165,23 @@ Line frame(const Frame& f, const StepResult& r, const std::vector<std::string>& 
     j["center_error"] = vec(r.center_error);
     j["displacement_error"] = vec(r.displacement_error);
   }
+  if (f.detections.size() == 2 * m) {
+    // A camera sensor's findings per range: seen, markers found, their mean reprojection error [px].
+    json seen = json::array(), faces = json::array(), error = json::array();
+    for (int i = 0; i < 2; ++i) {
+      json s = json::array(), n = json::array(), e = json::array();
+      for (std::size_t t = 0; t < m; ++t) {
+        const RangeDetection& d = f.detections[i * m + t];
+        s.push_back(d.seen != 0);
+        n.push_back(d.faces);
+        e.push_back(d.seen ? json(std::round(d.reprojection_error * 1000.0) / 1000.0) : json(nullptr));
+      }
+      seen.push_back(std::move(s));
+      faces.push_back(std::move(n));
+      error.push_back(std::move(e));
+    }
+    j["camera"] = {{"seen", std::move(seen)}, {"markers", std::move(faces)}, {"reprojection_px", std::move(error)}};
+  }
   return j;
 }
 
@@ -281,6 +299,35 @@ void parse_frame(const json& j, std::size_t targets, Record& out) {
     f.targets_true.clear();
     f.center_true = f.center_displacement_true = Vec3::Zero();
     r.center_error = r.displacement_error = Vec3::Zero();
+  }
+  f.detections.clear();
+  if (j.contains("camera")) {
+    const std::string cp = sub(p, "camera");
+    const json& camera = j["camera"];
+    if (!camera.is_object()) throw Error(cp, "expected an object with seen, markers and reprojection_px");
+    f.detections.resize(2 * targets);
+    for (const char* key : {"seen", "markers", "reprojection_px"}) {
+      const json& rows = json_read::array(field(camera, key, cp), sub(cp, key), 2, 2);
+      for (int i = 0; i < 2; ++i) {
+        const std::string rp = json_read::index(sub(cp, key), i);
+        const json& row = json_read::array(rows[i], rp, targets, targets);
+        for (std::size_t t = 0; t < targets; ++t) {
+          RangeDetection& d = f.detections[i * targets + t];
+          const json& v = row[t];
+          const std::string at = json_read::index(rp, t);
+          if (key[0] == 's') {
+            if (!v.is_boolean()) throw Error(at, "expected true or false");
+            d.seen = v.get<bool>() ? 1 : 0;
+          } else if (key[0] == 'm') {
+            if (!v.is_number_integer() || v.get<std::int64_t>() < 0 || v.get<std::int64_t>() > 255)
+              throw Error(at, "expected a count of markers in 0..255");
+            d.faces = static_cast<std::uint8_t>(v.get<int>());
+          } else {
+            d.reprojection_error = v.is_null() ? 0.f : static_cast<float>(json_read::number(v, at));
+          }
+        }
+      }
+    }
   }
 }
 

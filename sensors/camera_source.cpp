@@ -4,6 +4,7 @@
 
 #include "sensors/marker_edges.h"
 
+#include <opencv2/calib3d.hpp>
 #include <opencv2/core/persistence.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -107,11 +108,26 @@ std::vector<MarkerSighting> MarkerRanger::measure(const cv::Mat& image) {
   std::vector<cv::Vec3d> rvecs, tvecs;
   cv::aruco::estimatePoseSingleMarkers(corners, static_cast<float>(marker_size_), intrinsics_.camera_matrix,
                                        intrinsics_.distortion, rvecs, tvecs);
+  const float h = static_cast<float>(marker_size_ / 2);
+  // cv::aruco's marker frame: x right, y up, z out of the marker's face.
+  const std::vector<cv::Point3f> object = {{-h, h, 0}, {h, h, 0}, {h, -h, 0}, {-h, -h, 0}};
+  std::vector<cv::Point2f> reprojected;
   for (std::size_t i = 0; i < ids.size(); ++i) {
     MarkerSighting s;
     s.id = ids[i];
     s.position = Vec3(tvecs[i][0], tvecs[i][1], tvecs[i][2]);
     s.range = s.position.norm();
+    cv::Matx33d rotation;
+    cv::Rodrigues(rvecs[i], rotation);
+    s.normal = Vec3(rotation(0, 2), rotation(1, 2), rotation(2, 2));
+    cv::projectPoints(object, rvecs[i], tvecs[i], intrinsics_.camera_matrix, intrinsics_.distortion, reprojected);
+    double squares = 0;
+    for (int c = 0; c < 4; ++c) {
+      const cv::Point2f d = reprojected[c] - corners[i][c];
+      squares += d.dot(d);
+    }
+    s.reprojection_error = std::sqrt(squares / 4);
+    for (int c = 0; c < 4; ++c) s.corners[c] = corners[i][c];
     out.push_back(s);
   }
   return out;

@@ -39,6 +39,9 @@ struct MarkerSighting {
   int id = 0;
   Vec3 position = Vec3::Zero();  ///< marker centre in the camera frame [m]
   double range = 0.0;            ///< |position|
+  Vec3 normal = Vec3::Zero();    ///< the marker's face normal in the camera frame, towards the camera's side
+  double reprojection_error = 0; ///< RMS distance of the found corners from the pose's corners [px]
+  std::array<cv::Point2f, 4> corners{};  ///< as found [px], cv::aruco's order
 };
 
 /// Detects markers in one image and estimates each one's pose. Not thread-safe (keeps scratch buffers).

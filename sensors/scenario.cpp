@@ -1,6 +1,8 @@
 #include "sensors/scenario.h"
 
 #include "json/json_read.h"
+#include "sensors/camera_source.h"
+#include "sensors/scene_render.h"
 #include "sensors/tum.h"
 
 #include <fstream>
@@ -141,6 +143,48 @@ NoiseSpec parse_noise(const json& j, const std::string& path, const std::filesys
   return n;
 }
 
+CameraSensorSpec parse_sensor(const json& j, const std::string& path, std::size_t targets) {
+  if (!j.is_object() || !j.contains("type") || !j["type"].is_string())
+    throw Error(path, "expected an object with a \"type\" (\"camera\", or \"range\" for ranges from the geometry)");
+  Object o(j, path, {"type", "image_size", "fov_deg", "marker_size", "carrier_size", "dictionary", "frame_rate",
+                     "blur", "noise", "brightness", "latency_steps", "pointing"});
+  const std::string type = o.string("type", "");
+  if (type != "camera") throw Error(o.path("type"), "unknown sensor \"" + type + "\" (camera, or range)");
+  CameraSensorSpec c;
+  if (o.has("image_size")) {
+    const json& size = json_read::array(o.at("image_size"), o.path("image_size"), 2, 2);
+    for (int a = 0; a < 2; ++a) {
+      const std::string at = json_read::index(o.path("image_size"), a);
+      if (!size[a].is_number_integer() || size[a].get<std::int64_t>() < 64 || size[a].get<std::int64_t>() > 4096)
+        throw Error(at, "expected a whole number of pixels in 64..4096");
+    }
+    c.width = size[0].get<int>();
+    c.height = size[1].get<int>();
+  }
+  c.fov_deg = o.number_in("fov_deg", c.fov_deg, 10.0, 170.0);
+  c.marker_size = o.number_in("marker_size", c.marker_size, 0.01, 10.0);
+  // A marker needs a white quiet zone around it to be found: the cube is at least 1.2 markers wide.
+  c.carrier_size = o.number_in("carrier_size", 1.5 * c.marker_size, 1.2 * c.marker_size, 20.0);
+  c.dictionary = o.string("dictionary", c.dictionary);
+  const auto dictionary = aruco_dictionary(c.dictionary);
+  if (!dictionary) throw Error(o.path("dictionary"), "\"" + c.dictionary + "\" is not an OpenCV ArUco dictionary (e.g. DICT_4X4_250)");
+  const std::size_t needed = targets * render::MarkerCubes::kFaces;
+  const auto size = static_cast<std::size_t>(cv::aruco::getPredefinedDictionary(*dictionary)->bytesList.rows);
+  if (needed > size)
+    throw Error(o.path("dictionary"), c.dictionary + " has " + std::to_string(size) + " markers; " + std::to_string(targets) +
+                                           " targets with " + std::to_string(render::MarkerCubes::kFaces) + " faces each need " +
+                                           std::to_string(needed) + " (DICT_4X4_1000 has 1000)");
+  c.frame_rate = o.number_in("frame_rate", c.frame_rate, 0.1, 1000.0);
+  c.blur = o.number_in("blur", c.blur, 0.0, 20.0);
+  c.noise = o.number_in("noise", c.noise, 0.0, 100.0);
+  c.brightness = o.number_in("brightness", c.brightness, 0.05, 2.0);
+  c.latency_steps = static_cast<int>(o.integer("latency_steps", 0, 0, 100));
+  const std::string pointing = o.string("pointing", "targets");
+  if (pointing == "center_estimate") c.pointing = CameraSensorSpec::Pointing::center_estimate;
+  else if (pointing != "targets") throw Error(o.path("pointing"), "unknown pointing \"" + pointing + "\" (targets or center_estimate)");
+  return c;
+}
+
 FaultSpec parse_fault(const json& j, const std::string& path, std::size_t targets) {
   if (!j.is_object() || !j.contains("kind") || !j["kind"].is_string())
     throw Error(path, "expected an object with a \"kind\" (one of dropout_burst, frozen_range, target_jump)");
@@ -193,7 +237,7 @@ Scenario parse_scenario(const json& doc, const std::string& origin, const std::f
   auto at = [&](const std::string& p) { return origin.empty() ? p : p.empty() ? origin : origin + ": " + p; };
   try {
     Object o(doc, "", {"name", "description", "steps", "dt", "agents", "center_estimate", "targets", "gains",
-                       "agent_max_step", "noise", "faults"});
+                       "agent_max_step", "noise", "faults", "sensor"});
     Scenario s;
     s.document = doc;
     s.name = o.string("name", "");
@@ -216,6 +260,11 @@ Scenario parse_scenario(const json& doc, const std::string& origin, const std::f
       const json& faults = json_read::array(o.at("faults"), "faults", 0, 1000);
       for (std::size_t i = 0; i < faults.size(); ++i)
         s.faults.push_back(parse_fault(faults[i], json_read::index("faults", i), s.targets.size()));
+    }
+    if (o.has("sensor")) {
+      const json& sensor = o.at("sensor");
+      const bool geometry = sensor.is_object() && sensor.size() == 1 && sensor.contains("type") && sensor["type"] == "range";
+      if (!geometry) s.camera = parse_sensor(sensor, "sensor", s.targets.size());
     }
     return s;
   } catch (const Error& e) {

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -65,6 +66,25 @@ struct FaultSpec {
   Vec3 offset = Vec3::Zero();
 };
 
+/// A camera on each agent in place of the range sensor (docs/scenario-format.md, "sensor"): each step the
+/// simulator renders each agent's view and ranges the markers on the targets (sensors/camera_sensor.h).
+struct CameraSensorSpec {
+  int width = 640, height = 480;
+  double fov_deg = 82.0;             ///< horizontal field of view (a Tello's lens)
+  double marker_size = 0.2;          ///< black square of each marker [m]
+  double carrier_size = 0.3;         ///< edge of the cube each target carries, a marker on each side and the top [m]
+  std::string dictionary = "DICT_4X4_250";
+  double frame_rate = 30.0;          ///< images per second; a step with no new image has no ranges
+  double blur = 0.6;                 ///< Gaussian blur [px]: focus and motion
+  double noise = 3.0;                ///< sensor noise [grey levels]
+  double brightness = 1.0;           ///< light on the scene; 0.25 is dusk
+  int latency_steps = 0;             ///< ranges of the image of step k reach the loop at step k + latency_steps
+  /// How each agent yaws its camera: to frame where it last saw each target (bearings steer the camera only,
+  /// never the estimate), or at the loop's centre estimate.
+  enum class Pointing { targets, center_estimate };
+  Pointing pointing = Pointing::targets;
+};
+
 struct Scenario {
   std::string name;
   std::string description;
@@ -77,6 +97,7 @@ struct Scenario {
   double agent_max_step = 0.0;       ///< the vehicles' physical limit per step [m]; 0 = same as gains.max_step
   NoiseSpec noise;
   std::vector<FaultSpec> faults;
+  std::optional<CameraSensorSpec> camera;  ///< "sensor": {"type": "camera"}; none: ranges from the geometry (7)
   nlohmann::json document;           ///< the file as read, recorded in log headers
   std::filesystem::path file;        ///< where it was read from; empty when parsed from memory
 

@@ -73,6 +73,8 @@ Simulator::Simulator(const Scenario& s, std::uint64_t seed)
   faults_ = s.faults;
   burst_left_.assign(2 * m, 0);
   frozen_value_.assign(faults_.size(), 0.0);
+  aim_ = s.center_estimate;  // C_hat(0): the agents look where they believe the group starts
+  if (s.camera) camera_ = std::make_unique<CameraSensor>(*s.camera, m, s.dt, mix(seed, m + 1));
   for (std::size_t j = 0; j < m; ++j) frame_.targets_true[j] = target_at(j, 0);
   for (std::size_t j = 0; j < m; ++j) targets_next_[j] = target_at(j, 1);
   frame_.has_truth = true;
@@ -87,7 +89,27 @@ Vec3 Simulator::target_at(std::size_t j, std::int64_t k) {
   return p;
 }
 
-std::string Simulator::describe() const { return "simulator: " + name_ + ", seed " + std::to_string(seed_); }
+std::string Simulator::describe() const {
+  return "simulator: " + name_ + ", seed " + std::to_string(seed_) + (camera_ ? ", ranges from rendered camera images" : "");
+}
+
+nlohmann::json Simulator::status() const {
+  if (!camera_) return nullptr;
+  const CameraSensor::Counts& c = camera_->counts();
+  const std::size_t m = frame_.targets_true.size();
+  nlohmann::json not_seen = nlohmann::json::array();
+  for (int i = 0; i < 2; ++i) {
+    nlohmann::json targets = nlohmann::json::array();
+    for (std::size_t j = 0; j < m && frame_.detections.size() == 2 * m; ++j)
+      if (!frame_.detections[i * m + j].seen) targets.push_back("target" + std::to_string(j + 1));
+    not_seen.push_back(std::move(targets));
+  }
+  return {{"images", c.images}, {"sightings", c.sightings}, {"missing", c.missing}, {"not_seen", std::move(not_seen)}};
+}
+
+void Simulator::newest_images(std::vector<CameraImage>& out) {
+  if (camera_) camera_->newest_images(out);
+}
 
 void Simulator::measure() {
   Frame& f = frame_;
@@ -102,13 +124,15 @@ void Simulator::measure() {
   }
   f.center_true = c;
   f.center_displacement_true = c_next - c;  // h(k) (3)
+  if (camera_) camera_->observe(f.k, agents_true_, agents_dead_reckoned_, f.targets_true, aim_, camera_ranges_, f.detections);
   const bool noisy = noise_.range_sigma > 0 || noise_.dropout > 0 || noise_.outlier_probability > 0 || noise_.range_residuals;
   const std::size_t fault_count = faults_.size();
   for (int i = 0; i < 2; ++i) {
     for (std::size_t j = 0; j < m; ++j) {
       const std::size_t idx = i * m + j;
-      double l = (agents_true_[i] - f.targets_true[j]).norm() + noise_.range_bias;  // (7)
-      bool valid = true;
+      // (7): from the geometry, or what the camera made of its image (NaN: the target was not seen).
+      double l = (camera_ ? camera_ranges_[idx] : (agents_true_[i] - f.targets_true[j]).norm()) + noise_.range_bias;
+      bool valid = std::isfinite(l);
       if (noisy) {
         l += noise_.range_sigma * normal_(rng_);
         if (noise_.range_residuals) l += noise_.range_residuals->draw(rng_);

@@ -3,9 +3,11 @@
 // limit, and the sensors a real agent carries (noisy ranges with dropouts and outliers, noisy odometry that
 // makes dead reckoning drift). Owns the ground truth. Closed loop: frame() -> loop -> apply(commands).
 #include "core/types.h"
+#include "sensors/camera_sensor.h"
 #include "sensors/range_source.h"
 #include "sensors/scenario.h"
 
+#include <memory>
 #include <random>
 
 namespace encircle {
@@ -37,8 +39,13 @@ class Simulator final : public RangeSource {
   /// Moves the agents by the commands (clipped to the vehicles' limit) and the targets by one step.
   void apply(const std::array<Vec3, 2>& commands) override;
   std::string describe() const override;
+  void aim(const Vec3& next_center_estimate) override { aim_ = next_center_estimate; }
+  nlohmann::json status() const override;
+  void newest_images(std::vector<CameraImage>& out) override;
 
   std::int64_t k() const { return frame_.k; }
+  /// The scenario's camera sensor; null when ranges come from the geometry.
+  const CameraSensor* camera() const { return camera_.get(); }
 
  private:
   void measure();
@@ -61,6 +68,9 @@ class Simulator final : public RangeSource {
   std::vector<FaultSpec> faults_;
   std::vector<int> burst_left_;        ///< per range: steps left of a dropout burst
   std::vector<double> frozen_value_;   ///< per fault: the value a frozen_range repeats
+  std::unique_ptr<CameraSensor> camera_;
+  Vec3 aim_;                           ///< where the cameras point: the loop's C_hat(k) + h_hat(k)
+  std::vector<double> camera_ranges_;  ///< this step's, from the images
 };
 
 }  // namespace encircle

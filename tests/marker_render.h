@@ -1,8 +1,9 @@
 #pragma once
-// Synthetic camera images of ArUco markers at known poses, for the camera tests and the detection benchmark:
-// the marker is drawn with cv::aruco::drawMarker on a white card and warped into the image through the pinhole
-// model, then blurred and given sensor noise.
+// Synthetic camera images of ArUco markers at known poses in the camera frame, for the camera tests and the
+// detection benchmark: cards drawn by the project's renderer (sensors/scene_render.h) through the pinhole model,
+// then blurred and given sensor noise.
 #include "core/types.h"
+#include "sensors/scene_render.h"
 
 #include <opencv2/aruco.hpp>
 #include <opencv2/calib3d.hpp>
@@ -59,55 +60,18 @@ inline cv::Mat render_markers(const std::vector<MarkerPlacement>& markers, doubl
   cv::randu(image, cv::Scalar(95), cv::Scalar(125));
   cv::GaussianBlur(image, image, cv::Size(0, 0), 3.0);
   const auto dictionary = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
-  // Each card is drawn kSuper times finer and averaged down, as a sensor integrates the light over each pixel.
-  // Warped straight into the image, every edge would land on whole pixels: an error of up to half a pixel that
-  // a real camera does not make, and that would hide how well corners can be found.
-  constexpr int kSuper = 8;
   for (const MarkerPlacement& m : markers) {
-    constexpr int kMarkerPx = 240, kCardPx = 360;  // the card is 1.5 markers wide: a white quiet zone around it
-    cv::Mat marker, card(kCardPx, kCardPx, CV_8UC1, cv::Scalar(255));
-    cv::aruco::drawMarker(dictionary, m.id, kMarkerPx, marker, 1);
-    marker.copyTo(card(cv::Rect((kCardPx - kMarkerPx) / 2, (kCardPx - kMarkerPx) / 2, kMarkerPx, kMarkerPx)));
-    // The card's corners in the camera frame, in the order of its image's corners.
+    // The card is 1.5 markers wide: a white quiet zone around it.
     const std::array<Vec3, 4> corners = marker_corners(m, 1.5 * size);
-    const cv::Point2f texture[4] = {{-0.5f, -0.5f}, {kCardPx - 0.5f, -0.5f}, {kCardPx - 0.5f, kCardPx - 0.5f}, {-0.5f, kCardPx - 0.5f}};
-    cv::Point2d projected[4];
-    double x0 = width, y0 = height, x1 = -1, y1 = -1;
+    std::array<cv::Point2d, 4> projected;
     for (int c = 0; c < 4; ++c) {
       const Vec3& p = corners[c];
       projected[c] = {k.at<double>(0, 0) * p.x() / p.z() + k.at<double>(0, 2), k.at<double>(1, 1) * p.y() / p.z() + k.at<double>(1, 2)};
-      x0 = std::min(x0, projected[c].x), x1 = std::max(x1, projected[c].x);
-      y0 = std::min(y0, projected[c].y), y1 = std::max(y1, projected[c].y);
     }
-    // Only the pixels the card covers are drawn finely.
-    const cv::Rect region = cv::Rect(cv::Point(static_cast<int>(std::floor(x0)) - 1, static_cast<int>(std::floor(y0)) - 1),
-                                     cv::Point(static_cast<int>(std::ceil(x1)) + 2, static_cast<int>(std::ceil(y1)) + 2)) &
-                            cv::Rect(0, 0, width, height);
-    if (region.empty()) continue;
-    cv::Mat fine;
-    cv::resize(image(region), fine, region.size() * kSuper, 0, 0, cv::INTER_NEAREST);
-    // Pixel (u, v) covers fine pixels kSuper u .. kSuper u + kSuper - 1, so its centre is at kSuper u + (kSuper - 1) / 2.
-    cv::Point2f fine_corners[4];
-    for (int c = 0; c < 4; ++c)
-      fine_corners[c] = cv::Point2f(static_cast<float>(kSuper * (projected[c].x - region.x) + (kSuper - 1) / 2.0),
-                                    static_cast<float>(kSuper * (projected[c].y - region.y) + (kSuper - 1) / 2.0));
-    const cv::Mat h = cv::getPerspectiveTransform(texture, fine_corners);
-    cv::Mat mask(kCardPx, kCardPx, CV_8UC1, cv::Scalar(255)), warped, warped_mask;
-    cv::warpPerspective(card, warped, h, fine.size(), cv::INTER_LINEAR);
-    cv::warpPerspective(mask, warped_mask, h, fine.size(), cv::INTER_LINEAR);
-    warped.copyTo(fine, warped_mask > 127);
-    cv::resize(fine, image(region), region.size(), 0, 0, cv::INTER_AREA);
+    render::draw_quad(image, render::marker_card(dictionary, m.id, 1.5), projected);
   }
-  if (blur_sigma > 0) cv::GaussianBlur(image, image, cv::Size(0, 0), blur_sigma);
-  if (noise_sigma > 0) {
-    cv::Mat noise(image.size(), CV_16SC1);
-    cv::theRNG().state = seed;
-    cv::randn(noise, 0, noise_sigma);
-    cv::Mat sum;
-    image.convertTo(sum, CV_16SC1);
-    sum += noise;
-    sum.convertTo(image, CV_8UC1);
-  }
+  cv::RNG rng(seed);
+  render::blur_and_noise(image, blur_sigma, noise_sigma, rng);
   return image;
 }
 

@@ -75,8 +75,8 @@ TEST(Suite, SafetyHoldsOnEverySuiteScenarioAtOneSeedAndTheTableIsWellFormed) {
   for (std::string line; std::getline(ss, line);) {
     if (line.rfind("| ", 0) != 0) continue;
     // Every table line has the same number of cells as its header.
-    EXPECT_TRUE(std::count(line.begin(), line.end(), '|') == 11 || std::count(line.begin(), line.end(), '|') == 7) << line;
-    if (std::count(line.begin(), line.end(), '|') == 11 && line.find("scenario") == std::string::npos) ++table_rows;
+    EXPECT_TRUE(std::count(line.begin(), line.end(), '|') == 14 || std::count(line.begin(), line.end(), '|') == 7) << line;
+    if (std::count(line.begin(), line.end(), '|') == 14 && line.find("scenario") == std::string::npos) ++table_rows;
   }
   EXPECT_EQ(table_rows, 2 * scenarios);
   for (const char* section : {"## kalman against paper", "## Safety", "## The paper's own figures", "## Scenarios",
@@ -126,7 +126,7 @@ TEST(Suite, ShardsMergeIntoTheTableOfTheWholeRun) {
   EXPECT_NE(r.err.find("belongs to a different suite"), std::string::npos) << r.err;
   {
     std::ofstream damaged(dir / "part-2.csv", std::ios::app);
-    damaged << "drift,kalman,9,10,600,1,not-a-number,0,0,0,0,0,0,0\n";
+    damaged << "drift,kalman,9,10,600,1,not-a-number,0,0,0,0,0,0,0,0,0,0\n";
   }
   r = merge_of(p1 + " " + p2 + " " + p3 + " " + p4);
   EXPECT_EQ(r.code, 1);

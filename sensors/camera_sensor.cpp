@@ -1,0 +1,184 @@
+#include "sensors/camera_sensor.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace encircle {
+
+namespace {
+
+render::MarkerCubes cubes_of(const CameraSensorSpec& spec) {
+  render::MarkerCubes c;
+  c.marker_size = spec.marker_size;
+  c.carrier_size = spec.carrier_size;
+  const auto d = aruco_dictionary(spec.dictionary);
+  if (!d) throw std::runtime_error("sensor.dictionary: \"" + spec.dictionary + "\" is not an OpenCV ArUco dictionary");
+  c.dictionary = *d;
+  return c;
+}
+
+}  // namespace
+
+CameraSensor::CameraSensor(const CameraSensorSpec& spec, std::size_t targets, double dt, std::uint64_t seed)
+    : spec_(spec), targets_(targets), dt_(dt), renderer_(cubes_of(spec), spec.width, spec.height, spec.fov_deg),
+      rng_(seed * 0x9e3779b97f4a7c15ULL + 1) {
+  const auto dictionary = *aruco_dictionary(spec.dictionary);
+  if (targets * render::MarkerCubes::kFaces > static_cast<std::size_t>(cv::aruco::getPredefinedDictionary(dictionary)->bytesList.rows))
+    throw std::runtime_error("sensor.dictionary: " + spec.dictionary + " holds too few markers for " + std::to_string(targets) + " targets");
+  ranger_.emplace(dictionary, spec.marker_size, CameraIntrinsics{renderer_.camera_matrix().clone(), cv::Mat::zeros(1, 5, CV_64F)});
+  ranges_now_.assign(2 * targets, std::numeric_limits<double>::quiet_NaN());
+  detections_now_.assign(2 * targets, RangeDetection{});
+  centre_sum_.resize(targets);
+  reprojection_sum_.resize(targets);
+  faces_.resize(targets);
+  for (auto& r : remembered_) r.resize(targets);
+}
+
+double CameraSensor::yaw_for(int i, const Vec3& believed, const Vec3& aim) const {
+  const Vec3 towards = aim - believed;
+  const double to_aim = std::hypot(towards.x(), towards.y()) > 1e-9 ? std::atan2(towards.y(), towards.x()) : 0.0;
+  if (spec_.pointing == CameraSensorSpec::Pointing::center_estimate) return to_aim;
+  // Frame the targets: the middle of the bearings, from where the agent believes it is, of where it last saw
+  // each target. A target that left the image keeps its place in the span, so the camera turns back to it.
+  double least = INFINITY, most = -INFINITY;
+  for (const std::optional<Vec3>& p : remembered_[static_cast<std::size_t>(i)]) {
+    if (!p) continue;
+    const Vec3 d = *p - believed;
+    if (std::hypot(d.x(), d.y()) < 1e-6) continue;
+    const double offset = std::remainder(std::atan2(d.y(), d.x()) - to_aim, 2 * M_PI);
+    least = std::min(least, offset), most = std::max(most, offset);
+  }
+  return std::isfinite(least) ? to_aim + (least + most) / 2 : to_aim;
+}
+
+int CameraSensor::view(int i, const Vec3& position, const Vec3& believed, double yaw, const std::vector<Vec3>& targets) {
+  const std::size_t m = targets_;
+  render::CameraPose pose;
+  pose.position = position;
+  pose.yaw = yaw;
+  render::Lighting light;
+  light.brightness = spec_.brightness;
+  renderer_.render(pose, targets, light, images_[i]);
+  render::blur_and_noise(images_[i], spec_.blur, spec_.noise, rng_);
+  // Each target's centre in the camera frame, averaged over the faces found.
+  std::fill(centre_sum_.begin(), centre_sum_.end(), Vec3::Zero());
+  std::fill(reprojection_sum_.begin(), reprojection_sum_.end(), 0.0);
+  std::fill(faces_.begin(), faces_.end(), 0);
+  seen_[i].clear();
+  const double half = spec_.carrier_size / 2;
+  for (const MarkerSighting& s : ranger_->measure(images_[i])) {
+    const int j = s.id / render::MarkerCubes::kFaces;
+    if (s.id < 0 || static_cast<std::size_t>(j) >= m || !s.position.allFinite() || !s.normal.allFinite()) continue;
+    const Vec3 centre = s.position - half * s.normal;  // the cube's centre, half an edge behind the face
+    if (centre.z() <= 0 || !(centre.norm() < kMaxMetres)) continue;
+    centre_sum_[j] += centre;
+    reprojection_sum_[j] += s.reprojection_error;
+    ++faces_[j];
+    seen_[i].push_back({j, s.corners, 0.0});
+  }
+  const Mat3 to_world = pose.world_to_camera().transpose();
+  int seen = 0;
+  for (std::size_t j = 0; j < m; ++j) {
+    RangeDetection& d = detections_now_[i * m + j];
+    d = RangeDetection{};
+    ranges_now_[i * m + j] = std::numeric_limits<double>::quiet_NaN();
+    if (faces_[j] == 0) continue;
+    const Vec3 centre = centre_sum_[j] / faces_[j];
+    ranges_now_[i * m + j] = centre.norm();  // l_ij (7), from the image
+    d.seen = 1;
+    d.faces = static_cast<std::uint8_t>(std::min(faces_[j], 255));
+    d.reprojection_error = static_cast<float>(reprojection_sum_[j] / faces_[j]);
+    remembered_[i][j] = believed + to_world * centre;
+    ++seen;
+  }
+  for (Seen& s : seen_[i]) s.range = ranges_now_[i * m + static_cast<std::size_t>(s.target)];
+  return seen;
+}
+
+void CameraSensor::observe(std::int64_t k, const std::array<Vec3, 2>& agents_true, const std::array<Vec3, 2>& agents_believed,
+                           const std::vector<Vec3>& targets, const Vec3& aim, std::vector<double>& ranges,
+                           std::vector<RangeDetection>& detections) {
+  const std::size_t m = targets_;
+  // A camera slower than the loop has a new image only at some steps: those with a frame time in (t_k-1, t_k].
+  const bool new_image = k == 0 || std::floor(k * dt_ * spec_.frame_rate) > std::floor((k - 1) * dt_ * spec_.frame_rate);
+  if (new_image) {
+    image_k_ = k;
+    for (int i = 0; i < 2; ++i) {
+      int seen = view(i, agents_true[i], agents_believed[i], yaw_for(i, agents_believed[i], aim), targets);
+      // Before the first step a pilot turns the drone until the group is in the picture: up to three turns, each
+      // framing what the last image showed, while they bring more targets into view.
+      for (int turn = 0; k == 0 && spec_.pointing == CameraSensorSpec::Pointing::targets && turn < 3 &&
+                         seen > 0 && seen < static_cast<int>(m);
+           ++turn) {
+        const int before = seen;
+        seen = view(i, agents_true[i], agents_believed[i], yaw_for(i, agents_believed[i], aim), targets);
+        if (seen <= before) break;
+      }
+      ++counts_.images;
+      counts_.sightings += static_cast<std::uint64_t>(seen);
+      counts_.missing += m - static_cast<std::size_t>(seen);
+    }
+  } else {
+    std::fill(ranges_now_.begin(), ranges_now_.end(), std::numeric_limits<double>::quiet_NaN());
+    std::fill(detections_now_.begin(), detections_now_.end(), RangeDetection{});
+    counts_.missing += 2 * m;
+  }
+  in_flight_.emplace_back(ranges_now_, detections_now_);
+  if (in_flight_.size() > static_cast<std::size_t>(spec_.latency_steps)) {
+    ranges = std::move(in_flight_.front().first);
+    detections = std::move(in_flight_.front().second);
+    in_flight_.pop_front();
+  } else {  // the first images are still on their way
+    ranges.assign(2 * m, std::numeric_limits<double>::quiet_NaN());
+    detections.assign(2 * m, RangeDetection{});
+  }
+}
+
+cv::Mat CameraSensor::annotated(int agent) const {
+  cv::Mat out;
+  const cv::Mat& image = images_[static_cast<std::size_t>(agent)];
+  if (image.empty()) return out;
+  cv::cvtColor(image, out, cv::COLOR_GRAY2BGR);
+  const cv::Scalar green(60, 200, 60), red(40, 40, 230), white(255, 255, 255);
+  std::vector<char> seen(targets_, 0);
+  for (const Seen& s : seen_[static_cast<std::size_t>(agent)]) {
+    seen[static_cast<std::size_t>(s.target)] = 1;
+    std::vector<cv::Point> outline;
+    for (const cv::Point2f& c : s.corners) outline.emplace_back(cvRound(c.x), cvRound(c.y));
+    cv::polylines(out, outline, true, green, 2, cv::LINE_AA);
+    char label[48];
+    std::snprintf(label, sizeof label, "T%d %.2f m", s.target + 1, s.range);
+    cv::putText(out, label, outline[0] + cv::Point(0, -6), cv::FONT_HERSHEY_SIMPLEX, 0.5, green, 1, cv::LINE_AA);
+  }
+  std::string missing;
+  for (std::size_t j = 0; j < targets_; ++j)
+    if (!seen[j]) missing += (missing.empty() ? "" : ", ") + std::string("T") + std::to_string(j + 1);
+  char header[64];
+  std::snprintf(header, sizeof header, "agent %d  k %lld", agent + 1, static_cast<long long>(image_k_));
+  cv::putText(out, header, {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.55, white, 1, cv::LINE_AA);
+  if (!missing.empty())
+    cv::putText(out, "not seen: " + (missing.size() > 60 ? missing.substr(0, 57) + "..." : missing), {8, 42},
+                cv::FONT_HERSHEY_SIMPLEX, 0.55, red, 1, cv::LINE_AA);
+  return out;
+}
+
+void CameraSensor::newest_images(std::vector<CameraImage>& out) {
+  if (image_k_ < 0 || image_k_ == given_k_) return;
+  for (int i = 0; i < 2; ++i) {
+    std::vector<unsigned char> bytes;
+    if (!cv::imencode(".jpg", annotated(i), bytes, {cv::IMWRITE_JPEG_QUALITY, 80})) continue;
+    CameraImage image;
+    image.agent = i;
+    image.t = static_cast<double>(image_k_) * dt_;
+    image.jpeg.assign(bytes.begin(), bytes.end());
+    out.push_back(std::move(image));
+  }
+  given_k_ = image_k_;
+}
+
+}  // namespace encircle

@@ -1,0 +1,216 @@
+// The camera in the loop (issue 16), headless: the simulator renders each agent's view, MarkerRanger ranges the
+// markers on the targets' cubes, and the closed loop steers on those ranges.
+#include "replay/log_reader.h"
+#include "sensors/camera_sensor.h"
+#include "simulation_support.h"
+
+#include <gtest/gtest.h>
+#include "json/json_read.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+namespace encircle {
+namespace {
+
+namespace fs = std::filesystem;
+
+CameraSensorSpec default_camera() { return CameraSensorSpec{}; }
+
+/// One agent's view of `targets` from `agent`, believing itself where it is, aimed at `aim`.
+std::vector<double> ranges_seen(CameraSensor& camera, const Vec3& agent, const std::vector<Vec3>& targets, const Vec3& aim,
+                                std::int64_t k = 0, std::vector<RangeDetection>* detections = nullptr) {
+  std::vector<double> ranges;
+  std::vector<RangeDetection> d;
+  const std::array<Vec3, 2> agents{agent, agent + Vec3(0, 0, 0.001)};
+  camera.observe(k, agents, agents, targets, aim, ranges, d);
+  if (detections) *detections = d;
+  return ranges;
+}
+
+TEST(CameraSensor, RangesATargetCubesCentreFromEveryAzimuth) {
+  // A cube shows one face head on and two at 45 degrees: the centre is half an edge behind each face.
+  const Vec3 target(1.0, 2.0, 0.5);
+  int seen = 0;
+  std::vector<double> errors;
+  for (int a = 0; a < 16; ++a) {
+    CameraSensor camera(default_camera(), 1, 0.1, 7);
+    const double azimuth = a * M_PI / 8, distance = 2.0 + 0.15 * a;
+    const Vec3 agent = target + distance * Vec3(std::cos(azimuth), std::sin(azimuth), 0.0);
+    std::vector<RangeDetection> d;
+    const std::vector<double> r = ranges_seen(camera, agent, {target}, target, 0, &d);
+    ASSERT_EQ(r.size(), 2u);
+    ASSERT_TRUE(std::isfinite(r[0])) << "azimuth " << azimuth;
+    EXPECT_NEAR(r[0], distance, 0.02 * distance) << "azimuth " << azimuth;
+    errors.push_back(std::abs(r[0] - distance) / distance);
+    EXPECT_EQ(d[0].seen, 1);
+    EXPECT_GE(d[0].faces, 1);
+    EXPECT_GT(d[0].reprojection_error, 0.0f);
+    EXPECT_LT(d[0].reprojection_error, 1.0f);
+    seen += d[0].faces;
+  }
+  EXPECT_GT(seen, 16);  // at the diagonal azimuths two faces were found
+  std::nth_element(errors.begin(), errors.begin() + 8, errors.end());
+  EXPECT_LT(errors[8], 0.005);  // the median
+}
+
+TEST(CameraSensor, ATargetHiddenBehindAnotherOrOutOfViewIsMissingNotZero) {
+  CameraSensor camera(default_camera(), 3, 0.1, 7);
+  const Vec3 agent(0, 0, 0.5);
+  // Target 2 straight behind target 1; target 3 behind the camera.
+  const std::vector<double> r = ranges_seen(camera, agent, {{2, 0, 0.5}, {3.5, 0, 0.5}, {-2, 0, 0.5}}, Vec3(2, 0, 0.5));
+  EXPECT_NEAR(r[0], 2.0, 0.02);
+  EXPECT_TRUE(std::isnan(r[1]));
+  EXPECT_TRUE(std::isnan(r[2]));
+}
+
+TEST(CameraSensor, TooFarOrTooDarkIsMissing) {
+  CameraSensor far(default_camera(), 1, 0.1, 7);
+  EXPECT_TRUE(std::isnan(ranges_seen(far, Vec3(0, 0, 0.5), {{30, 0, 0.5}}, Vec3(30, 0, 0.5))[0]));
+  CameraSensorSpec dark = default_camera();
+  dark.brightness = 0.05;
+  dark.noise = 12;
+  CameraSensor night(dark, 1, 0.1, 7);
+  EXPECT_TRUE(std::isnan(ranges_seen(night, Vec3(0, 0, 0.5), {{4, 0, 0.5}}, Vec3(4, 0, 0.5))[0]));
+}
+
+TEST(CameraSensor, LatencyDelaysTheRangesAndASlowCameraLeavesStepsWithout) {
+  CameraSensorSpec late = default_camera();
+  late.latency_steps = 2;
+  CameraSensor camera(late, 1, 0.1, 7);
+  std::vector<double> got;
+  for (int k = 0; k < 5; ++k) got.push_back(ranges_seen(camera, Vec3(0, 0, 0.5), {{2.0 + 0.1 * k, 0, 0.5}}, Vec3(2, 0, 0.5), k)[0]);
+  EXPECT_TRUE(std::isnan(got[0]));
+  EXPECT_TRUE(std::isnan(got[1]));
+  for (int k = 2; k < 5; ++k) EXPECT_NEAR(got[k], 2.0 + 0.1 * (k - 2), 0.02) << k;  // the image of step k - 2
+
+  CameraSensorSpec slow = default_camera();
+  slow.frame_rate = 5;  // one image every other 0.1 s step
+  CameraSensor five(slow, 1, 0.1, 7);
+  int with = 0;
+  for (int k = 0; k < 10; ++k) with += std::isfinite(ranges_seen(five, Vec3(0, 0, 0.5), {{2, 0, 0.5}}, Vec3(2, 0, 0.5), k)[0]);
+  EXPECT_EQ(with, 5);
+}
+
+TEST(CameraSensor, TheAnnotatedImageShowsWhatWasFound) {
+  CameraSensor camera(default_camera(), 2, 0.1, 7);
+  ranges_seen(camera, Vec3(0, 0, 0.5), {{2, 0.3, 0.5}, {2, 0, 40}}, Vec3(2, 0, 0.5));
+  const cv::Mat image = camera.annotated(0);
+  ASSERT_EQ(image.type(), CV_8UC3);
+  ASSERT_EQ(image.cols, 640);
+  // The outline of the marker found is drawn green, the missing target's name red.
+  cv::Mat green, red;
+  cv::inRange(image, cv::Scalar(40, 180, 40), cv::Scalar(90, 230, 90), green);
+  cv::inRange(image, cv::Scalar(20, 20, 200), cv::Scalar(70, 70, 255), red);
+  EXPECT_GT(cv::countNonZero(green), 100);
+  EXPECT_GT(cv::countNonZero(red), 20);
+}
+
+struct CameraRun {
+  RunStatistics stats;
+  RangeStatistics ranges;
+  std::int64_t steps_closer_than_b = 0;
+};
+
+CameraRun run_camera_scenario(const std::string& file, EstimatorKind estimator = EstimatorKind::paper) {
+  Scenario s = load_scenario(test::source_dir() + "/" + file);
+  s.gains.estimator = estimator;
+  CameraRun out;
+  out.stats = test::run_closed_loop(s, s.steps, [&](const Frame& f, const StepResult& r) {
+    out.ranges.add(f);
+    out.steps_closer_than_b += r.has(kClearanceUnderB);
+  });
+  return out;
+}
+
+TEST(CameraLoop, ThePaperScenarioClosesTheLoopOnRenderedImages) {
+  const CameraRun run = run_camera_scenario("scenarios/paper-camera.json");
+  std::printf("paper-camera: range error median %.2f %%, 95 %% %.2f %%, missing %.1f %%, mean AS %.3f m, max AS %.3f m, least clearance %.3f m\n",
+              100 * run.ranges.relative_error_quantile(0.5), 100 * run.ranges.relative_error_quantile(0.95),
+              100 * run.ranges.missing_share(), run.stats.as_error_mean(), run.stats.as_error_max, run.stats.clearance_min);
+  EXPECT_LT(run.ranges.relative_error_quantile(0.5), 0.01);
+  EXPECT_LE(run.ranges.missing_share(), 0.20);
+  EXPECT_LT(run.stats.as_error_max, 0.5);  // after step 50
+  EXPECT_EQ(run.steps_closer_than_b, 0);
+  EXPECT_GE(run.stats.clearance_min, 0.8);
+}
+
+TEST(CameraLoop, ARealPedestrianGroupIsRangedAndKeptAtB) {
+  // Three pedestrians of UCY students003 carrying marker cubes. With the Kalman filter the camera loop is below
+  // the paper's estimator on exact ranges (0.479 m, docs/results.md) plus 0.1 m; the paper's estimator on camera
+  // ranges is not (0.83 m): a pedestrian hidden behind another stops its corrections while the group walks on.
+  const CameraRun run = run_camera_scenario("scenarios/suite/camera-pedestrians-students003.json", EstimatorKind::kalman);
+  std::printf("camera-pedestrians-students003, kalman: range error median %.2f %%, missing %.1f %%, mean AS %.3f m, settled clearance %.3f m\n",
+              100 * run.ranges.relative_error_quantile(0.5), 100 * run.ranges.missing_share(), run.stats.as_error_mean(),
+              run.stats.clearance_min_settled);
+  EXPECT_LT(run.ranges.relative_error_quantile(0.5), 0.01);
+  EXPECT_LE(run.ranges.missing_share(), 0.25);
+  EXPECT_EQ(run.stats.steps_under_b, 0);
+  EXPECT_LT(run.stats.as_error_mean(), 0.479 + 0.1);
+}
+
+TEST(CameraScenario, BadSensorKeysAreNamed) {
+  auto error_of = [](const std::string& sensor, int targets = 3) {
+    std::string t = "[";
+    for (int j = 0; j < targets; ++j) t += std::string(j ? "," : "") + "{\"start\": [" + std::to_string(j + 1) + ", 0, 0.5]}";
+    t += "]";
+    try {
+      test::scenario_from(R"({"agents": [[0, 3, 0.5], [0, 6, 0.5]], "center_estimate": [0, 0, 0.5], "targets": )" + t +
+                          R"(, "sensor": )" + sensor + "}");
+    } catch (const json_read::Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(error_of(R"({"type": "lidar"})").find("sensor.type"), std::string::npos);
+  EXPECT_NE(error_of(R"({"type": "camera", "fov": 90})").find("sensor.fov"), std::string::npos);
+  EXPECT_NE(error_of(R"({"type": "camera", "image_size": [640]})").find("sensor.image_size"), std::string::npos);
+  EXPECT_NE(error_of(R"({"type": "camera", "image_size": [640, 20]})").find("sensor.image_size[1]"), std::string::npos);
+  EXPECT_NE(error_of(R"({"type": "camera", "dictionary": "DICT_9X9_1"})").find("sensor.dictionary"), std::string::npos);
+  const std::string few = error_of(R"({"type": "camera", "dictionary": "DICT_4X4_50"})", 11);
+  EXPECT_NE(few.find("need 55"), std::string::npos) << few;
+  EXPECT_NE(error_of(R"({"type": "camera", "marker_size": 0.2, "carrier_size": 0.21})").find("sensor.carrier_size"), std::string::npos);
+  EXPECT_NE(error_of(R"({"type": "camera", "latency_steps": -1})").find("sensor.latency_steps"), std::string::npos);
+  EXPECT_NE(error_of(R"({"type": "camera", "pointing": "north"})").find("sensor.pointing"), std::string::npos);
+  EXPECT_EQ(error_of(R"({"type": "camera"})"), "accepted");
+  EXPECT_EQ(error_of(R"({"type": "range"})"), "accepted");
+}
+
+TEST(CameraRunCommand, LogsTheDetectionsAndSavesTheFramesForAPerson) {
+  const fs::path dir = test::temp_dir("camera_run");
+  const fs::path log = dir / "run.jsonl", frames = dir / "frames";
+  const test::Result r = test::run("run --scenario " + test::source_dir() + "/scenarios/paper-camera.json --steps 12 --out " +
+                                   log.string() + " --save-frames " + frames.string() + " --summary");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json summary = nlohmann::json::parse(r.out);
+  EXPECT_LT(summary.at("range_error_median").get<double>(), 0.01);
+  // 12 steps and the frame of the next one, which the simulator makes ready after the last: two cameras each.
+  EXPECT_EQ(summary.at("camera").at("images").get<int>(), 26);
+  std::size_t images = 0;
+  for (const auto& e : fs::directory_iterator(frames)) images += e.path().extension() == ".jpg" && fs::file_size(e.path()) > 10000;
+  EXPECT_EQ(images, 24u);
+  EXPECT_TRUE(fs::exists(frames / "k000011-agent2.jpg"));
+
+  const LogReader reader(log);
+  log_format::Record record;
+  reader.read(5, record);
+  ASSERT_EQ(record.frame.detections.size(), 6u);
+  for (std::size_t idx = 0; idx < 6; ++idx) {
+    const RangeDetection& d = record.frame.detections[idx];
+    EXPECT_EQ(d.seen != 0, std::isfinite(record.frame.ranges[idx])) << idx;
+    if (d.seen) EXPECT_GT(d.faces, 0);
+  }
+
+  // A folder with frames in it is not written over; a scenario without a camera has no frames to save.
+  const test::Result again = test::run("run --scenario " + test::source_dir() + "/scenarios/paper-camera.json --steps 2 --save-frames " + frames.string());
+  EXPECT_EQ(again.code, 1);
+  EXPECT_NE(again.err.find("not empty"), std::string::npos) << again.err;
+  const test::Result none = test::run("run --scenario " + test::source_dir() + "/scenarios/paper.json --steps 2 --save-frames " + (dir / "x").string());
+  EXPECT_EQ(none.code, 2);
+  EXPECT_NE(none.err.find("no camera sensor"), std::string::npos) << none.err;
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace encircle
