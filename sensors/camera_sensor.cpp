@@ -42,7 +42,7 @@ CameraSensor::CameraSensor(const CameraSensorSpec& spec, std::size_t targets, do
 double CameraSensor::yaw_for(int i, const Vec3& believed, const Vec3& aim) const {
   const Vec3 towards = aim - believed;
   const double to_aim = std::hypot(towards.x(), towards.y()) > 1e-9 ? std::atan2(towards.y(), towards.x()) : 0.0;
-  if (spec_.pointing == CameraSensorSpec::Pointing::center_estimate) return to_aim;
+  if (spec_.pointing == CameraSensorSpec::Pointing::center_estimate) return std::isfinite(to_aim) ? to_aim : 0.0;
   // Frame the targets: the middle of the bearings, from where the agent believes it is, of where it last saw
   // each target. A target that left the image keeps its place in the span, so the camera turns back to it.
   double least = INFINITY, most = -INFINITY;
@@ -53,7 +53,8 @@ double CameraSensor::yaw_for(int i, const Vec3& believed, const Vec3& aim) const
     const double offset = std::remainder(std::atan2(d.y(), d.x()) - to_aim, 2 * M_PI);
     least = std::min(least, offset), most = std::max(most, offset);
   }
-  return std::isfinite(least) ? to_aim + (least + most) / 2 : to_aim;
+  const double yaw = std::isfinite(least) ? to_aim + (least + most) / 2 : to_aim;
+  return std::isfinite(yaw) ? yaw : 0.0;  // a loop that rejected its input may hand over no finite aim
 }
 
 int CameraSensor::view(int i, const Vec3& position, const Vec3& believed, double yaw, const std::vector<Vec3>& targets) {

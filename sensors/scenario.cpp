@@ -155,8 +155,8 @@ CameraSensorSpec parse_sensor(const json& j, const std::string& path, std::size_
     const json& size = json_read::array(o.at("image_size"), o.path("image_size"), 2, 2);
     for (int a = 0; a < 2; ++a) {
       const std::string at = json_read::index(o.path("image_size"), a);
-      if (!size[a].is_number_integer() || size[a].get<std::int64_t>() < 64 || size[a].get<std::int64_t>() > 4096)
-        throw Error(at, "expected a whole number of pixels in 64..4096");
+      if (!size[a].is_number_integer() || size[a].get<std::int64_t>() < 64 || size[a].get<std::int64_t>() > 2048)
+        throw Error(at, "expected a whole number of pixels in 64..2048 (each image is rendered and searched every step)");
     }
     c.width = size[0].get<int>();
     c.height = size[1].get<int>();

@@ -168,6 +168,9 @@ TEST_F(ServerTest, ACameraRigsImagesReachASubscribedFoxgloveClientAsJpegAFewASec
                                                           {"marker_size", 0.2}, {"marker_ids", {3}}}}}).dump();
   ServerOptions o = options();
   o.session.rig = dir / "camera.json";
+  // Real time: the rig's 100 steps last 10 s. At options()' 10x they were over in a second on an idle machine,
+  // before three images of each camera (at most 2 a second) had been sent, and a rig does not repeat.
+  o.session.speed = 1.0;
   const auto port = start(o);
   Client fox(port, "/", "", true, "", "foxglove.websocket.v1");
   std::string data;
