@@ -147,14 +147,19 @@ cv::Mat CameraSensor::annotated(int agent) const {
   cv::cvtColor(image, out, cv::COLOR_GRAY2BGR);
   const cv::Scalar green(60, 200, 60), red(40, 40, 230), white(255, 255, 255);
   std::vector<char> seen(targets_, 0);
+  int labels = 0;
   for (const Seen& s : seen_[static_cast<std::size_t>(agent)]) {
-    seen[static_cast<std::size_t>(s.target)] = 1;
     std::vector<cv::Point> outline;
     for (const cv::Point2f& c : s.corners) outline.emplace_back(cvRound(c.x), cvRound(c.y));
     cv::polylines(out, outline, true, green, 2, cv::LINE_AA);
+    if (seen[static_cast<std::size_t>(s.target)]) continue;
+    // One label per target, below its first marker found, on one of three rows so that a tight group stays legible.
+    seen[static_cast<std::size_t>(s.target)] = 1;
+    const cv::Rect box = cv::boundingRect(outline);
     char label[48];
     std::snprintf(label, sizeof label, "T%d %.2f m", s.target + 1, s.range);
-    cv::putText(out, label, outline[0] + cv::Point(0, -6), cv::FONT_HERSHEY_SIMPLEX, 0.5, green, 1, cv::LINE_AA);
+    cv::putText(out, label, {box.x, box.y + box.height + 16 + 16 * (labels++ % 3)}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
+                green, 1, cv::LINE_AA);
   }
   std::string missing;
   for (std::size_t j = 0; j < targets_; ++j)
