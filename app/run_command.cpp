@@ -250,14 +250,16 @@ int run_command(const std::vector<std::string>& args) {
       std::fprintf(stderr, "encircle run: note: %s\n", p.message.c_str());
     }
   const double wait_limit = rig ? rig->rig().silence_timeout : 0.0;
-  if (rig && rig->rig().listen) {
-    // A live run begins when every body has sent a pose; until then there is no step 0 to compute.
+  if (rig && (rig->rig().listen || !rig->started())) {
+    // A live run begins when every body has sent a pose (and every live camera an image); until then there is
+    // no step 0 to compute.
     const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-    while (!source->ready() && std::chrono::steady_clock::now() < until)
+    auto begun = [&] { return source->ready() && source->started(); };
+    while (!begun() && std::chrono::steady_clock::now() < until)
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    if (!source->ready()) {
-      std::fprintf(stderr, "encircle run: no poses from every body in 60 s on udp %s:%u; stopping\n",
-                   rig->rig().listen->host.c_str(), unsigned(rig->listen_port()));
+    if (!begun()) {
+      std::fprintf(stderr, "encircle run: %s has not begun in 60 s (a pose from every body, an image from every "
+                   "camera); stopping. What arrived: %s\n", rig->describe().c_str(), rig->status().dump().c_str());
       return 1;
     }
   }

@@ -30,12 +30,13 @@ CameraSensor::CameraSensor(const CameraSensorSpec& spec, std::size_t targets, do
   const auto dictionary = *aruco_dictionary(spec.dictionary);
   if (targets * render::MarkerCubes::kFaces > static_cast<std::size_t>(cv::aruco::getPredefinedDictionary(dictionary)->bytesList.rows))
     throw std::runtime_error("sensor.dictionary: " + spec.dictionary + " holds too few markers for " + std::to_string(targets) + " targets");
+  std::vector<std::vector<int>> ids(targets);
+  for (std::size_t j = 0; j < targets; ++j)
+    for (int f = 0; f < render::MarkerCubes::kFaces; ++f) ids[j].push_back(static_cast<int>(j) * render::MarkerCubes::kFaces + f);
+  carriers_.emplace(ids, spec.carrier_size, cv::aruco::getPredefinedDictionary(dictionary)->bytesList.rows, spec.dictionary);
   ranger_.emplace(dictionary, spec.marker_size, CameraIntrinsics{renderer_.camera_matrix().clone(), cv::Mat::zeros(1, 5, CV_64F)});
   ranges_now_.assign(2 * targets, std::numeric_limits<double>::quiet_NaN());
   detections_now_.assign(2 * targets, RangeDetection{});
-  centre_sum_.resize(targets);
-  reprojection_sum_.resize(targets);
-  faces_.resize(targets);
   for (auto& r : remembered_) r.resize(targets);
 }
 
@@ -66,38 +67,30 @@ int CameraSensor::view(int i, const Vec3& position, const Vec3& believed, double
   light.brightness = spec_.brightness;
   renderer_.render(pose, targets, light, images_[i]);
   render::blur_and_noise(images_[i], spec_.blur, spec_.noise, rng_);
-  // Each target's centre in the camera frame, averaged over the faces found.
-  std::fill(centre_sum_.begin(), centre_sum_.end(), Vec3::Zero());
-  std::fill(reprojection_sum_.begin(), reprojection_sum_.end(), 0.0);
-  std::fill(faces_.begin(), faces_.end(), 0);
-  seen_[i].clear();
-  const double half = spec_.carrier_size / 2;
-  for (const MarkerSighting& s : ranger_->measure(images_[i])) {
-    const int j = s.id / render::MarkerCubes::kFaces;
-    if (s.id < 0 || static_cast<std::size_t>(j) >= m || !s.position.allFinite() || !s.normal.allFinite()) continue;
-    const Vec3 centre = s.position - half * s.normal;  // the cube's centre, half an edge behind the face
-    if (centre.z() <= 0 || !(centre.norm() < kMaxMetres)) continue;
-    centre_sum_[j] += centre;
-    reprojection_sum_[j] += s.reprojection_error;
-    ++faces_[j];
-    seen_[i].push_back({j, s.corners, 0.0});
-  }
+  const std::vector<MarkerSighting> sightings = ranger_->measure(images_[i]);
+  MarkerCarriers::Tally tally;  // other markers are none of ours: the renderer draws only the targets' cubes
+  carriers_->locate(sightings, fixes_, tally);
   const Mat3 to_world = pose.world_to_camera().transpose();
   int seen = 0;
+  seen_[i].clear();
   for (std::size_t j = 0; j < m; ++j) {
     RangeDetection& d = detections_now_[i * m + j];
     d = RangeDetection{};
     ranges_now_[i * m + j] = std::numeric_limits<double>::quiet_NaN();
-    if (faces_[j] == 0) continue;
-    const Vec3 centre = centre_sum_[j] / faces_[j];
-    ranges_now_[i * m + j] = centre.norm();  // l_ij (7), from the image
+    const MarkerCarriers::Fix& fix = fixes_[j];
+    if (fix.faces == 0) continue;
+    ranges_now_[i * m + j] = fix.centre.norm();  // l_ij (7), from the image
     d.seen = 1;
-    d.faces = static_cast<std::uint8_t>(std::min(faces_[j], 255));
-    d.reprojection_error = static_cast<float>(reprojection_sum_[j] / faces_[j]);
-    remembered_[i][j] = believed + to_world * centre;
+    d.faces = static_cast<std::uint8_t>(std::min(fix.faces, 255));
+    d.reprojection_error = static_cast<float>(fix.reprojection_error);
+    remembered_[i][j] = believed + to_world * fix.centre;
     ++seen;
   }
-  for (Seen& s : seen_[i]) s.range = ranges_now_[i * m + static_cast<std::size_t>(s.target)];
+  for (const MarkerSighting& s : sightings) {
+    const int j = carriers_->target_of(s.id);
+    if (j >= 0 && fixes_[static_cast<std::size_t>(j)].faces > 0)
+      seen_[i].push_back({j, s.corners, ranges_now_[i * m + static_cast<std::size_t>(j)]});
+  }
   return seen;
 }
 
@@ -141,36 +134,7 @@ void CameraSensor::observe(std::int64_t k, const std::array<Vec3, 2>& agents_tru
 }
 
 cv::Mat CameraSensor::annotated(int agent) const {
-  cv::Mat out;
-  const cv::Mat& image = images_[static_cast<std::size_t>(agent)];
-  if (image.empty()) return out;
-  cv::cvtColor(image, out, cv::COLOR_GRAY2BGR);
-  const cv::Scalar green(60, 200, 60), red(40, 40, 230), white(255, 255, 255);
-  std::vector<char> seen(targets_, 0);
-  int labels = 0;
-  for (const Seen& s : seen_[static_cast<std::size_t>(agent)]) {
-    std::vector<cv::Point> outline;
-    for (const cv::Point2f& c : s.corners) outline.emplace_back(cvRound(c.x), cvRound(c.y));
-    cv::polylines(out, outline, true, green, 2, cv::LINE_AA);
-    if (seen[static_cast<std::size_t>(s.target)]) continue;
-    // One label per target, below its first marker found, on one of three rows so that a tight group stays legible.
-    seen[static_cast<std::size_t>(s.target)] = 1;
-    const cv::Rect box = cv::boundingRect(outline);
-    char label[48];
-    std::snprintf(label, sizeof label, "T%d %.2f m", s.target + 1, s.range);
-    cv::putText(out, label, {box.x, box.y + box.height + 16 + 16 * (labels++ % 3)}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
-                green, 1, cv::LINE_AA);
-  }
-  std::string missing;
-  for (std::size_t j = 0; j < targets_; ++j)
-    if (!seen[j]) missing += (missing.empty() ? "" : ", ") + std::string("T") + std::to_string(j + 1);
-  char header[64];
-  std::snprintf(header, sizeof header, "agent %d  k %lld", agent + 1, static_cast<long long>(image_k_));
-  cv::putText(out, header, {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.55, white, 1, cv::LINE_AA);
-  if (!missing.empty())
-    cv::putText(out, "not seen: " + (missing.size() > 60 ? missing.substr(0, 57) + "..." : missing), {8, 42},
-                cv::FONT_HERSHEY_SIMPLEX, 0.55, red, 1, cv::LINE_AA);
-  return out;
+  return annotate_camera_image(images_[static_cast<std::size_t>(agent)], agent, image_k_, seen_[static_cast<std::size_t>(agent)], targets_);
 }
 
 void CameraSensor::newest_images(std::vector<CameraImage>& out) {

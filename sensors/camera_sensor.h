@@ -51,25 +51,19 @@ class CameraSensor {
   double yaw_for(int agent, const Vec3& believed, const Vec3& aim) const;
   /// Renders and ranges agent i's view; fills this step's ranges and detections of agent i; the targets seen.
   int view(int agent, const Vec3& position, const Vec3& believed, double yaw, const std::vector<Vec3>& targets);
-  struct Seen {
-    int target;
-    std::array<cv::Point2f, 4> corners;
-    double range;
-  };
   CameraSensorSpec spec_;
   std::size_t targets_;
   double dt_;
   render::SceneRenderer renderer_;
   std::optional<MarkerRanger> ranger_;
+  std::optional<MarkerCarriers> carriers_;  ///< target j carries markers 5j .. 5j+4
   cv::RNG rng_;
   std::array<cv::Mat, 2> images_;
-  std::array<std::vector<Seen>, 2> seen_;  ///< of images_
+  std::array<std::vector<MarkerOutline>, 2> seen_;  ///< of images_
   std::int64_t image_k_ = -1, given_k_ = -1;
   /// Per agent and target: where the agent saw the target last, in its own (dead-reckoned) frame.
   std::array<std::vector<std::optional<Vec3>>, 2> remembered_;
-  std::vector<Vec3> centre_sum_;  ///< scratch, per target
-  std::vector<double> reprojection_sum_;
-  std::vector<int> faces_;
+  std::vector<MarkerCarriers::Fix> fixes_;  ///< scratch, per target
   /// Observations on their way to the loop (latency_steps of them).
   std::deque<std::pair<std::vector<double>, std::vector<RangeDetection>>> in_flight_;
   std::vector<double> ranges_now_;

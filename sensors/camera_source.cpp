@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <stdexcept>
 
@@ -41,6 +42,79 @@ std::optional<cv::aruco::PREDEFINED_DICTIONARY_NAME> aruco_dictionary(const std:
   for (const auto& [n, d] : kDictionaries)
     if (name == n) return d;
   return std::nullopt;
+}
+
+MarkerCarriers::MarkerCarriers(const std::vector<std::vector<int>>& ids, double carrier_size, int dictionary_size,
+                               const std::string& dictionary_name)
+    : target_of_(static_cast<std::size_t>(std::max(dictionary_size, 0)), -1), targets_(ids.size()), half_(carrier_size / 2) {
+  for (std::size_t j = 0; j < ids.size(); ++j)
+    for (const int id : ids[j]) {
+      if (id < 0 || id >= dictionary_size)
+        throw std::runtime_error("marker id " + std::to_string(id) + " is not in " + dictionary_name + " (ids 0.." +
+                                 std::to_string(dictionary_size - 1) + ")");
+      if (target_of_[id] >= 0) throw std::runtime_error("marker id " + std::to_string(id) + " is on two targets");
+      target_of_[id] = static_cast<int>(j);
+    }
+}
+
+void MarkerCarriers::locate(const std::vector<MarkerSighting>& sightings, std::vector<Fix>& fixes, Tally& tally) const {
+  fixes.assign(targets_, Fix{});
+  for (const MarkerSighting& s : sightings) {
+    const int j = target_of(s.id);
+    if (j < 0) {
+      ++tally.unknown;
+      continue;
+    }
+    const Vec3 centre = s.position - half_ * s.normal;  // half an edge behind the face (0 for a flat marker)
+    if (!centre.allFinite() || centre.z() <= 0 || !(centre.norm() <= kMaxMetres)) {
+      ++tally.absurd;
+      continue;
+    }
+    Fix& f = fixes[static_cast<std::size_t>(j)];
+    f.centre += centre;
+    f.reprojection_error += s.reprojection_error;
+    ++f.faces;
+  }
+  for (Fix& f : fixes)
+    if (f.faces > 0) {
+      f.centre /= f.faces;
+      f.reprojection_error /= f.faces;
+    }
+}
+
+cv::Mat annotate_camera_image(const cv::Mat& image, int agent, std::int64_t k, const std::vector<MarkerOutline>& found,
+                              std::size_t targets) {
+  cv::Mat out;
+  if (image.empty()) return out;
+  if (image.channels() == 1) cv::cvtColor(image, out, cv::COLOR_GRAY2BGR);
+  else image.copyTo(out);
+  const cv::Scalar green(60, 200, 60), red(40, 40, 230), white(255, 255, 255);
+  std::vector<char> seen(targets, 0);
+  int labels = 0;
+  for (const MarkerOutline& s : found) {
+    if (s.target < 0 || static_cast<std::size_t>(s.target) >= targets) continue;
+    std::vector<cv::Point> outline;
+    for (const cv::Point2f& c : s.corners) outline.emplace_back(cvRound(c.x), cvRound(c.y));
+    cv::polylines(out, outline, true, green, 2, cv::LINE_AA);
+    if (seen[static_cast<std::size_t>(s.target)]) continue;
+    // One label per target, below its first marker found, on one of three rows so that a tight group stays legible.
+    seen[static_cast<std::size_t>(s.target)] = 1;
+    const cv::Rect box = cv::boundingRect(outline);
+    char label[48];
+    std::snprintf(label, sizeof label, "T%d %.2f m", s.target + 1, s.range);
+    cv::putText(out, label, {box.x, box.y + box.height + 16 + 16 * (labels++ % 3)}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
+                green, 1, cv::LINE_AA);
+  }
+  std::string missing;
+  for (std::size_t j = 0; j < targets; ++j)
+    if (!seen[j]) missing += (missing.empty() ? "" : ", ") + std::string("T") + std::to_string(j + 1);
+  char header[64];
+  std::snprintf(header, sizeof header, "agent %d  k %lld", agent + 1, static_cast<long long>(k));
+  cv::putText(out, header, {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.55, white, 1, cv::LINE_AA);
+  if (!missing.empty())
+    cv::putText(out, "not seen: " + (missing.size() > 60 ? missing.substr(0, 57) + "..." : missing), {8, 42},
+                cv::FONT_HERSHEY_SIMPLEX, 0.55, red, 1, cv::LINE_AA);
+  return out;
 }
 
 CameraIntrinsics load_intrinsics(const std::filesystem::path& file) {
@@ -133,53 +207,95 @@ std::vector<MarkerSighting> MarkerRanger::measure(const cv::Mat& image) {
   return out;
 }
 
+namespace {
+
+/// OpenCV's FFmpeg back end probes a stream up to 5 MB before its first image: half a minute of a small H.264
+/// stream (a Tello's, the stand-in's). 32 kB holds the parameter sets and a key frame. Set only when the user has
+/// not set OpenCV's own variable, and before any reader thread runs (setenv is not safe beside getenv).
+void set_stream_probe_size() {
+  ::setenv("OPENCV_FFMPEG_CAPTURE_OPTIONS", "probesize;500000|analyzeduration;1000000", 0);
+}
+
+}  // namespace
+
 CameraSource::CameraSource(const Rig& rig) : rig_(rig) {
   const CameraSpec& spec = rig_.camera;
   const auto dictionary = aruco_dictionary(spec.dictionary);
   if (!dictionary) throw std::runtime_error("camera.dictionary: \"" + spec.dictionary + "\" is not an OpenCV ArUco dictionary");
-  for (const int id : spec.marker_ids)
-    if (id >= dictionary_size(*dictionary))
-      throw std::runtime_error("camera.marker_ids: " + std::to_string(id) + " is not in " + spec.dictionary);
+  try {
+    carriers_.emplace(spec.marker_ids, spec.carrier_size, dictionary_size(*dictionary), spec.dictionary);
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error("camera.marker_ids: " + std::string(e.what()));
+  }
   std::int64_t shortest = std::numeric_limits<std::int64_t>::max();
   bool all_files = true;
+  for (const CameraSpec::Eye& e : spec.agents)
+    if (!e.stream.empty()) set_stream_probe_size();
   for (int i = 0; i < 2; ++i) {
     Eye& eye = eyes_[i];
     const CameraSpec::Eye& e = spec.agents[i];
     eye.ranger.emplace(*dictionary, spec.marker_size, load_intrinsics(e.intrinsics));
     eye.is_file = !e.video.empty();
-    eye.name = "agent " + std::to_string(i + 1) + "'s camera (" + (eye.is_file ? e.video : "device " + std::to_string(e.device)) + ")";
+    eye.is_stream = !e.stream.empty();
+    eye.name = "agent " + std::to_string(i + 1) + "'s camera (" +
+               (eye.is_file ? e.video : eye.is_stream ? e.stream : "device " + std::to_string(e.device)) + ")";
     if (eye.is_file) {
       if (!std::filesystem::is_regular_file(e.video)) throw std::runtime_error(eye.name + ": no such file");
       // Named backends: "any" would also probe GStreamer and USB camera SDKs, slow and leaky for a plain file.
       eye.capture.open(e.video, cv::CAP_FFMPEG);
       if (!eye.capture.isOpened()) eye.capture.open(e.video, cv::CAP_OPENCV_MJPEG);
-    } else {
+    } else if (!eye.is_stream) {
       eye.capture.open(e.device, cv::CAP_V4L2);
     }
-    if (!eye.capture.isOpened()) throw std::runtime_error(eye.name + " cannot be opened");
+    if (!eye.is_stream && !eye.capture.isOpened()) throw std::runtime_error(eye.name + " cannot be opened");
     if (eye.is_file) {
       eye.fps = eye.capture.get(cv::CAP_PROP_FPS);
       if (!(eye.fps > 0 && eye.fps < 10000)) throw std::runtime_error(eye.name + ": the video has no frame rate");
       const double frames = eye.capture.get(cv::CAP_PROP_FRAME_COUNT);
       if (frames > 0) shortest = std::min(shortest, static_cast<std::int64_t>(std::floor((frames - 1) / eye.fps / rig_.dt)) + 1);
-    } else {
-      all_files = false;
+      continue;
+    }
+    all_files = false;
+    eye.reader = std::make_shared<LiveReader>();
+    if (!eye.is_stream) {
       eye.capture.set(cv::CAP_PROP_BUFFERSIZE, 1);  // the newest image, not a queue of old ones
-      eye.reader = std::make_unique<DeviceReader>();
-      eye.reader->thread = std::thread([reader = eye.reader.get(), capture = &eye.capture] {
-        cv::Mat image;
-        while (!reader->stop) {
-          if (!capture->read(image) || image.empty()) {
-            std::this_thread::sleep_for(std::chrono::milliseconds(20));  // unplugged: try again, gently
+      eye.reader->open = true;
+    }
+    // A stream is opened on its reader thread: no sender yet is a normal start (the stand-in, a drone taking off),
+    // and opening one waits until images come or kStreamOpenTimeoutMs passes.
+    LiveReader* reader_of_device = eye.is_stream ? nullptr : eye.reader.get();
+    eye.reader->thread = std::thread([owned = eye.is_stream ? eye.reader : nullptr, reader_of_device,
+                                      capture = &eye.capture, url = e.stream] {
+      LiveReader* reader = owned ? owned.get() : reader_of_device;
+      cv::VideoCapture stream;
+      cv::VideoCapture& source = url.empty() ? *capture : stream;
+      cv::Mat image;
+      while (!reader->stop) {
+        if (!url.empty() && !stream.isOpened()) {
+          if (!stream.open(url, cv::CAP_FFMPEG, {cv::CAP_PROP_OPEN_TIMEOUT_MSEC, kStreamOpenTimeoutMs,
+                                                  cv::CAP_PROP_READ_TIMEOUT_MSEC, kStreamReadTimeoutMs})) {
+            ++reader->open_failures;
+            std::this_thread::sleep_for(std::chrono::milliseconds(200));
             continue;
           }
-          std::lock_guard lock(reader->mutex);
-          image.copyTo(reader->newest);
-          reader->newest_at = std::chrono::steady_clock::now();
-          ++reader->serial;
+          reader->open = true;
         }
-      });
-    }
+        if (!source.read(image) || image.empty()) {
+          if (!url.empty()) {  // cut, ended, or nothing decodable for kStreamReadTimeoutMs: open it again
+            ++reader->breaks;
+            reader->open = false;
+            stream.release();
+          }
+          std::this_thread::sleep_for(std::chrono::milliseconds(20));  // unplugged: try again, gently
+          continue;
+        }
+        std::lock_guard lock(reader->mutex);
+        image.copyTo(reader->newest);
+        reader->newest_at = std::chrono::steady_clock::now();
+        ++reader->serial;
+      }
+      reader->done = true;
+    });
   }
   if (all_files && shortest != std::numeric_limits<std::int64_t>::max()) length_ = shortest;
   if (rig_.steps > 0) length_ = length_ < 0 ? rig_.steps : std::min(length_, rig_.steps);
@@ -188,13 +304,21 @@ CameraSource::CameraSource(const Rig& rig) : rig_(rig) {
   frame_.agents = rig_.agents_start;
   frame_.ranges.assign(2 * m, std::numeric_limits<double>::quiet_NaN());
   frame_.range_valid.assign(2 * m, 0);
-  capture();
+  frame_.detections.assign(2 * m, RangeDetection{});
+}
+
+const Frame& CameraSource::frame() const {
+  // Reading a step takes its images once: logically const (the step is what the cameras saw when it was read).
+  if (!captured_) const_cast<CameraSource*>(this)->capture();
+  return frame_;
 }
 
 void CameraSource::capture() {
+  captured_ = true;
   const std::size_t m = rig_.target_bodies.size();
   std::fill(frame_.ranges.begin(), frame_.ranges.end(), std::numeric_limits<double>::quiet_NaN());
   std::fill(frame_.range_valid.begin(), frame_.range_valid.end(), 0);
+  std::fill(frame_.detections.begin(), frame_.detections.end(), RangeDetection{});
   const double t = static_cast<double>(frame_.k) * rig_.dt;
   for (int i = 0; i < 2; ++i) {
     Eye& eye = eyes_[i];
@@ -206,10 +330,12 @@ void CameraSource::capture() {
       got = eye.next_index == wanted && eye.capture.read(eye.image);
       if (got) ++eye.next_index;
     } else {
-      // The newest image, if younger than frame_timeout. Only the first step waits (up to frame_timeout: a device
-      // may need a moment after opening); later ones never do, so a stalled camera cannot slow the loop.
+      // The newest image, if younger than frame_timeout and not ranged already. Only a device's first step waits
+      // (up to frame_timeout: a device may need a moment after opening); later ones never do, and a stream never
+      // does, so a stalled camera cannot slow the loop.
       const auto timeout = std::chrono::duration<double>(rig_.camera.frame_timeout);
-      const auto deadline = std::chrono::steady_clock::now() + (eye.used_serial == 0 ? timeout : std::chrono::duration<double>::zero());
+      const bool wait = eye.used_serial == 0 && !eye.is_stream;
+      const auto deadline = std::chrono::steady_clock::now() + (wait ? timeout : std::chrono::duration<double>::zero());
       for (;;) {
         {
           std::lock_guard lock(eye.reader->mutex);
@@ -227,27 +353,54 @@ void CameraSource::capture() {
       ++counts_.frames_missing;
       eye.stalled = true;
       eye.image_k = -1;
+      eye.found.clear();
       continue;  // this agent's ranges stay missing
     }
     eye.stalled = false;
     eye.image_k = frame_.k;
     ++counts_.frames;
-    for (const MarkerSighting& s : eye.ranger->measure(eye.image)) {
-      const auto it = std::find(rig_.camera.marker_ids.begin(), rig_.camera.marker_ids.end(), s.id);
-      if (it == rig_.camera.marker_ids.end()) {
-        ++counts_.unknown_markers;
-        continue;
-      }
-      if (!std::isfinite(s.range) || s.position.z() <= 0 || s.range > kMaxMetres) {
-        ++counts_.absurd;
-        continue;
-      }
-      const std::size_t j = static_cast<std::size_t>(it - rig_.camera.marker_ids.begin());
-      frame_.ranges[i * m + j] = s.range;  // l_ij (7), measured instead of computed from poses
+    MarkerCarriers::Tally tally;
+    std::vector<MarkerSighting> sightings = eye.ranger->measure(eye.image);
+    carriers_->locate(sightings, fixes_, tally);
+    counts_.unknown_markers += tally.unknown;
+    counts_.absurd += tally.absurd;
+    eye.found.clear();
+    for (std::size_t j = 0; j < m; ++j) {
+      const MarkerCarriers::Fix& fix = fixes_[j];
+      if (fix.faces == 0) continue;
+      frame_.ranges[i * m + j] = fix.centre.norm();  // l_ij (7), measured instead of computed from poses
       frame_.range_valid[i * m + j] = 1;
+      RangeDetection& d = frame_.detections[i * m + j];
+      d.seen = 1;
+      d.faces = static_cast<std::uint8_t>(std::min(fix.faces, 255));
+      d.reprojection_error = static_cast<float>(fix.reprojection_error);
       ++counts_.sightings;
     }
+    for (const MarkerSighting& s : sightings) {
+      const int j = carriers_->target_of(s.id);
+      if (j >= 0 && frame_.range_valid[i * m + static_cast<std::size_t>(j)])
+        eye.found.push_back({j, s.corners, frame_.ranges[i * m + static_cast<std::size_t>(j)]});
+    }
   }
+}
+
+bool CameraSource::started() const {
+  for (const Eye& eye : eyes_)
+    if (eye.reader) {
+      std::lock_guard lock(eye.reader->mutex);
+      if (eye.reader->serial == 0) return false;
+    }
+  return true;
+}
+
+CameraCounts CameraSource::counts() const {
+  CameraCounts c = counts_;
+  for (const Eye& eye : eyes_)
+    if (eye.reader) {
+      c.stream_breaks += eye.reader->breaks.load();
+      c.stream_open_failures += eye.reader->open_failures.load();
+    }
+  return c;
 }
 
 void CameraSource::newest_images(std::vector<CameraImage>& out) {
@@ -258,7 +411,8 @@ void CameraSource::newest_images(std::vector<CameraImage>& out) {
     image.agent = i;
     image.t = static_cast<double>(eye.image_k) * rig_.dt;
     std::vector<unsigned char> bytes;
-    if (!cv::imencode(".jpg", eye.image, bytes, {cv::IMWRITE_JPEG_QUALITY, 80})) continue;
+    const cv::Mat drawn = annotate_camera_image(eye.image, i, eye.image_k, eye.found, rig_.target_bodies.size());
+    if (!cv::imencode(".jpg", drawn, bytes, {cv::IMWRITE_JPEG_QUALITY, 80})) continue;
     image.jpeg.assign(bytes.begin(), bytes.end());
     eye.given_k = eye.image_k;
     out.push_back(std::move(image));
@@ -267,10 +421,18 @@ void CameraSource::newest_images(std::vector<CameraImage>& out) {
 
 CameraSource::~CameraSource() {
   for (Eye& eye : eyes_)
-    if (eye.reader) {
-      eye.reader->stop = true;
+    if (eye.reader) eye.reader->stop = true;
+  for (Eye& eye : eyes_) {
+    if (!eye.reader) continue;
+    if (!eye.is_stream) {
       eye.reader->thread.join();  // a read blocked in the driver returns within the V4L2 backend's own timeout
+      continue;
     }
+    // A stream's reader returns once its read or open times out; give it a moment, then let it finish alone.
+    for (int i = 0; i < 50 && !eye.reader->done; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    if (eye.reader->done) eye.reader->thread.join();
+    else eye.reader->thread.detach();
+  }
 }
 
 void CameraSource::apply(const std::array<Vec3, 2>& commands) {
@@ -282,7 +444,7 @@ void CameraSource::apply(const std::array<Vec3, 2>& commands) {
   }
   ++frame_.k;
   frame_.t = static_cast<double>(frame_.k) * rig_.dt;
-  capture();
+  captured_ = false;  // taken when the step is read
 }
 
 void CameraSource::restart() {
@@ -292,7 +454,7 @@ void CameraSource::restart() {
   frame_.t = 0.0;
   frame_.agents = rig_.agents_start;
   frame_.displacements = {Vec3::Zero(), Vec3::Zero()};
-  capture();
+  captured_ = false;
 }
 
 std::string CameraSource::describe() const {
@@ -301,9 +463,13 @@ std::string CameraSource::describe() const {
 }
 
 nlohmann::json CameraSource::status() const {
-  nlohmann::json j = {{"frames", counts_.frames}, {"frames_missing", counts_.frames_missing},
-                      {"sightings", counts_.sightings}, {"unknown_markers", counts_.unknown_markers},
-                      {"absurd_poses", counts_.absurd}};
+  const CameraCounts c = counts();
+  nlohmann::json j = {{"frames", c.frames}, {"frames_missing", c.frames_missing}, {"sightings", c.sightings},
+                      {"unknown_markers", c.unknown_markers}, {"absurd_poses", c.absurd}};
+  if (eyes_[0].is_stream || eyes_[1].is_stream) {
+    j["stream_breaks"] = c.stream_breaks;
+    j["stream_open_failures"] = c.stream_open_failures;
+  }
   // Per agent, the targets its camera had an image of but did not see this step, for the person aiming it.
   const std::size_t m = rig_.target_bodies.size();
   nlohmann::json not_seen = nlohmann::json::array();
@@ -316,7 +482,9 @@ nlohmann::json CameraSource::status() const {
   }
   j["not_seen"] = std::move(not_seen);
   for (const Eye& eye : eyes_)
-    if (eye.stalled) j["warning"] = eye.name + " delivered no image for the last step";
+    if (eye.stalled)
+      j["warning"] = eye.name + (eye.is_stream && !eye.reader->open ? ": no stream (waiting for the sender)"
+                                                                    : " delivered no image for the last step");
   return j;
 }
 

@@ -58,50 +58,112 @@ class MarkerRanger {
   cv::Mat gray_;
 };
 
+/// Which marker is on which target, and how far behind the face its centre is. A flat marker (carrier_size 0)
+/// is ranged to its own centre; on a cube of edge carrier_size the target's centre lies half an edge behind each
+/// face, along the face's normal, and the faces found are averaged.
+class MarkerCarriers {
+ public:
+  /// ids[j]: the markers on target j. Throws std::runtime_error for an id used twice or beyond `dictionary_size`.
+  MarkerCarriers(const std::vector<std::vector<int>>& ids, double carrier_size, int dictionary_size,
+                 const std::string& dictionary_name);
+
+  struct Fix {
+    int faces = 0;                 ///< markers of this target found; 0: not seen
+    Vec3 centre = Vec3::Zero();    ///< the target's centre in the camera frame [m]
+    double reprojection_error = 0; ///< mean over its faces [px]
+  };
+  struct Tally {
+    std::uint64_t unknown = 0, absurd = 0;  ///< markers of no target; poses behind the camera, too far, not finite
+  };
+  /// One Fix per target from one image's sightings (fixes is resized to the targets).
+  void locate(const std::vector<MarkerSighting>& sightings, std::vector<Fix>& fixes, Tally& tally) const;
+  /// The target a marker id is on; -1 for none.
+  int target_of(int id) const { return id >= 0 && id < static_cast<int>(target_of_.size()) ? target_of_[id] : -1; }
+  std::size_t targets() const { return targets_; }
+
+ private:
+  std::vector<int> target_of_;
+  std::size_t targets_;
+  double half_ = 0;
+};
+
+/// A marker drawn on an image for people: its corners and its target's range.
+struct MarkerOutline {
+  int target = 0;
+  std::array<cv::Point2f, 4> corners{};
+  double range = 0;
+};
+
+/// `image` (grey or BGR) with the markers found outlined, each target's range beside its first marker, and the
+/// targets not seen listed: what the dashboard, Foxglove and `run --save-frames` show. BGR.
+cv::Mat annotate_camera_image(const cv::Mat& image, int agent, std::int64_t k, const std::vector<MarkerOutline>& found,
+                              std::size_t targets);
+
 struct CameraCounts {
   std::uint64_t frames = 0;         ///< images read, both cameras
   std::uint64_t frames_missing = 0; ///< steps a camera gave no image (ended, unplugged, stalled)
   std::uint64_t sightings = 0;      ///< markers of the rig's targets seen
   std::uint64_t unknown_markers = 0;///< markers seen whose id is not a target's
   std::uint64_t absurd = 0;         ///< poses refused (behind the camera, beyond 1000 km, not finite)
+  std::uint64_t stream_breaks = 0;  ///< streams that stopped (cut, ended, undecodable) and were opened again
+  std::uint64_t stream_open_failures = 0;  ///< attempts to open a stream that found nothing to read
 };
 
-/// One step per loop step: each camera's image at time k dt (video files: the frame at that time; devices: the
-/// newest image). Agent positions are dead-reckoned from the loop's own commands, x_i(k+1) = x_i(k) + u_i(k),
-/// from the rig's agents_start; a rig whose displacements come from a pose stream overrides them (RigSource).
+/// One step per loop step: each camera's image at time k dt (video files: the frame at that time; devices and
+/// streams: the newest image). Agent positions are dead-reckoned from the loop's own commands,
+/// x_i(k+1) = x_i(k) + u_i(k), from the rig's agents_start; a rig whose displacements come from a pose stream
+/// overrides them (RigSource).
 class CameraSource final : public RangeSource {
  public:
-  /// Opens both cameras and reads both intrinsics; throws std::runtime_error naming the camera or file.
+  /// Opens both cameras (streams: their readers start, and open in the background) and reads both intrinsics;
+  /// throws std::runtime_error naming the camera or file.
   explicit CameraSource(const Rig& rig);
   ~CameraSource() override;
 
-  const Frame& frame() const override { return frame_; }
+  /// The step's images are taken when the step is first read, so that step 0 waits for started() and each step
+  /// ranges the images newest when the loop asks.
+  const Frame& frame() const override;
   void apply(const std::array<Vec3, 2>& commands) override;
   std::int64_t length() const override { return length_; }
   std::string describe() const override;
   nlohmann::json status() const override;
-  CameraCounts counts() const { return counts_; }
+  /// Devices and streams: false until every camera has delivered an image, so that step 0 has a view to range
+  /// (a stream opens in a second or two: it waits for a key frame). Files: always.
+  bool started() const override;
+  CameraCounts counts() const;
   void newest_images(std::vector<CameraImage>& out) override;
   /// Starts again at step 0: video files from their first image, agents at agents_start.
   void restart();
 
+  /// A stream is given up on and opened again when it delivers nothing for this long (a cut, a sender that
+  /// stopped); opening waits at most kStreamOpenTimeout, so that closing the source never waits longer.
+  static constexpr int kStreamReadTimeoutMs = 2000;
+  static constexpr int kStreamOpenTimeoutMs = 5000;
+
  private:
   void capture();  // the images of step frame_.k, into frame_.ranges
-  /// A device is read on its own thread, which keeps only the newest image: a camera that stalls (a read that
-  /// blocks) must never hold the loop up, it only makes that agent's ranges missing after frame_timeout.
-  struct DeviceReader {
+  bool captured_ = false;  ///< capture() ran for frame_.k
+  /// A device or a stream is read on its own thread, which keeps only the newest image: a camera that stalls (a
+  /// read that blocks, a stream cut or full of garbage) must never hold the loop up; it only makes that agent's
+  /// ranges missing after frame_timeout. A stream that breaks is opened again, for as long as the source lives.
+  struct LiveReader {
     std::thread thread;
     std::mutex mutex;
     cv::Mat newest;
     std::chrono::steady_clock::time_point newest_at{};
     std::uint64_t serial = 0;  ///< images read so far
     std::atomic<bool> stop{false};
+    std::atomic<std::uint64_t> breaks{0}, open_failures{0};
+    std::atomic<bool> open{false};
+    std::atomic<bool> done{false};  ///< the thread has returned
   };
   struct Eye {
-    cv::VideoCapture capture;
-    std::unique_ptr<DeviceReader> reader;  ///< devices only
+    cv::VideoCapture capture;              ///< files and devices; a stream's capture lives on its reader thread
+    /// Devices and streams. A stream's reader owns itself too: one blocked opening a silent stream is left to end
+    /// on its own (within kStreamOpenTimeoutMs) rather than waited for, so that switching rigs is immediate.
+    std::shared_ptr<LiveReader> reader;
     std::uint64_t used_serial = 0;         ///< the reader's image last ranged (0: none yet)
-    bool is_file = false;
+    bool is_file = false, is_stream = false;
     double fps = 0.0;
     std::int64_t next_index = 0;  ///< video files: the index of the next image read() returns
     std::optional<MarkerRanger> ranger;
@@ -110,12 +172,15 @@ class CameraSource final : public RangeSource {
     cv::Mat image;                   ///< the image of the current step (reused: no copy per step)
     std::int64_t image_k = -1;       ///< its step; -1: none
     std::int64_t given_k = -1;       ///< the step of the last image newest_images() gave
+    std::vector<MarkerOutline> found;  ///< in `image`
   };
   Rig rig_;
+  std::optional<MarkerCarriers> carriers_;
   std::array<Eye, 2> eyes_;
   Frame frame_;
   std::int64_t length_ = -1;
   CameraCounts counts_;
+  std::vector<MarkerCarriers::Fix> fixes_;  ///< scratch
 };
 
 }  // namespace encircle

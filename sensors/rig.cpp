@@ -25,15 +25,31 @@ std::string body_name(const json& j, const std::string& path) {
   return j;
 }
 
+/// A camera stream's URL: one OpenCV's FFmpeg back end reads, of a scheme that streams video (a file or a pipe
+/// is not a stream, and "concat:" or "subfile:" would read files by another name).
+bool stream_url_ok(const std::string& url, std::string& why) {
+  static const std::regex form("(udp|rtp|rtsp|rtmp|http|https|tcp|srt)://[^\\s]{1,1000}");
+  if (url.size() > 1024) return why = "a stream URL of " + std::to_string(url.size()) + " characters; the limit is 1024", false;
+  if (!std::regex_match(url, form))
+    return why = "\"" + url.substr(0, 80) + "\" is not a stream URL (udp://, rtp://, rtsp://, rtmp://, http://, https://, tcp:// or srt://)", false;
+  return true;
+}
+
 CameraSpec parse_camera(const json& j, const std::string& path, const std::filesystem::path& base, std::size_t targets) {
-  const Object o(j, path, {"agents", "dictionary", "marker_size", "marker_ids", "displacements", "frame_timeout"});
+  const Object o(j, path, {"agents", "dictionary", "marker_size", "marker_ids", "carrier_size", "displacements",
+                                  "frame_timeout"});
   CameraSpec c;
   const json& agents = json_read::array(o.at("agents"), o.path("agents"), 2, 2);
   for (std::size_t i = 0; i < 2; ++i) {
     const std::string p = json_read::index(o.path("agents"), i);
-    const Object a(agents[i], p, {"video", "device", "intrinsics"});
-    if (a.has("video") == a.has("device")) throw Error(p, "give either \"video\" (a file) or \"device\" (an index)");
-    if (a.has("video")) {
+    const Object a(agents[i], p, {"video", "device", "stream", "intrinsics"});
+    if (int(a.has("video")) + int(a.has("device")) + int(a.has("stream")) != 1)
+      throw Error(p, "give one of \"video\" (a file), \"device\" (an index) or \"stream\" (a URL)");
+    if (a.has("stream")) {
+      c.agents[i].stream = a.string("stream", "");
+      std::string why;
+      if (!stream_url_ok(c.agents[i].stream, why)) throw Error(a.path("stream"), why);
+    } else if (a.has("video")) {
       const std::string v = a.string("video", "");
       if (v.empty()) throw Error(a.path("video"), "empty file name");
       c.agents[i].video = (base / v).string();
@@ -48,13 +64,27 @@ CameraSpec parse_camera(const json& j, const std::string& path, const std::files
   c.marker_size = o.number_in("marker_size", c.marker_size, 0.01, 10.0);
   const json& ids = json_read::array(o.at("marker_ids"), o.path("marker_ids"), targets, targets);
   std::set<int> seen;
-  for (std::size_t j = 0; j < ids.size(); ++j) {
-    const std::string p = json_read::index(o.path("marker_ids"), j);
-    const double v = json_read::number(ids[j], p);
+  auto marker_id = [&](const json& v_json, const std::string& p) {
+    const double v = json_read::number(v_json, p);
     if (v != std::floor(v) || v < 0 || v > 1023) throw Error(p, "a marker id is an integer 0..1023");
     if (!seen.insert(static_cast<int>(v)).second) throw Error(p, "marker id " + std::to_string(int(v)) + " is used twice");
-    c.marker_ids.push_back(static_cast<int>(v));
+    return static_cast<int>(v);
+  };
+  for (std::size_t j = 0; j < ids.size(); ++j) {
+    const std::string p = json_read::index(o.path("marker_ids"), j);
+    std::vector<int> on_target;
+    if (ids[j].is_array()) {  // a carrier's faces
+      const json& faces = json_read::array(ids[j], p, 1, 6);
+      for (std::size_t f = 0; f < faces.size(); ++f) on_target.push_back(marker_id(faces[f], json_read::index(p, f)));
+    } else {
+      on_target.push_back(marker_id(ids[j], p));
+    }
+    c.marker_ids.push_back(std::move(on_target));
   }
+  c.carrier_size = o.number_in("carrier_size", 0.0, 0.0, 10.0);
+  if (c.carrier_size > 0 && c.carrier_size < c.marker_size)
+    throw Error(o.path("carrier_size"), "a carrier of " + json_read::format_number(c.carrier_size) +
+                                            " m cannot hold a marker of " + json_read::format_number(c.marker_size) + " m");
   c.displacements = o.string("displacements", c.displacements);
   if (c.displacements != "commands" && c.displacements != "pose_stream")
     throw Error(o.path("displacements"), "\"" + c.displacements + "\" is not \"commands\" or \"pose_stream\"");
@@ -63,6 +93,15 @@ CameraSpec parse_camera(const json& j, const std::string& path, const std::files
 }
 
 }  // namespace
+
+std::string stream_host(const std::string& url) {
+  const auto start = url.find("://");
+  if (start == std::string::npos) return "";
+  std::string authority = url.substr(start + 3, url.find_first_of("/?#", start + 3) - (start + 3));
+  if (const auto at = authority.rfind('@'); at != std::string::npos) authority.erase(0, at + 1);
+  if (!authority.empty() && authority[0] == '[') return authority.substr(1, authority.find(']') - 1);
+  return authority.substr(0, authority.find(':'));
+}
 
 Rig parse_rig(const json& doc, const std::string& origin, const std::filesystem::path& base) {
   auto at = [&](const std::string& p) { return origin.empty() ? p : p.empty() ? origin : origin + ": " + p; };

@@ -27,13 +27,15 @@ struct PoseFileSpec {
 struct CameraSpec {
   struct Eye {
     std::string video;                ///< a video file (relative to the rig file) ...
-    int device = -1;                  ///< ... or a camera device index (>= 0)
+    int device = -1;                  ///< ... or a camera device index (>= 0) ...
+    std::string stream;               ///< ... or a stream URL OpenCV's FFmpeg reads (udp://, rtsp://, http://, tcp://)
     std::filesystem::path intrinsics; ///< OpenCV YAML with camera_matrix and distortion_coefficients
   };
   std::array<Eye, 2> agents;
   std::string dictionary = "DICT_4X4_50";
   double marker_size = 0.15;          ///< black square's side [m]
-  std::vector<int> marker_ids;        ///< one per target
+  std::vector<std::vector<int>> marker_ids;  ///< per target, the markers on it (one, or a carrier's faces)
+  double carrier_size = 0.0;          ///< edge of the cube the markers are on [m]; 0: flat markers, ranged to their centre
   std::string displacements = "commands";  ///< agent displacements: "commands" (x_i += u_i) or "pose_stream"
   double frame_timeout = 1.0;         ///< a camera that delivers nothing this long is reported stalled [s]
 };
@@ -63,6 +65,9 @@ struct Rig {
 };
 
 constexpr std::uintmax_t kMaxRigBytes = 1u << 20;
+
+/// The host a camera stream URL names ("" for none, as in udp://@:11111, which listens on every address).
+std::string stream_host(const std::string& url);
 
 /// Reads and validates a rig file; throws json_read::Error naming the file and the JSON path.
 Rig load_rig(const std::filesystem::path& file);

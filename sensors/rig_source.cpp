@@ -7,6 +7,14 @@ namespace encircle {
 std::vector<std::string> network_reach(const Rig& rig) {
   std::vector<std::string> out;
   if (rig.listen && !rig.listen->loopback()) out.push_back("listens on " + rig.listen->text());
+  if (rig.type == Rig::Type::camera)
+    for (const CameraSpec::Eye& eye : rig.camera.agents) {
+      if (eye.stream.empty()) continue;
+      const std::string host = stream_host(eye.stream);
+      if (host.empty()) out.push_back("listens for a camera stream on every address (" + eye.stream + ")");
+      else if (host.rfind("127.", 0) != 0 && host != "localhost" && host != "::1")
+        out.push_back("reads a camera stream from " + host);
+    }
   if (!rig.commands.is_null()) {
     const CommandOutputConfig c = parse_command_output(rig.commands, "commands");
     std::vector<UdpAddress> to;
@@ -96,7 +104,9 @@ void RigSource::apply(const std::array<Vec3, 2>& commands) {
 }
 
 bool RigSource::ready() const { return !poses_ || poses_->ready(); }
-bool RigSource::started() const { return !poses_ || poses_->start().has_value(); }
+bool RigSource::started() const {
+  return (!poses_ || poses_->start().has_value()) && (!cameras_ || cameras_->started());
+}
 
 std::string RigSource::describe() const {
   std::string s = "rig " + rig_.name + ": ";

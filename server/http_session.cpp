@@ -3,6 +3,7 @@
 #include "server/foxglove_session.h"
 #include "server/websocket_session.h"
 
+#include "json/json_read.h"
 #include "replay/log_reader.h"
 #include "replay/log_store.h"
 
@@ -105,6 +106,23 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
   if (beast::websocket::is_upgrade(req)) return upgrade();
   if (req.method() != http::verb::get && req.method() != http::verb::head)
     return send(text_response(http::status::method_not_allowed, req.version(), req.keep_alive(), "only GET and HEAD"));
+  const std::string route = target.substr(0, target.find('?'));
+  if (route == "/api/camera/1.jpg" || route == "/api/camera/2.jpg") {
+    // The newest image of a camera (docs/protocol.md, "Camera images"): held by the session, copied here.
+    const auto image = context_.session->camera_image(route == "/api/camera/1.jpg" ? 0 : 1);
+    if (!image) return send(text_response(http::status::not_found, req.version(), req.keep_alive(), "no image from this camera yet"));
+    http::response<http::string_body> res{http::status::ok, req.version()};
+    res.set(http::field::server, "encircle");
+    res.set(http::field::content_type, "image/jpeg");
+    res.set(http::field::cache_control, "no-store");
+    res.set("X-Content-Type-Options", "nosniff");
+    res.set("X-Encircle-Time", json_read::format_number(image->t));
+    res.keep_alive(req.keep_alive());
+    if (req.method() != http::verb::head) res.body() = image->jpeg;
+    res.prepare_payload();
+    if (req.method() == http::verb::head) res.content_length(image->jpeg.size());
+    return send(std::move(res));
+  }
   std::filesystem::path file;
   const bool log_download = target.starts_with("/api/logs/");
   if (log_download) {

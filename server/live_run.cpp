@@ -25,6 +25,7 @@ std::unique_ptr<LiveRun> LiveRun::of_scenario(const Scenario& scenario, const Ga
   info.dt = scenario.dt;
   info.steps = scenario.steps;
   info.detail = detail;
+  info.cameras = scenario.camera.has_value();
   run->source_json_ = protocol::source(info);
   return run;
 }
@@ -46,6 +47,7 @@ std::unique_ptr<LiveRun> LiveRun::of_rig(const Rig& rig, const Gains& gains, Ste
   info.steps = source->length();
   info.detail = source->describe();
   info.listen_port = source->listen_port();
+  info.cameras = rig.type == Rig::Type::camera;
   std::unique_ptr<LiveRun> run(new LiveRun(std::move(source), gains, h.setup, std::move(observer), rig.silence_timeout));
   run->rig_ = rig;
   run->name_ = info.name;

@@ -356,6 +356,7 @@ json source(const SourceInfo& s) {
       j["description"] = s.description;
       j["steps"] = s.steps;
       j["detail"] = s.detail;
+      if (s.cameras) j["cameras"] = true;
       break;
     case SourceRef::Kind::rig:
       j["description"] = s.description;
@@ -363,6 +364,7 @@ json source(const SourceInfo& s) {
       j["steps"] = s.steps;
       j["detail"] = s.detail;
       if (s.listen_port) j["listen_port"] = s.listen_port;
+      if (s.cameras) j["cameras"] = true;
       break;
     case SourceRef::Kind::log:
       j["mode"] = s.recorded_input ? "recorded_input" : "replay";

@@ -93,6 +93,7 @@ struct SourceInfo {
   double dt = 0.1;
   std::int64_t steps = -1;          ///< scenario, rig: steps (-1: no end); log: frames
   std::string rig_type;             ///< rig: "pose_stream" or "camera"
+  bool cameras = false;             ///< scenario, rig: it has cameras, whose images GET /api/camera/N.jpg serves
   unsigned short listen_port = 0;   ///< rig: where poses are received, when it receives them
   bool recorded_input = false;      ///< log: recomputed rather than replayed
   nlohmann::json recorded_source;   ///< log: the header's source

@@ -195,6 +195,10 @@ void Session::begin(std::unique_ptr<Run> run) {
   recorder_.close();
   run_ = std::move(run);
   ++run_id_;
+  {
+    std::lock_guard lock(snapshot_mutex_);
+    latest_images_ = {};  // the last run's cameras are not this one's
+  }
   steps_sent_through_ = std::numeric_limits<std::int64_t>::min();
   if (record_ && run_->recording_header()) {
     // Said once, not once per run of a fast --repeat that the quota or the rate keeps from recording.
@@ -304,6 +308,7 @@ void Session::publish_state() {
     latest_state_ = shared;
   }
   handlers_.state(shared);
+  const bool took_images = v.frame && take_images();
   if (v.frame && handlers_.topics && handlers_.topic_listeners && handlers_.topic_listeners()) {
     auto topics = std::make_shared<TopicFrame>();
     const Frame& f = *v.frame;
@@ -314,18 +319,33 @@ void Session::publish_state() {
     topics->messages[foxglove::kScene] = text(foxglove::scene(f, res, {r.gains().b}));
     topics->messages[foxglove::kAgents] = text(foxglove::agent_poses(f));
     topics->messages[foxglove::kTargets] = text(foxglove::target_poses(f));
-    // Camera images, JPEG: at most kImagesPerSecond of each camera, encoded on this thread only for a subscriber.
-    const auto now = Clock::now();
-    if (handlers_.image_listeners && handlers_.image_listeners() && now - images_at_ >= std::chrono::milliseconds(1000 / kImagesPerSecond)) {
-      images_at_ = now;
-      images_.clear();
-      run_->newest_images(images_);  // the run on screen (r is it, seen as const)
+    if (took_images && handlers_.image_listeners && handlers_.image_listeners())
       for (const CameraImage& image : images_)
         topics->messages[foxglove::kImage1 + image.agent] = text(foxglove::compressed_image(image.t, image.agent, image.jpeg));
-    }
     handlers_.topics(std::move(topics));
   }
   dirty_ = false;
+}
+
+bool Session::take_images() {
+  const auto now = Clock::now();
+  const bool dashboard = now.time_since_epoch().count() < images_watched_until_.load();
+  const bool foxglove = handlers_.image_listeners && handlers_.image_listeners();
+  if (!(dashboard || foxglove) || now - images_at_ < std::chrono::milliseconds(1000 / kImagesPerSecond)) return false;
+  images_at_ = now;
+  images_.clear();
+  run_->newest_images(images_);  // one JPEG encoding per camera with a new image, on this thread
+  std::lock_guard lock(snapshot_mutex_);
+  for (const CameraImage& image : images_)
+    if (image.agent == 0 || image.agent == 1) latest_images_[static_cast<std::size_t>(image.agent)] = std::make_shared<const CameraImage>(image);
+  return !images_.empty();
+}
+
+std::shared_ptr<const CameraImage> Session::camera_image(int agent) {
+  images_watched_until_.store((Clock::now() + kImageWatch).time_since_epoch().count());
+  if (agent != 0 && agent != 1) return nullptr;
+  std::lock_guard lock(snapshot_mutex_);
+  return latest_images_[static_cast<std::size_t>(agent)];
 }
 
 void Session::emit_event(json body) {

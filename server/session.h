@@ -106,6 +106,12 @@ class Session {
   SharedText latest_state() const;
 
   std::int64_t steps_done() const { return steps_done_.load(); }
+
+  /// Thread-safe: camera `agent`'s (0 or 1) newest image of the current run, JPEG with the markers drawn; null
+  /// before there is one. Asking says a dashboard watches: images are encoded (kImagesPerSecond of each camera)
+  /// for the next kImageWatch, and not at all while nobody asks and no Foxglove client subscribes.
+  std::shared_ptr<const CameraImage> camera_image(int agent);
+  static constexpr std::chrono::seconds kImageWatch{3};
   /// Thread-safe: a file appeared in one of the session's folders (an upload); the next list shows it.
   void sources_changed() { sources_changed_.store(true); }
 
@@ -188,9 +194,11 @@ class Session {
   };
   std::vector<HistoryJob> history_jobs_;
   std::vector<StepRow> rows_;  ///< scratch for states and history parts
-  static constexpr int kImagesPerSecond = 2;  ///< of each camera, to Foxglove clients that subscribe
+  static constexpr int kImagesPerSecond = 2;  ///< of each camera, to dashboards and Foxglove clients that watch
   std::vector<CameraImage> images_;           ///< scratch
   Clock::time_point images_at_{};             ///< when images were last taken
+  /// Encodes the run's newest camera images when someone watches, at most kImagesPerSecond; true when it did.
+  bool take_images();
   std::string announced_sources_;  ///< the names of the list clients were last told of
   bool sources_dirty_ = false;     ///< a recording began: look at the folders again on this turn
 
@@ -205,6 +213,9 @@ class Session {
   nlohmann::json hello_;          ///< everything of hello except the per-client fields
   SharedText latest_state_;
   std::deque<nlohmann::json> recent_events_;
+  std::array<std::shared_ptr<const CameraImage>, 2> latest_images_;  ///< of the current run
+
+  std::atomic<Clock::rep> images_watched_until_{0};  ///< Clock ticks: a dashboard asked for an image
 
   std::atomic<std::int64_t> steps_done_{0};
   std::atomic<bool> sources_changed_{false};

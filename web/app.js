@@ -1102,6 +1102,51 @@
     }).observe(views);
   }
 
+  // ---- cameras ----
+  // A camera source's images come from GET /api/camera/N.jpg (docs/protocol.md): asked for twice a second while
+  // the panel is open and the page is seen, one request per camera at a time, so a slow link never piles them up.
+  // The server encodes images only while someone asks.
+  const cameraBusy = [false, false], cameraUrls = [null, null];
+  function hasCameras() { return !!(hello && hello.source && hello.source.cameras); }
+  async function pollCamera(i) {
+    if (cameraBusy[i]) return;
+    cameraBusy[i] = true;
+    const caption = $(`camera${i + 1}-caption`);
+    try {
+      const r = await fetch(`/api/camera/${i + 1}.jpg`, { cache: 'no-store' });
+      if (r.status === 404) { caption.textContent = `agent ${i + 1}: no image yet`; return; }
+      if (!r.ok) throw new Error(`HTTP ${r.status}`);
+      const t = Number(r.headers.get('X-Encircle-Time'));
+      const blob = await r.blob();
+      if (!hasCameras()) return;  // the source changed while the image came
+      const url = URL.createObjectURL(blob);
+      $(`camera${i + 1}`).src = url;
+      if (cameraUrls[i]) URL.revokeObjectURL(cameraUrls[i]);
+      cameraUrls[i] = url;
+      const cam = latest && latest.source_status && latest.source_status.cameras;
+      const missing = cam && cam.not_seen && cam.not_seen[i] && cam.not_seen[i].length ? ` · not seen: ${cam.not_seen[i].join(', ')}` : '';
+      caption.textContent = `agent ${i + 1} · t = ${Number.isFinite(t) ? t.toFixed(1) : '?'} s${missing}`;
+    } catch (e) {
+      caption.textContent = `agent ${i + 1}: image not available (${e.message})`;
+    } finally {
+      cameraBusy[i] = false;
+    }
+  }
+  function pollCameras() {
+    const panel = $('cameras');
+    const show = hasCameras();
+    if (panel.hidden === show) {
+      panel.hidden = !show;
+      if (!show) for (let i = 0; i < 2; ++i) {
+        $(`camera${i + 1}`).removeAttribute('src');
+        if (cameraUrls[i]) { URL.revokeObjectURL(cameraUrls[i]); cameraUrls[i] = null; }
+        $(`camera${i + 1}-caption`).textContent = `agent ${i + 1}: waiting for an image`;
+      }
+    }
+    if (show && panel.open && !document.hidden && ws && ws.readyState === WebSocket.OPEN) { pollCamera(0); pollCamera(1); }
+  }
+  setInterval(pollCameras, 500);
+
   makePlots();
   installPanZoom();
   wireControls();
