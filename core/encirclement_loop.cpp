@@ -44,27 +44,38 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   out.flags = 0;
   const Vec3& x1 = f.agents[0];
   const Vec3& x2 = f.agents[1];
-  const Vec3 p12 = x1 - x2;  // §2.1
+  past_[static_cast<std::size_t>(f.k) % past_.size()] = {f.k, f.agents};
+
+  // Decision (latency): ranges measured range_age steps ago (a camera's image on its way) describe the geometry
+  // of that step, not of this one; (8)-(9) pair them with where the agents were then. Paired with today's
+  // positions they contradict the displacements, and one step of it at the speed limit sends C_hat away.
+  const int age = std::clamp(f.range_age, 0, kMaxRangeAge);
+  const PastAgents& then = past_[static_cast<std::size_t>(f.k - age) % past_.size()];
+  const bool then_known = then.k == f.k - age;
+  const std::array<Vec3, 2>& x_then = then_known ? then.x : f.agents;
+  const Vec3 p12 = x_then[0] - x_then[1];  // §2.1, of the ranges' step
 
   out.flags |= screen_.screen(f, usable_);
-  bool measured = m > 0;
+  bool measured = m > 0 && then_known;
   double psi = 0.0;
   for (std::size_t j = 0; j < m && measured; ++j) {
     measured = usable_[j] && usable_[m + j];  // range_ok and passed the screen
-    if (measured) psi += gamma_[j] * target_output(x1, x2, f.range(0, j), f.range(1, j));  // (8)-(9)
+    if (measured) psi += gamma_[j] * target_output(x_then[0], x_then[1], f.range(0, j), f.range(1, j));  // (8)-(9)
   }
   out.psi = measured ? psi : std::numeric_limits<double>::quiet_NaN();
 
   const EstimatorStep est = estimator_->step(p12, psi, measured);  // (12)-(15), or the Kalman filter
-  const Vec3& center = est.center;
   const Vec3& h = est.displacement;
+  // Fed the geometry of `age` steps ago, the estimator tracks C(k - age): the centre now is that plus age
+  // displacements (the prediction of (13), carried forward).
+  const Vec3 center = est.center + static_cast<double>(age) * h;
   out.displacement_output = est.displacement_output;
   if (est.trained) out.flags |= kFwnnTrained;
   if (est.step_condition_violated) out.flags |= kFwnnStepConditionViolated;
 
   double radius;
   if (measured) {
-    out.radius_requirement = radius_requirement(f, center, gains_.conservative_mirror);
+    out.radius_requirement = radius_requirement(f, x_then, est.center, gains_.conservative_mirror);
     radius = radius_.update(out.radius_requirement);  // (19)
   } else {
     out.radius_requirement = last_.radius_requirement;

@@ -49,6 +49,13 @@ class EncirclementLoop {
   RangeScreen screen_;
   std::vector<std::uint8_t> usable_;  ///< ranges that passed the screen this step
   double blind_radius_ = 0.0;         ///< r before the first step with every range (0: not yet needed)
+  /// The agents' positions of the last kMaxRangeAge + 1 steps, at [k % size] with their k: ranges that are
+  /// range_age steps old are paired with the positions of their own step.
+  struct PastAgents {
+    std::int64_t k = -1;
+    std::array<Vec3, 2> x{Vec3::Zero(), Vec3::Zero()};
+  };
+  std::array<PastAgents, kMaxRangeAge + 1> past_;
   StepResult last_;
 };
 

@@ -12,8 +12,10 @@ namespace encircle {
 double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& center_estimate, double l1j,
                                    double l2j, bool conservative_mirror);
 
-/// max_j d_j over the frame's targets; requires every range valid.
-double radius_requirement(const Frame& f, const Vec3& center_estimate, bool conservative_mirror);
+/// max_j d_j over the frame's targets, seen from `agents` (where the agents were when the ranges were measured);
+/// requires every range valid.
+double radius_requirement(const Frame& f, const std::array<Vec3, 2>& agents, const Vec3& center_estimate,
+                          bool conservative_mirror);
 
 /// R{.}: quantised ceiling with hysteresis.
 /// Decision (rounding): rounding to the nearest level lets a target sit closer than b to the circle, so r rises

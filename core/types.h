@@ -21,6 +21,8 @@ constexpr double kMaxMetres = 1e6;
 /// replay clock's frames per wall second overflow; no vehicle is steered faster or slower than this.
 constexpr double kMinStepSeconds = 1e-3;
 constexpr double kMaxStepSeconds = 3600.0;
+/// The oldest ranges a frame may carry, in steps (Frame::range_age): a camera's latency at the loop's rate.
+constexpr int kMaxRangeAge = 15;
 
 /// What a camera sensor saw of one target this step, for logs and people (the loop reads only the range).
 struct RangeDetection {
@@ -37,6 +39,9 @@ struct Frame {
   std::vector<double> ranges;              ///< l_ij(k) (7) at [i * M + j]; NaN where not measured
   std::vector<std::uint8_t> range_valid;   ///< 1 where ranges[i * M + j] was measured, same layout
   std::vector<RangeDetection> detections;  ///< camera sensors only, same layout; empty otherwise
+  /// The ranges were measured this many steps before k (0..kMaxRangeAge): a camera's latency. The loop pairs them
+  /// with the agents' positions of that step (docs/decisions.md, "Latency").
+  int range_age = 0;
 
   bool has_truth = false;
   std::array<Vec3, 2> agents_true{Vec3::Zero(), Vec3::Zero()};    ///< true x_i(k)

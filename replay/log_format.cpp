@@ -182,6 +182,7 @@ Line frame(const Frame& f, const StepResult& r, const std::vector<std::string>& 
     }
     j["camera"] = {{"seen", std::move(seen)}, {"markers", std::move(faces)}, {"reprojection_px", std::move(error)}};
   }
+  if (f.range_age != 0) j["range_age"] = f.range_age;
   return j;
 }
 
@@ -299,6 +300,13 @@ void parse_frame(const json& j, std::size_t targets, Record& out) {
     f.targets_true.clear();
     f.center_true = f.center_displacement_true = Vec3::Zero();
     r.center_error = r.displacement_error = Vec3::Zero();
+  }
+  f.range_age = 0;
+  if (j.contains("range_age")) {
+    const json& age = j["range_age"];
+    if (!age.is_number_integer() || age.get<std::int64_t>() < 0 || age.get<std::int64_t>() > kMaxRangeAge)
+      throw Error(sub(p, "range_age"), "expected the ranges' age in steps, 0.." + std::to_string(kMaxRangeAge));
+    f.range_age = age.get<int>();
   }
   f.detections.clear();
   if (j.contains("camera")) {

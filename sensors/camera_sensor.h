@@ -39,6 +39,7 @@ class CameraSensor {
   void newest_images(std::vector<CameraImage>& out);
   /// Agent i's newest image as the camera recorded it (grey, no drawing).
   const cv::Mat& image(int agent) const { return images_[static_cast<std::size_t>(agent)]; }
+  int latency_steps() const { return spec_.latency_steps; }
   /// The step of the newest images; -1 before the first.
   std::int64_t image_step() const { return image_k_; }
 

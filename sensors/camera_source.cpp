@@ -289,9 +289,16 @@ CameraSource::CameraSource(const Rig& rig) : rig_(rig) {
           std::this_thread::sleep_for(std::chrono::milliseconds(20));  // unplugged: try again, gently
           continue;
         }
+        const auto read_at = std::chrono::steady_clock::now();
         std::lock_guard lock(reader->mutex);
-        image.copyTo(reader->newest);
-        reader->newest_at = std::chrono::steady_clock::now();
+        if (reader->recent.size() >= LiveReader::kKept) {
+          image.copyTo(reader->recent.front().first);  // reuse the oldest buffer
+          reader->recent.push_back(std::move(reader->recent.front()));
+          reader->recent.pop_front();
+          reader->recent.back().second = read_at;
+        } else {
+          reader->recent.emplace_back(image.clone(), read_at);
+        }
         ++reader->serial;
       }
       reader->done = true;
@@ -305,6 +312,7 @@ CameraSource::CameraSource(const Rig& rig) : rig_(rig) {
   frame_.ranges.assign(2 * m, std::numeric_limits<double>::quiet_NaN());
   frame_.range_valid.assign(2 * m, 0);
   frame_.detections.assign(2 * m, RangeDetection{});
+  for (auto& st : step_times_) st.first = -1;
 }
 
 const Frame& CameraSource::frame() const {
@@ -313,9 +321,69 @@ const Frame& CameraSource::frame() const {
   return frame_;
 }
 
+bool CameraSource::take_live_image(Eye& eye, std::int64_t step, std::chrono::steady_clock::time_point now) {
+  // Only a device's first step waits (up to frame_timeout: a device may need a moment after opening); later ones
+  // never do, and a stream never does, so a stalled camera cannot slow the loop.
+  const auto timeout = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(rig_.camera.frame_timeout));
+  const bool wait = eye.used_serial == 0 && !eye.is_stream;
+  const auto deadline = now + (wait ? timeout : std::chrono::steady_clock::duration::zero());
+  for (;;) {
+    {
+      std::lock_guard lock(eye.reader->mutex);
+      // The image of `step`; failing that the newest before it (a camera slower than the loop), never a newer one.
+      const cv::Mat* chosen = nullptr;
+      std::int64_t chosen_step = -1;
+      for (const auto& [image, read_at] : eye.reader->recent) {
+        if (std::chrono::steady_clock::now() - read_at >= timeout) continue;
+        const std::int64_t s = step_shown(read_at);
+        if (s >= 0 && s <= step && s >= chosen_step) chosen = &image, chosen_step = s;
+      }
+      if (chosen) {
+        chosen->copyTo(eye.image);
+        eye.used_serial = eye.reader->serial;
+        return true;
+      }
+    }
+    if (std::chrono::steady_clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+}
+
+std::int64_t CameraSource::step_shown(std::chrono::steady_clock::time_point read_at) const {
+  const auto taken = read_at - std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                   std::chrono::duration<double>(rig_.camera.latency));
+  std::int64_t best = -1, earliest = std::numeric_limits<std::int64_t>::max();
+  for (const auto& [k, at] : step_times_) {
+    if (k < 0 || k > frame_.k) continue;
+    earliest = std::min(earliest, k);
+    if (at <= taken) best = std::max(best, k);
+  }
+  // Taken before the first step kept: of step 0 if that is the run's start (the world waited for it), else too old.
+  if (best < 0 && earliest == 0) best = 0;
+  return best;
+}
+
 void CameraSource::capture() {
   captured_ = true;
   const std::size_t m = rig_.target_bodies.size();
+  const auto now = std::chrono::steady_clock::now();
+  step_times_[static_cast<std::size_t>(frame_.k) % step_times_.size()] = {frame_.k, now};
+  // Live cameras: the newest step both have an image of (each image's step from when it was read, less the
+  // rig's latency). Ranged together, the two cameras' ranges describe one moment, as (9) needs; the loop pairs
+  // them with the agents' positions of that step (Frame::range_age).
+  const auto timeout = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(rig_.camera.frame_timeout));
+  std::int64_t shown_step = frame_.k;
+  for (Eye& eye : eyes_) {
+    if (!eye.reader) continue;
+    std::int64_t newest = -1;
+    std::lock_guard lock(eye.reader->mutex);
+    for (const auto& [image, read_at] : eye.reader->recent)
+      if (now - read_at < timeout) newest = std::max(newest, step_shown(read_at));
+    if (newest >= 0) shown_step = std::min(shown_step, newest);
+  }
+  frame_.range_age = static_cast<int>(frame_.k - shown_step);
   std::fill(frame_.ranges.begin(), frame_.ranges.end(), std::numeric_limits<double>::quiet_NaN());
   std::fill(frame_.range_valid.begin(), frame_.range_valid.end(), 0);
   std::fill(frame_.detections.begin(), frame_.detections.end(), RangeDetection{});
@@ -330,24 +398,7 @@ void CameraSource::capture() {
       got = eye.next_index == wanted && eye.capture.read(eye.image);
       if (got) ++eye.next_index;
     } else {
-      // The newest image, if younger than frame_timeout and not ranged already. Only a device's first step waits
-      // (up to frame_timeout: a device may need a moment after opening); later ones never do, and a stream never
-      // does, so a stalled camera cannot slow the loop.
-      const auto timeout = std::chrono::duration<double>(rig_.camera.frame_timeout);
-      const bool wait = eye.used_serial == 0 && !eye.is_stream;
-      const auto deadline = std::chrono::steady_clock::now() + (wait ? timeout : std::chrono::duration<double>::zero());
-      for (;;) {
-        {
-          std::lock_guard lock(eye.reader->mutex);
-          if (eye.reader->serial > 0 && std::chrono::steady_clock::now() - eye.reader->newest_at < timeout) {
-            eye.reader->newest.copyTo(eye.image);
-            eye.used_serial = eye.reader->serial;
-            got = true;
-          }
-        }
-        if (got || std::chrono::steady_clock::now() >= deadline) break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(2));
-      }
+      got = take_live_image(eye, shown_step, now);
     }
     if (!got || eye.image.empty()) {
       ++counts_.frames_missing;
@@ -454,6 +505,7 @@ void CameraSource::restart() {
   frame_.t = 0.0;
   frame_.agents = rig_.agents_start;
   frame_.displacements = {Vec3::Zero(), Vec3::Zero()};
+  for (auto& st : step_times_) st.first = -1;
   captured_ = false;
 }
 

@@ -13,6 +13,7 @@
 #include <array>
 #include <atomic>
 #include <chrono>
+#include <deque>
 #include <memory>
 #include <mutex>
 #include <thread>
@@ -149,8 +150,9 @@ class CameraSource final : public RangeSource {
   struct LiveReader {
     std::thread thread;
     std::mutex mutex;
-    cv::Mat newest;
-    std::chrono::steady_clock::time_point newest_at{};
+    /// The newest images with when each was read, oldest first: enough to find both cameras' images of one step.
+    static constexpr std::size_t kKept = 8;
+    std::deque<std::pair<cv::Mat, std::chrono::steady_clock::time_point>> recent;
     std::uint64_t serial = 0;  ///< images read so far
     std::atomic<bool> stop{false};
     std::atomic<std::uint64_t> breaks{0}, open_failures{0};
@@ -181,6 +183,14 @@ class CameraSource final : public RangeSource {
   std::int64_t length_ = -1;
   CameraCounts counts_;
   std::vector<MarkerCarriers::Fix> fixes_;  ///< scratch
+  /// When each of the last steps was taken (its images read), at [k % size], for telling which step a live
+  /// camera's image shows.
+  std::array<std::pair<std::int64_t, std::chrono::steady_clock::time_point>, kMaxRangeAge + 1> step_times_{};
+  /// Copies into eye.image the live camera's image of `step`, or the newest before it; false when none is younger
+  /// than frame_timeout.
+  bool take_live_image(Eye& eye, std::int64_t step, std::chrono::steady_clock::time_point now);
+  /// The step a live image read at `read_at` shows (rig latency before it); -1 when older than the steps kept.
+  std::int64_t step_shown(std::chrono::steady_clock::time_point read_at) const;
 };
 
 }  // namespace encircle

@@ -37,7 +37,7 @@ bool stream_url_ok(const std::string& url, std::string& why) {
 
 CameraSpec parse_camera(const json& j, const std::string& path, const std::filesystem::path& base, std::size_t targets) {
   const Object o(j, path, {"agents", "dictionary", "marker_size", "marker_ids", "carrier_size", "displacements",
-                                  "frame_timeout"});
+                                  "frame_timeout", "latency"});
   CameraSpec c;
   const json& agents = json_read::array(o.at("agents"), o.path("agents"), 2, 2);
   for (std::size_t i = 0; i < 2; ++i) {
@@ -89,6 +89,7 @@ CameraSpec parse_camera(const json& j, const std::string& path, const std::files
   if (c.displacements != "commands" && c.displacements != "pose_stream")
     throw Error(o.path("displacements"), "\"" + c.displacements + "\" is not \"commands\" or \"pose_stream\"");
   c.frame_timeout = o.number_in("frame_timeout", c.frame_timeout, 0.01, 60.0);
+  c.latency = o.number_in("latency", 0.0, 0.0, 5.0);
   return c;
 }
 

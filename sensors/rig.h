@@ -38,6 +38,9 @@ struct CameraSpec {
   double carrier_size = 0.0;          ///< edge of the cube the markers are on [m]; 0: flat markers, ranged to their centre
   std::string displacements = "commands";  ///< agent displacements: "commands" (x_i += u_i) or "pose_stream"
   double frame_timeout = 1.0;         ///< a camera that delivers nothing this long is reported stalled [s]
+  /// Devices and streams: an image is ready this long after it was taken [s] (exposure, encoding, network,
+  /// decoding). It tells which step an image shows; the two cameras' images of one step are ranged together.
+  double latency = 0.0;
 };
 
 struct Rig {

@@ -178,7 +178,7 @@ CameraSensorSpec parse_sensor(const json& j, const std::string& path, std::size_
   c.blur = o.number_in("blur", c.blur, 0.0, 20.0);
   c.noise = o.number_in("noise", c.noise, 0.0, 100.0);
   c.brightness = o.number_in("brightness", c.brightness, 0.05, 2.0);
-  c.latency_steps = static_cast<int>(o.integer("latency_steps", 0, 0, 100));
+  c.latency_steps = static_cast<int>(o.integer("latency_steps", 0, 0, kMaxRangeAge));
   const std::string pointing = o.string("pointing", "targets");
   if (pointing == "center_estimate") c.pointing = CameraSensorSpec::Pointing::center_estimate;
   else if (pointing != "targets") throw Error(o.path("pointing"), "unknown pointing \"" + pointing + "\" (targets or center_estimate)");

@@ -124,7 +124,10 @@ void Simulator::measure() {
   }
   f.center_true = c;
   f.center_displacement_true = c_next - c;  // h(k) (3)
-  if (camera_) camera_->observe(f.k, agents_true_, agents_dead_reckoned_, f.targets_true, aim_, camera_ranges_, f.detections);
+  if (camera_) {
+    camera_->observe(f.k, agents_true_, agents_dead_reckoned_, f.targets_true, aim_, camera_ranges_, f.detections);
+    f.range_age = camera_->latency_steps();  // the ranges are of the image taken that many steps ago
+  }
   const bool noisy = noise_.range_sigma > 0 || noise_.dropout > 0 || noise_.outlier_probability > 0 || noise_.range_residuals;
   const std::size_t fault_count = faults_.size();
   for (int i = 0; i < 2; ++i) {
