@@ -145,6 +145,45 @@ TEST_F(ServerTest, AFoxgloveClientGetsTheChannelsAndEachStepOnItsSubscriptions) 
   EXPECT_GT(last_k, first_k);
 }
 
+TEST_F(ServerTest, ACameraScenariosImagesAreServedToTheDashboardWhileItAsks) {
+  // The dashboard's Cameras panel: GET /api/camera/N.jpg, the newest image with the detections drawn.
+  ServerOptions o = options();
+  o.session.scenario = test::source_dir() + "/scenarios/paper-camera.json";
+  o.session.speed = 1.0;
+  const auto port = start(o);
+  Client c(port);
+  const json hello = c.read();
+  EXPECT_EQ(hello["source"].value("cameras", false), true);
+  EXPECT_EQ(http_get(port, "/api/camera/3.jpg").status, 404);
+  EXPECT_EQ(http_get(port, "/api/camera/../1.jpg").status, 404);
+  for (int agent = 1; agent <= 2; ++agent) {
+    HttpResult r{};
+    // Images are encoded only once someone asks: the first answers are 404 until the next published step.
+    for (int i = 0; i < 100; ++i) {
+      r = http_get(port, "/api/camera/" + std::to_string(agent) + ".jpg?n=" + std::to_string(i));
+      if (r.status == 200) break;
+      EXPECT_EQ(r.status, 404);
+      EXPECT_NE(r.body.find("no image from this camera yet"), std::string::npos) << r.body;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ASSERT_EQ(r.status, 200) << "agent " << agent;
+    EXPECT_EQ(r.content_type, "image/jpeg");
+    const cv::Mat image = cv::imdecode(std::vector<unsigned char>(r.body.begin(), r.body.end()), cv::IMREAD_COLOR);
+    ASSERT_FALSE(image.empty());
+    EXPECT_EQ(image.cols, 640);
+    EXPECT_EQ(image.rows, 480);
+    // The markers found are outlined in green: some pixels are far from grey.
+    int coloured = 0;
+    for (int y = 0; y < image.rows; ++y)
+      for (int x = 0; x < image.cols; ++x) {
+        const cv::Vec3b p = image.at<cv::Vec3b>(y, x);
+        coloured += std::max({p[0], p[1], p[2]}) - std::min({p[0], p[1], p[2]}) > 60;
+      }
+    EXPECT_GT(coloured, 200) << "agent " << agent;
+  }
+  EXPECT_EQ(http_get(port, "/api/camera/1.jpg", http::verb::head).status, 200);
+}
+
 TEST_F(ServerTest, ACameraRigsImagesReachASubscribedFoxgloveClientAsJpegAFewASecond) {
   // A camera rig of two rendered videos (a marker at 2.5 m), 10 s at 10 frames a second.
   const auto dir = std::filesystem::temp_directory_path() / ("encircle_fox_camera_" + std::to_string(::getpid()));

@@ -12,6 +12,7 @@
 
 
 #include <fstream>
+#include <functional>
 #include <thread>
 
 namespace encircle {
@@ -238,6 +239,163 @@ TEST(LiveRig, ClosedLoopOverUdpEncirclesExactlyAsTheSimulatorDoes) {
 }
 
 // ---- cameras ----
+/// Two consecutive free UDP ports (a camera stand-in streams agent 2 on PORT+1): ports from the kernel's choice,
+/// checked by binding both.
+unsigned short free_udp_port_pair() {
+  for (int attempt = 0; attempt < 50; ++attempt) {
+    const test::LoopbackUdp a;
+    const unsigned short p = a.port();
+    if (p >= 65535) continue;
+    const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in next{};
+    next.sin_family = AF_INET;
+    next.sin_port = htons(static_cast<unsigned short>(p + 1));
+    next.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    const bool free = ::bind(fd, reinterpret_cast<sockaddr*>(&next), sizeof next) == 0;
+    ::close(fd);
+    if (free) return p;
+  }
+  return 0;
+}
+
+TEST(LiveCameraRig, TheStandInsH264StreamsCloseTheLoop) {
+  // encircle stand-in renders each agent's view and streams it as H.264 over UDP, as a Tello does; the shipped
+  // rig ranges the markers in the two streams, takes the agents' positions from the stand-in's poses and sends
+  // the commands back. 150 steps in real time (15 s).
+  const auto dir = test::temp_dir("camera_loop");
+  const std::string scenario = test::source_dir() + "/scenarios/paper-camera.json";
+  const std::string bin = ENCIRCLE_BINARY;
+  json rig;
+  {
+    std::ifstream in(test::source_dir() + "/rigs/camera-standin.json");
+    rig = json::parse(in);
+  }
+  rig["camera"]["agents"][0]["intrinsics"] = rig["camera"]["agents"][1]["intrinsics"] =
+      test::source_dir() + "/rigs/standin-camera.yaml";
+  test::Result r;
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    const auto [poses, commands] = free_udp_ports();
+    const unsigned short cameras = free_udp_port_pair();
+    ASSERT_NE(cameras, 0);
+    rig["listen"] = "127.0.0.1:" + std::to_string(poses);
+    rig["commands"]["to"] = "127.0.0.1:" + std::to_string(commands);
+    rig["camera"]["agents"][0]["stream"] = "udp://127.0.0.1:" + std::to_string(cameras);
+    rig["camera"]["agents"][1]["stream"] = "udp://127.0.0.1:" + std::to_string(cameras + 1);
+    std::ofstream(dir / "rig.json") << rig.dump();
+    r = test::shell(bin + " stand-in --scenario " + scenario + " --poses 127.0.0.1:" + std::to_string(poses) +
+                    " --commands 127.0.0.1:" + std::to_string(commands) + " --cameras 127.0.0.1:" +
+                    std::to_string(cameras) + " --steps 150 --timeout 60 > " + (dir / "world.json").string() + " & " +
+                    bin + " run --rig " + (dir / "rig.json").string() + " --steps 150 --summary --out " +
+                    (dir / "run.jsonl").string() + "; wait");
+    if (r.err.find("cannot listen") == std::string::npos) break;  // a port was taken in between: new ones
+  }
+  ASSERT_EQ(r.code, 0) << r.err.substr(r.err.size() > 4000 ? r.err.size() - 4000 : 0);
+  const json live = json::parse(r.out);
+  std::ifstream world_file(dir / "world.json");
+  const json world = json::parse(world_file);
+  const json& cameras = live["source_status"]["cameras"];
+  const double share = cameras["sightings"].get<double>() / (3.0 * std::max(1.0, cameras["frames"].get<double>()));
+  std::printf("camera loop over H.264: %d images sent, %d ranged, %.0f %% of sightings, %d corrected steps, least "
+              "clearance %.3f m, %d stream breaks\n",
+              world["camera_images_sent"].get<int>(), cameras["frames"].get<int>(), 100 * share,
+              live["measured_steps"].get<int>(), world["clearance_min"].get<double>(), cameras["stream_breaks"].get<int>());
+  EXPECT_EQ(world["steps"], 150);
+  EXPECT_GE(world["camera_images_sent"].get<int>(), 300);  // both cameras, every step, and while waiting
+  EXPECT_GT(cameras["frames"].get<int>(), 200);            // the rig decoded and ranged them
+  EXPECT_GT(cameras["sightings"].get<int>(), 100);
+  EXPECT_GT(live["measured_steps"].get<int>(), 0);
+  // The log says how old each step's ranges were: the stream's latency, matched to the agents' positions.
+  int aged = 0;
+  std::ifstream log(dir / "run.jsonl");
+  for (std::string text; std::getline(log, text);) {
+    const json line = json::parse(text, nullptr, false);
+    if (line.is_object() && line.value("type", "") == "frame" && line.value("range_age", 0) > 0) ++aged;
+  }
+  EXPECT_GT(aged, 100);
+#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+  // In real time (a sanitizer's slowdown changes the stream's timing, which the rig's latency was measured for):
+  // the loop keeps its clearance and corrects often.
+  EXPECT_GT(world["clearance_min"].get<double>(), 0.8);
+  EXPECT_GT(live["measured_steps"].get<int>(), 30);
+  EXPECT_GT(share, 0.6);
+#endif
+  std::filesystem::remove_all(dir);
+}
+
+TEST(LiveCameraRig, ASilentOrGarbageStreamIsWaitedForWithoutBlockingAndCounted) {
+  const auto dir = test::temp_dir("camera_garbage");
+  const unsigned short port = free_udp_port_pair();
+  ASSERT_NE(port, 0);
+  json rig = {{"type", "camera"}, {"dt", 0.1}, {"targets", {"t1"}},
+              {"camera", {{"agents", {{{"stream", "udp://127.0.0.1:" + std::to_string(port)}, {"intrinsics", test::source_dir() + "/rigs/standin-camera.yaml"}},
+                                      {{"stream", "udp://127.0.0.1:" + std::to_string(port + 1)}, {"intrinsics", test::source_dir() + "/rigs/standin-camera.yaml"}}}},
+                          {"marker_ids", {{0, 1, 2, 3, 4}}}, {"carrier_size", 0.3}, {"marker_size", 0.2},
+                          {"dictionary", "DICT_4X4_250"}}}};
+  const Rig parsed = parse_rig(rig, "rig.json", dir);
+  const auto opened_at = std::chrono::steady_clock::now();
+  {
+    RigSource source(parsed);
+    EXPECT_LT(std::chrono::steady_clock::now() - opened_at, std::chrono::seconds(1));  // never waits for a sender
+    EXPECT_FALSE(source.started());
+    EXPECT_NE(source.status()["cameras"].value("warning", "").find("waiting for the sender"), std::string::npos)
+        << source.status().dump();
+    // Garbage on both ports for a second: nothing decodes, nothing crashes, the loop is never held up.
+    const test::LoopbackUdp sender;
+    cv::RNG rng(3);
+    std::string junk(1460, '\0');
+    for (int i = 0; i < 200; ++i) {
+      for (char& c : junk) c = static_cast<char>(rng.uniform(0, 256));
+      if (i % 20 == 0) junk.replace(0, 5, std::string("\0\0\0\1\x67", 5));  // a start code and an SPS type, of nonsense
+      sender.send_to(port, junk);
+      sender.send_to(static_cast<unsigned short>(port + 1), junk);
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    const auto step_at = std::chrono::steady_clock::now();
+    const Frame& f = source.frame();
+    EXPECT_LT(std::chrono::steady_clock::now() - step_at, std::chrono::milliseconds(200));
+    EXPECT_FALSE(f.range_ok(0, 0));
+    EXPECT_FALSE(source.started());
+  }
+  // Closing does not wait for a reader blocked on the silent stream.
+  EXPECT_LT(std::chrono::steady_clock::now() - opened_at, std::chrono::seconds(4));
+  std::filesystem::remove_all(dir);
+}
+
+TEST(CameraRigFile, StreamsAndCarriersAreCheckedAndNamed) {
+  const auto dir = test::temp_dir("camera_streams");
+  auto error_for = [&](const std::function<void(json&)>& mutate) {
+    json rig = {{"type", "camera"}, {"targets", {"t1", "t2"}},
+                {"camera", {{"agents", {{{"stream", "udp://127.0.0.1:11111"}, {"intrinsics", "cam.yaml"}},
+                                        {{"stream", "rtsp://127.0.0.1/cam"}, {"intrinsics", "cam.yaml"}}}},
+                            {"marker_ids", {{0, 1, 2}, 7}}, {"carrier_size", 0.3}, {"marker_size", 0.2}}}};
+    mutate(rig);
+    try {
+      const Rig r = parse_rig(rig, "rig.json", dir);
+      return std::string("parsed, reach: ") + (network_reach(r).empty() ? "" : network_reach(r)[0]);
+    } catch (const json_read::Error& e) {
+      return std::string(e.what());
+    }
+  };
+  EXPECT_EQ(error_for([](json&) {}), "parsed, reach: ");
+  const std::vector<std::pair<std::function<void(json&)>, std::string>> cases = {
+      {[](json& j) { j["camera"]["agents"][0]["stream"] = "file:///etc/passwd"; }, "camera.agents[0].stream: \"file:///etc/passwd\" is not a stream URL"},
+      {[](json& j) { j["camera"]["agents"][0]["stream"] = "concat:a|b"; }, "is not a stream URL"},
+      {[](json& j) { j["camera"]["agents"][0]["stream"] = "udp://" + std::string(2000, 'a'); }, "the limit is 1024"},
+      {[](json& j) { j["camera"]["agents"][0]["video"] = "a.avi"; }, "give one of \"video\""},
+      {[](json& j) { j["camera"]["marker_ids"] = {{0, 1}, 1}; }, "camera.marker_ids[1]: marker id 1 is used twice"},
+      {[](json& j) { j["camera"]["marker_ids"] = {json::array(), 1}; }, "camera.marker_ids[0]: expected 1..6 entries"},
+      {[](json& j) { j["camera"]["carrier_size"] = 0.1; }, "camera.carrier_size: a carrier of 0.1 m cannot hold a marker of 0.2 m"},
+      {[](json& j) { j["camera"]["latency"] = -1; }, "camera.latency"},
+      {[](json& j) { j["camera"]["agents"][1]["stream"] = "rtsp://192.168.10.1/cam"; }, "parsed, reach: reads a camera stream from 192.168.10.1"},
+      {[](json& j) { j["camera"]["agents"][0]["stream"] = "udp://@:11111"; }, "parsed, reach: listens for a camera stream on every address"},
+  };
+  for (const auto& [mutate, expected] : cases) {
+    const std::string got = error_for(mutate);
+    EXPECT_NE(got.find(expected), std::string::npos) << "expected: " << expected << "\ngot: " << got;
+  }
+  std::filesystem::remove_all(dir);
+}
+
 
 void write_intrinsics(const std::filesystem::path& file, const cv::Mat& k) {
   cv::FileStorage fs(file.string(), cv::FileStorage::WRITE);

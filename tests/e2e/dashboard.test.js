@@ -180,6 +180,47 @@ test('switching the source to another scenario restarts the view', async () => {
   assert.deepStrictEqual(pageErrors, []);
 });
 
+test('a camera scenario shows each agent\'s newest image in the Cameras panel, and only then', async () => {
+  assert.strictEqual(await page.evaluate(() => document.getElementById('cameras').hidden), true, 'no cameras: no panel');
+  await page.selectOption('#source', 'scenario:paper-camera');
+  await until('paper-camera', () => page.evaluate(() => window.encircle.hello().source.name === 'paper-camera'));
+  await until('the panel shows', () => page.evaluate(() => !document.getElementById('cameras').hidden));
+  // Each image: a decoded 640 x 480 JPEG with the markers found outlined in green (coloured pixels, counted).
+  const counts = () => page.evaluate(() => [1, 2].map((i) => {
+    const img = document.getElementById(`camera${i}`);
+    if (!img.complete || img.naturalWidth === 0) return { width: 0, coloured: 0 };
+    const c = document.createElement('canvas');
+    c.width = img.naturalWidth; c.height = img.naturalHeight;
+    const ctx = c.getContext('2d');
+    ctx.drawImage(img, 0, 0);
+    const d = ctx.getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let p = 0; p < d.length; p += 4)
+      if (Math.max(d[p], d[p + 1], d[p + 2]) - Math.min(d[p], d[p + 1], d[p + 2]) > 60) n++;
+    return { width: img.naturalWidth, coloured: n };
+  }));
+  let seen = [];
+  await until('both cameras\' images, drawn on', async () => {
+    seen = await counts();
+    return seen.every((c) => c.width === 640 && c.coloured > 200);
+  }, 20000).catch(() => assert.fail(`camera images: ${JSON.stringify(seen)}`));
+  const caption = await page.textContent('#camera1-caption');
+  assert.match(caption, /agent 1 · t = \d+\.\d s/);
+  // The images keep coming while the panel is open: a later one has a later time.
+  const t0 = Number(/t = ([\d.]+)/.exec(caption)[1]);
+  await until('a newer image', async () => {
+    const m = /t = ([\d.]+)/.exec(await page.textContent('#camera1-caption'));
+    return m && Number(m[1]) > t0;
+  });
+  await page.locator('#cameras').scrollIntoViewIfNeeded();
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-cameras.png'), fullPage: true });
+  await page.evaluate(() => window.scrollTo(0, 0));
+  await page.selectOption('#source', 'scenario:paper');
+  await until('the panel hides with a source without cameras', () => page.evaluate(() =>
+    window.encircle.hello().source.name === 'paper' && document.getElementById('cameras').hidden));
+  assert.deepStrictEqual(pageErrors, []);
+});
+
 test('a page opened late plots the run from step 0', async () => {
   await page.selectOption('#source', 'scenario:paper');
   await until('paper again', () => page.evaluate(() => window.encircle.hello().source.name === 'paper'));
