@@ -533,10 +533,10 @@ nlohmann::json CameraSource::status() const {
     not_seen.push_back(std::move(names));
   }
   j["not_seen"] = std::move(not_seen);
-  for (const Eye& eye : eyes_)
-    if (eye.stalled)
-      j["warning"] = eye.name + (eye.is_stream && !eye.reader->open ? ": no stream (waiting for the sender)"
-                                                                    : " delivered no image for the last step");
+  for (const Eye& eye : eyes_) {
+    if (eye.is_stream && !eye.reader->open) j["warning"] = eye.name + ": no stream (waiting for the sender)";
+    else if (eye.stalled) j["warning"] = eye.name + " delivered no image for the last step";
+  }
   return j;
 }
 
