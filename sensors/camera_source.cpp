@@ -129,6 +129,10 @@ CameraIntrinsics load_intrinsics(const std::filesystem::path& file) {
     if (!fs.isOpened()) throw std::runtime_error(name + ": not an OpenCV YAML or XML file");
     fs["camera_matrix"] >> c.camera_matrix;
     fs["distortion_coefficients"] >> c.distortion;
+    int width = 0, height = 0;
+    if (!fs["image_width"].empty()) fs["image_width"] >> width;
+    if (!fs["image_height"].empty()) fs["image_height"] >> height;
+    if (width > 0 && height > 0 && width <= 100000 && height <= 100000) c.image_size = cv::Size(width, height);
   } catch (const cv::Exception& e) {
     throw std::runtime_error(name + ": not a readable OpenCV YAML file (" + e.msg + ")");
   }
@@ -234,7 +238,9 @@ CameraSource::CameraSource(const Rig& rig) : rig_(rig) {
   for (int i = 0; i < 2; ++i) {
     Eye& eye = eyes_[i];
     const CameraSpec::Eye& e = spec.agents[i];
-    eye.ranger.emplace(*dictionary, spec.marker_size, load_intrinsics(e.intrinsics));
+    CameraIntrinsics intrinsics = load_intrinsics(e.intrinsics);
+    eye.calibrated = intrinsics.image_size;
+    eye.ranger.emplace(*dictionary, spec.marker_size, std::move(intrinsics));
     eye.is_file = !e.video.empty();
     eye.is_stream = !e.stream.empty();
     eye.name = "agent " + std::to_string(i + 1) + "'s camera (" +
@@ -407,6 +413,16 @@ void CameraSource::capture() {
       eye.found.clear();
       continue;  // this agent's ranges stay missing
     }
+    if (eye.calibrated.area() > 0 && eye.image.size() != eye.calibrated) {
+      // Intrinsics are for one image size: another (a stream's other mode, a scaled video) ranges wrongly.
+      ++counts_.wrong_size;
+      eye.wrong_size = eye.image.size();
+      eye.stalled = true;
+      eye.image_k = -1;
+      eye.found.clear();
+      continue;
+    }
+    eye.wrong_size = cv::Size();
     eye.stalled = false;
     eye.image_k = frame_.k;
     ++counts_.frames;
@@ -518,6 +534,7 @@ nlohmann::json CameraSource::status() const {
   const CameraCounts c = counts();
   nlohmann::json j = {{"frames", c.frames}, {"frames_missing", c.frames_missing}, {"sightings", c.sightings},
                       {"unknown_markers", c.unknown_markers}, {"absurd_poses", c.absurd}};
+  if (c.wrong_size) j["wrong_size"] = c.wrong_size;
   if (eyes_[0].is_stream || eyes_[1].is_stream) {
     j["stream_breaks"] = c.stream_breaks;
     j["stream_open_failures"] = c.stream_open_failures;
@@ -535,6 +552,9 @@ nlohmann::json CameraSource::status() const {
   j["not_seen"] = std::move(not_seen);
   for (const Eye& eye : eyes_) {
     if (eye.is_stream && !eye.reader->open) j["warning"] = eye.name + ": no stream (waiting for the sender)";
+    else if (eye.wrong_size.area() > 0)
+      j["warning"] = eye.name + " sends " + std::to_string(eye.wrong_size.width) + " x " + std::to_string(eye.wrong_size.height) +
+                     " images; its intrinsics are for " + std::to_string(eye.calibrated.width) + " x " + std::to_string(eye.calibrated.height);
     else if (eye.stalled) j["warning"] = eye.name + " delivered no image for the last step";
   }
   return j;

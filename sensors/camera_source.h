@@ -27,6 +27,7 @@ namespace encircle {
 struct CameraIntrinsics {
   cv::Mat camera_matrix;  ///< 3 x 3, CV_64F
   cv::Mat distortion;     ///< 1 x N, CV_64F (N = 4, 5, 8, 12 or 14; 0 entries: none)
+  cv::Size image_size;    ///< image_width x image_height as calibrated; 0 x 0 when the file does not say
 };
 
 /// Reads an OpenCV YAML (or XML) file with `camera_matrix` and `distortion_coefficients` (the names OpenCV's
@@ -106,6 +107,7 @@ struct CameraCounts {
   std::uint64_t sightings = 0;      ///< markers of the rig's targets seen
   std::uint64_t unknown_markers = 0;///< markers seen whose id is not a target's
   std::uint64_t absurd = 0;         ///< poses refused (behind the camera, beyond 1000 km, not finite)
+  std::uint64_t wrong_size = 0;     ///< images not of the calibrated size (intrinsics' image_width x image_height)
   std::uint64_t stream_breaks = 0;  ///< streams that stopped (cut, ended, undecodable) and were opened again
   std::uint64_t stream_open_failures = 0;  ///< attempts to open a stream that found nothing to read
 };
@@ -169,8 +171,10 @@ class CameraSource final : public RangeSource {
     double fps = 0.0;
     std::int64_t next_index = 0;  ///< video files: the index of the next image read() returns
     std::optional<MarkerRanger> ranger;
+    cv::Size calibrated;             ///< the intrinsics' image size; 0 x 0: any
     std::string name;
     bool stalled = false;
+    cv::Size wrong_size;             ///< of the last image, when it was not the calibrated size
     cv::Mat image;                   ///< the image of the current step (reused: no copy per step)
     std::int64_t image_k = -1;       ///< its step; -1: none
     std::int64_t given_k = -1;       ///< the step of the last image newest_images() gave

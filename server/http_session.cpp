@@ -110,7 +110,14 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
   if (route == "/api/camera/1.jpg" || route == "/api/camera/2.jpg") {
     // The newest image of a camera (docs/protocol.md, "Camera images"): held by the session, copied here.
     const auto image = context_.session->camera_image(route == "/api/camera/1.jpg" ? 0 : 1);
-    if (!image) return send(text_response(http::status::not_found, req.version(), req.keep_alive(), "no image from this camera yet"));
+    if (!image) {
+      // Not an error: the first images are encoded once someone asks (and a browser logs every 404 it gets).
+      http::response<http::empty_body> none{http::status::no_content, req.version()};
+      none.set(http::field::server, "encircle");
+      none.set(http::field::cache_control, "no-store");
+      none.keep_alive(req.keep_alive());
+      return send(std::move(none));
+    }
     http::response<http::string_body> res{http::status::ok, req.version()};
     res.set(http::field::server, "encircle");
     res.set(http::field::content_type, "image/jpeg");

@@ -158,12 +158,12 @@ TEST_F(ServerTest, ACameraScenariosImagesAreServedToTheDashboardWhileItAsks) {
   EXPECT_EQ(http_get(port, "/api/camera/../1.jpg").status, 404);
   for (int agent = 1; agent <= 2; ++agent) {
     HttpResult r{};
-    // Images are encoded only once someone asks: the first answers are 404 until the next published step.
+    // Images are encoded only once someone asks: the first answers are 204 (none yet) until the next step shown.
     for (int i = 0; i < 100; ++i) {
       r = http_get(port, "/api/camera/" + std::to_string(agent) + ".jpg?n=" + std::to_string(i));
       if (r.status == 200) break;
-      EXPECT_EQ(r.status, 404);
-      EXPECT_NE(r.body.find("no image from this camera yet"), std::string::npos) << r.body;
+      EXPECT_EQ(r.status, 204);
+      EXPECT_TRUE(r.body.empty());
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
     ASSERT_EQ(r.status, 200) << "agent " << agent;

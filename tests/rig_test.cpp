@@ -262,6 +262,11 @@ TEST(LiveCameraRig, TheStandInsH264StreamsCloseTheLoop) {
   // encircle stand-in renders each agent's view and streams it as H.264 over UDP, as a Tello does; the shipped
   // rig ranges the markers in the two streams, takes the agents' positions from the stand-in's poses and sends
   // the commands back. 150 steps in real time (15 s).
+#if defined(__SANITIZE_ADDRESS__)
+  // GStreamer keeps GLib allocations to the end of the process, which LeakSanitizer reports as leaks of the
+  // stand-in (checked: a 20-image H.264 writer alone exits with 16 kB "leaked" from g_malloc).
+  GTEST_SKIP() << "the stand-in's GStreamer writer is not LeakSanitizer-clean; the plain run has this test";
+#endif
   const auto dir = test::temp_dir("camera_loop");
   const std::string scenario = test::source_dir() + "/scenarios/paper-camera.json";
   const std::string bin = ENCIRCLE_BINARY;
@@ -513,6 +518,29 @@ TEST(MarkerRanger, RangesFromRenderedImagesAreWithinOnePercentFromOneToFiveMetre
     // An image without markers gives none.
     EXPECT_TRUE(ranger.measure(test::render_markers({}, side, k)).empty());
   }
+}
+
+TEST(CameraSource, AnImageOfAnotherSizeThanCalibratedIsNotRangedAndSaysSo) {
+  const auto dir = test::temp_dir("camera_size");
+  write_intrinsics(dir / "cam.yaml", test::pinhole());  // 640 x 480
+  const cv::Mat k_small = test::pinhole() * 0.5;
+  {
+    cv::VideoWriter video((dir / "small.avi").string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10.0, cv::Size(320, 240), false);
+    ASSERT_TRUE(video.isOpened());
+    cv::Mat kk = k_small.clone();
+    kk.at<double>(2, 2) = 1.0;
+    for (int f = 0; f < 10; ++f) video.write(test::render_markers({{3, Vec3(0, 0, 2.0), 0, 0}}, 0.2, kk, 320, 240));
+  }
+  json doc = {{"type", "camera"}, {"dt", 0.1}, {"targets", {"card3"}}, {"agents_start", {{0, 3, 1}, {0, -3, 1}}},
+              {"camera", {{"agents", {{{"video", "small.avi"}, {"intrinsics", "cam.yaml"}}, {{"video", "small.avi"}, {"intrinsics", "cam.yaml"}}}},
+                          {"marker_size", 0.2}, {"marker_ids", {3}}}}};
+  RigSource source(parse_rig(doc, "rig.json", dir));
+  EXPECT_FALSE(source.frame().range_ok(0, 0));
+  const json status = source.status()["cameras"];
+  EXPECT_EQ(status.value("wrong_size", 0), 2) << status.dump();
+  EXPECT_NE(status.value("warning", "").find("sends 320 x 240 images; its intrinsics are for 640 x 480"), std::string::npos)
+      << status.dump();
+  std::filesystem::remove_all(dir);
 }
 
 TEST(CameraSource, VideoFilesGiveRangesPerStepAndMissingWhereAMarkerIsNotSeen) {

@@ -1114,7 +1114,7 @@
     const caption = $(`camera${i + 1}-caption`);
     try {
       const r = await fetch(`/api/camera/${i + 1}.jpg`, { cache: 'no-store' });
-      if (r.status === 404) { caption.textContent = `agent ${i + 1}: no image yet`; return; }
+      if (r.status === 204) { caption.textContent = `agent ${i + 1}: no image yet`; return; }
       if (!r.ok) throw new Error(`HTTP ${r.status}`);
       const t = Number(r.headers.get('X-Encircle-Time'));
       const blob = await r.blob();

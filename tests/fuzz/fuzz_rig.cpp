@@ -15,6 +15,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const Rig rig = parse_rig(json_read::parse(std::string(reinterpret_cast<const char*>(data), size), "fuzz.json"),
                               "fuzz.json", "/nonexistent-fuzz-base");
     if (rig.target_bodies.empty() || !(rig.dt > 0)) std::abort();  // the parser promised both
+    for (const CameraSpec::Eye& eye : rig.camera.agents)
+      if (!eye.stream.empty() && stream_host(eye.stream).size() > eye.stream.size()) std::abort();
+    if (rig.type == Rig::Type::camera && rig.camera.marker_ids.size() != rig.target_bodies.size()) std::abort();
     if (!rig.commands.is_null()) {
       const CommandOutputConfig c = parse_command_output(rig.commands, "commands");
       if (c.format == CommandOutputConfig::Format::tello && (c.max_rc < 1 || c.max_rc > 100)) std::abort();
