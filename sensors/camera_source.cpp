@@ -550,13 +550,17 @@ nlohmann::json CameraSource::status() const {
     not_seen.push_back(std::move(names));
   }
   j["not_seen"] = std::move(not_seen);
+  std::string warning;  // each camera's trouble, both when both have one
   for (const Eye& eye : eyes_) {
-    if (eye.is_stream && !eye.reader->open) j["warning"] = eye.name + ": no stream (waiting for the sender)";
+    std::string w;
+    if (eye.is_stream && !eye.reader->open) w = eye.name + ": no stream (waiting for the sender)";
     else if (eye.wrong_size.area() > 0)
-      j["warning"] = eye.name + " sends " + std::to_string(eye.wrong_size.width) + " x " + std::to_string(eye.wrong_size.height) +
-                     " images; its intrinsics are for " + std::to_string(eye.calibrated.width) + " x " + std::to_string(eye.calibrated.height);
-    else if (eye.stalled) j["warning"] = eye.name + " delivered no image for the last step";
+      w = eye.name + " sends " + std::to_string(eye.wrong_size.width) + " x " + std::to_string(eye.wrong_size.height) +
+          " images; its intrinsics are for " + std::to_string(eye.calibrated.width) + " x " + std::to_string(eye.calibrated.height);
+    else if (eye.stalled) w = eye.name + " delivered no image for the last step";
+    if (!w.empty()) warning += (warning.empty() ? "" : "; ") + w;
   }
+  if (!warning.empty()) j["warning"] = warning;
   return j;
 }
 

@@ -366,6 +366,73 @@ TEST(LiveCameraRig, ASilentOrGarbageStreamIsWaitedForWithoutBlockingAndCounted) 
   std::filesystem::remove_all(dir);
 }
 
+TEST(LiveCameraRig, AStreamCutMidRunIsFlaggedAndResumes) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "this test's GStreamer writer is not LeakSanitizer-clean (GLib); the plain run has it";
+#endif
+  // A Tello-like H.264 stream of a marker cube's face at 2 m, written here; it stops for 3 s and starts again.
+  const auto dir = test::temp_dir("camera_cut");
+  const unsigned short port = free_udp_port_pair();
+  ASSERT_NE(port, 0);
+  const std::string yaml = test::source_dir() + "/rigs/standin-camera.yaml";
+  json rig = {{"type", "camera"}, {"dt", 0.1}, {"targets", {"t1"}},
+              {"camera", {{"agents", {{{"stream", "udp://127.0.0.1:" + std::to_string(port)}, {"intrinsics", yaml}},
+                                      {{"stream", "udp://127.0.0.1:" + std::to_string(port + 1)}, {"intrinsics", yaml}}}},
+                          {"marker_ids", {3}}, {"marker_size", 0.2}, {"frame_timeout", 0.5}}}};
+  RigSource source(parse_rig(rig, "rig.json", dir));
+  std::array<cv::VideoWriter, 2> writers;
+  for (int i = 0; i < 2; ++i) {
+    writers[i].open("appsrc ! videoconvert ! x264enc tune=zerolatency speed-preset=ultrafast bitrate=4000 key-int-max=10 ! "
+                    "video/x-h264,stream-format=byte-stream ! h264parse config-interval=-1 ! chopmydata min-size=1460 "
+                    "max-size=1460 step-size=1 ! udpsink host=127.0.0.1 port=" + std::to_string(port + i) + " sync=false",
+                    cv::CAP_GSTREAMER, 0, 10.0, cv::Size(640, 480), false);
+    ASSERT_TRUE(writers[i].isOpened()) << "GStreamer's x264enc, h264parse, chopmydata and udpsink (scripts/dev deps)";
+  }
+  cv::Mat k;
+  cv::FileStorage(yaml, cv::FileStorage::READ)["camera_matrix"] >> k;
+  const cv::Mat image = test::render_markers({{3, Vec3(0.1, 0, 2.0), 0.2, 0}}, 0.2, k, 640, 480);
+  auto stream_for = [&](double seconds, const std::function<bool()>& done) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    while (std::chrono::steady_clock::now() < until) {
+      for (auto& w : writers) w.write(image);
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      if (done && done()) return true;
+    }
+    return false;
+  };
+  ASSERT_TRUE(stream_for(10, [&] { return source.started(); })) << source.status().dump();
+  int ranged = 0;
+  stream_for(1.0, [&] {
+    ranged += source.frame().range_ok(0, 0);
+    source.apply({Vec3::Zero(), Vec3::Zero()});
+    return false;
+  });
+  EXPECT_GT(ranged, 3);
+  // The cut: flagged on the first step after frame_timeout.
+  const auto cut = std::chrono::steady_clock::now();
+  std::string warning;
+  while (std::chrono::steady_clock::now() - cut < std::chrono::seconds(3)) {
+    source.frame();
+    warning = source.status()["cameras"].value("warning", "");
+    if (!warning.empty()) break;
+    source.apply({Vec3::Zero(), Vec3::Zero()});
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_LT(std::chrono::steady_clock::now() - cut, std::chrono::seconds(1)) << warning;
+  EXPECT_NE(warning.find("agent 1's camera"), std::string::npos) << warning;
+  std::this_thread::sleep_for(std::chrono::seconds(3));  // long enough for the reader to give the stream up
+  // It resumes: ranges again, the break counted.
+  ranged = 0;
+  stream_for(15, [&] {
+    ranged += source.frame().range_ok(0, 0) && source.frame().range_ok(1, 0);
+    source.apply({Vec3::Zero(), Vec3::Zero()});
+    return ranged >= 3;
+  });
+  EXPECT_GE(ranged, 3) << source.status().dump();
+  EXPECT_GE(source.status()["cameras"].value("stream_breaks", 0), 1) << source.status().dump();
+  std::filesystem::remove_all(dir);
+}
+
 TEST(CameraRigFile, StreamsAndCarriersAreCheckedAndNamed) {
   const auto dir = test::temp_dir("camera_streams");
   auto error_for = [&](const std::function<void(json&)>& mutate) {
