@@ -49,9 +49,11 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // Decision (latency): ranges measured range_age steps ago (a camera's image on its way) describe the geometry
   // of that step, not of this one; (8)-(9) pair them with where the agents were then. Paired with today's
   // positions they contradict the displacements, and one step of it at the speed limit sends C_hat away.
-  const int age = std::clamp(f.range_age, 0, kMaxRangeAge);
-  const PastAgents& then = past_[static_cast<std::size_t>(f.k - age) % past_.size()];
-  const bool then_known = then.k == f.k - age;
+  // Ranges older than the positions kept, or than the run, are not used.
+  const bool age_ok = f.range_age == 0 || (f.range_age > 0 && f.range_age <= kMaxRangeAge && f.range_age <= f.k);
+  const PastAgents& then = past_[static_cast<std::size_t>(f.k - (age_ok ? f.range_age : 0)) % past_.size()];
+  const bool then_known = age_ok && then.k == f.k - f.range_age;
+  const int age = then_known ? f.range_age : 0;
   const std::array<Vec3, 2>& x_then = then_known ? then.x : f.agents;
   const Vec3 p12 = x_then[0] - x_then[1];  // §2.1, of the ranges' step
 

@@ -5,6 +5,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include <deque>
 #include <fstream>
 
 namespace encircle {
@@ -313,6 +314,73 @@ TEST(Regression, PaperScenarioFirst300StepsMatchTheCommittedCsv) {
     ++n;
   }
   EXPECT_EQ(n, rows.size());
+}
+
+}  // namespace
+}  // namespace encircle
+
+namespace encircle {
+namespace {
+
+/// The simulator's frames with ranges `delay` steps old, as a camera's are, marked `age` old (the truth of the
+/// delay, or 0 to hide it from the loop).
+class LateRanges final : public LoopPort {
+ public:
+  LateRanges(const Scenario& s, int delay, int age) : sim_(s), delay_(delay), age_(age) {}
+  const Frame& frame() const override {
+    out_ = sim_.frame();
+    past_.push_back({out_.ranges, out_.range_valid});
+    if (past_.size() > static_cast<std::size_t>(delay_) + 1) past_.pop_front();
+    if (past_.size() <= static_cast<std::size_t>(delay_)) {
+      std::fill(out_.range_valid.begin(), out_.range_valid.end(), 0);  // not arrived yet
+    } else {
+      out_.ranges = past_.front().first;
+      out_.range_valid = past_.front().second;
+    }
+    out_.range_age = age_;
+    return out_;
+  }
+  void apply(const std::array<Vec3, 2>& u) override { sim_.apply(u); }
+
+ private:
+  Simulator sim_;
+  int delay_, age_;
+  mutable Frame out_;
+  mutable std::deque<std::pair<std::vector<double>, std::vector<std::uint8_t>>> past_;
+};
+
+RunStatistics run_late(const Scenario& s, int delay, int age) {
+  LateRanges port(s, delay, age);
+  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()});
+  for (std::int64_t k = 0; k < 300; ++k) closed.step(port, [](const Frame&, const StepResult&) {});
+  return closed.statistics();
+}
+
+TEST(Loop, LateRangesPairedWithThePositionsOfTheirStepKeepTheEncirclement) {
+  // docs/decisions.md, "Latency": ranges 3 steps old, as the stand-in's H.264 stream delivers them.
+  const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  const RunStatistics exact = run_late(s, 0, 0), told = run_late(s, 3, 3), untold = run_late(s, 3, 0);
+  std::printf("ranges 3 steps late: mean AS error %.4f m told, %.4f m untold; %.4f m on time; least clearance %.3f / %.3f m\n",
+              told.as_error_mean(), untold.as_error_mean(), exact.as_error_mean(), told.clearance_min, untold.clearance_min);
+  EXPECT_LT(told.as_error_mean(), exact.as_error_mean() + 0.1);
+  EXPECT_GT(told.clearance_min, s.gains.b);
+  EXPECT_GT(untold.as_error_mean(), 3 * told.as_error_mean());  // the reason for the rule (on camera ranges: metres)
+}
+
+TEST(Loop, RangesOlderThanTheRunAreNotUsed) {
+  // An age reaching before step 0 (or beyond the 16 steps kept) names positions the loop never had.
+  const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+  Simulator sim(s);
+  Frame f = sim.frame();
+  f.range_age = 1;
+  EXPECT_FALSE(loop.step(f).has(kMeasurementUsed));  // step 0 with ranges of step -1
+  f.k = 1;
+  f.range_age = 1;
+  EXPECT_TRUE(loop.step(f).has(kMeasurementUsed));
+  f.k = 40;
+  f.range_age = 20;  // beyond the 16 steps kept
+  EXPECT_FALSE(loop.step(f).has(kMeasurementUsed));
 }
 
 }  // namespace
