@@ -934,7 +934,11 @@
   function waitingReadout(m, el) {
     const p = m.source_status && m.source_status.poses;
     const who = p && p.silent && p.silent.length ? p.silent.map(esc).join(', ') : 'every body';
-    if (p) el.innerHTML = `<span class="bad" data-status="waiting">waiting for poses from ${who}</span>${posesSpan({ ...p, silent: [] })}`;
+    const cam = m.source_status && m.source_status.cameras;
+    let html = p ? `<span class="bad" data-status="waiting">waiting for poses from ${who}</span>${posesSpan({ ...p, silent: [] })}` : '';
+    // A camera rig's step 0 also waits for an image from every camera; its warning says which one and why.
+    if (cam && cam.warning) html += `<span class="bad" data-status="waiting-cameras">waiting for the cameras: ${esc(cam.warning)}</span>`;
+    if (html) el.innerHTML = html;
     else el.textContent = 'waiting for the first step…';
   }
 
@@ -964,6 +968,9 @@
       if (cam) el.innerHTML += `<span data-status="cameras" class="${cam.warning ? 'bad' : ''}" title="${cam.warning ? esc(cam.warning) : ''}">` +
         `images <b>${cam.frames}</b> · markers ${cam.sightings}${cam.frames_missing ? ` · ${cam.frames_missing} missing` : ''}` +
         (cam.not_seen || []).map((names, i) => names.length ? ` · <span class="bad">agent ${i + 1} sees no ${names.map(esc).join(', ')}</span>` : '').join('') +
+        (cam.stream_breaks ? ` · <span class="bad">${cam.stream_breaks} stream break${cam.stream_breaks === 1 ? '' : 's'}</span>` : '') +
+        (cam.wrong_size ? ` · <span class="bad">${cam.wrong_size} images of the wrong size</span>` : '') +
+        (cam.warning ? ` · <span class="bad" data-status="camera-warning">${esc(cam.warning)}</span>` : '') +
         '</span>';
       if (out) el.innerHTML += `<span data-status="commands">commands sent <b>${out.sent}</b>${out.failed ? ` · <span class="bad">${out.failed} failed</span>` : ''}</span>`;
     }

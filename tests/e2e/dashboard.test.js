@@ -19,6 +19,9 @@ const logsDir = fs.mkdtempSync(path.join(os.tmpdir(), 'encircle-e2e-logs-'));
 const scenario = path.join(__dirname, '..', '..', 'scenarios', 'paper.json');
 // Rigs for the picker: the shipped recorded-poses rig with its files made absolute, and a live one on a free port.
 const rigsDir = fs.mkdtempSync(path.join(os.tmpdir(), 'encircle-e2e-rigs-'));
+// Two UDP ports nobody sends to: below the kernel's ephemeral range, from the pid (a port in use would only keep
+// the rig from starting, which the test would report).
+const silentPorts = [20000 + 2 * (process.pid % 6000), 20001 + 2 * (process.pid % 6000)];
 {
   const shipped = path.join(__dirname, '..', '..', 'rigs');
   const recorded = JSON.parse(fs.readFileSync(path.join(shipped, 'recorded-poses.json'), 'utf8'));
@@ -26,6 +29,12 @@ const rigsDir = fs.mkdtempSync(path.join(os.tmpdir(), 'encircle-e2e-rigs-'));
   fs.writeFileSync(path.join(rigsDir, 'recorded-poses.json'), JSON.stringify(recorded));
   fs.writeFileSync(path.join(rigsDir, 'live.json'), JSON.stringify({
     type: 'pose_stream', targets: ['target1'], listen: '127.0.0.1:0', silence_timeout: 0.2 }));
+  // A camera rig whose streams nobody sends: it waits for them, and says so.
+  const yaml = path.join(shipped, 'standin-camera.yaml');
+  fs.writeFileSync(path.join(rigsDir, 'silent-camera.json'), JSON.stringify({
+    type: 'camera', targets: ['t1'], camera: { agents: [
+      { stream: `udp://127.0.0.1:${silentPorts[0]}`, intrinsics: yaml }, { stream: `udp://127.0.0.1:${silentPorts[1]}`, intrinsics: yaml }],
+    marker_ids: [3], marker_size: 0.2 } }));
   // A rig that would listen on every address: listed, but only the operator may start it.
   fs.writeFileSync(path.join(rigsDir, 'lan.json'), JSON.stringify({
     type: 'pose_stream', targets: ['target1'], listen: '0.0.0.0:0' }));
@@ -218,6 +227,20 @@ test('a camera scenario shows each agent\'s newest image in the Cameras panel, a
   await page.selectOption('#source', 'scenario:paper');
   await until('the panel hides with a source without cameras', () => page.evaluate(() =>
     window.encircle.hello().source.name === 'paper' && document.getElementById('cameras').hidden));
+  assert.deepStrictEqual(pageErrors, []);
+});
+
+test('a camera rig whose streams are silent waits for them and says why', async () => {
+  await page.selectOption('#source', 'rig:silent-camera');
+  await until('the rig is the source', () => page.evaluate(() => window.encircle.hello().source.name === 'silent-camera'));
+  await until('the reason is shown', async () =>
+    /waiting for the cameras: agent \d's camera \(udp:\/\/127\.0\.0\.1:\d+\): no stream \(waiting for the sender\)/.test(
+      await page.textContent('#readout')));
+  await until('a camera rig has the panel', () => page.evaluate(() => !document.getElementById('cameras').hidden));
+  await until('no image yet', async () => /agent 1: no image yet/.test(await page.textContent('#camera1-caption')));
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-camera-waiting.png') });
+  await page.selectOption('#source', 'scenario:paper');
+  await until('paper again', () => page.evaluate(() => window.encircle.hello().source.name === 'paper'));
   assert.deepStrictEqual(pageErrors, []);
 });
 
