@@ -663,7 +663,11 @@ TEST(Recording, AKilledServerLeavesALogThatReadsUpToItsLastFlush) {
   const auto dir = test::temp_dir("kill9");
   const std::string cmd = std::string(ENCIRCLE_BINARY) + " serve --port 0 --speed 0 --web " + test::source_dir() +
                           "/web --scenario " + test::source_dir() + "/bench/paper-long.json --record " +
-                          dir.string() + " >/dev/null & pid=$!; sleep 2; kill -9 $pid; wait $pid";
+                          dir.string() + " >/dev/null & pid=$!; " +
+                          // Killed once 300 kB are on disk (about 135 frames), not after a fixed time: a slow
+                          // (sanitizer, loaded) machine had recorded 92 frames in 2 s.
+                          "for i in $(seq 300); do sleep 0.1; f=$(ls " + dir.string() + "/* 2>/dev/null | head -n 1); "
+                          "[ -n \"$f\" ] && [ $(stat -c %s \"$f\") -gt 300000 ] && break; done; kill -9 $pid; wait $pid";
   const auto r = test::shell(cmd);
   EXPECT_NE(r.code, 0);  // it was killed
   std::vector<std::filesystem::path> logs;
@@ -672,7 +676,7 @@ TEST(Recording, AKilledServerLeavesALogThatReadsUpToItsLastFlush) {
   LogReader reader(logs[0]);
   EXPECT_GT(reader.frame_count(), 100u);
   EXPECT_NO_THROW(reader.validate_all());
-  std::printf("server killed after 2 s: %zu frames read back%s%s\n", reader.frame_count(),
+  std::printf("server killed with 300 kB on disk: %zu frames read back%s%s\n", reader.frame_count(),
               reader.warning().empty() ? "" : "; ", reader.warning().c_str());
   std::filesystem::remove_all(dir);
 }
