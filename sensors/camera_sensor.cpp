@@ -72,25 +72,16 @@ int CameraSensor::view(int i, const Vec3& position, const Vec3& believed, double
   carriers_->locate(sightings, fixes_, tally);
   const Mat3 to_world = pose.world_to_camera().transpose();
   int seen = 0;
-  seen_[i].clear();
   for (std::size_t j = 0; j < m; ++j) {
-    RangeDetection& d = detections_now_[i * m + j];
-    d = RangeDetection{};
-    ranges_now_[i * m + j] = std::numeric_limits<double>::quiet_NaN();
     const MarkerCarriers::Fix& fix = fixes_[j];
+    detections_now_[i * m + j] = MarkerCarriers::detection(fix);
+    ranges_now_[i * m + j] = std::numeric_limits<double>::quiet_NaN();
     if (fix.faces == 0) continue;
     ranges_now_[i * m + j] = fix.centre.norm();  // l_ij (7), from the image
-    d.seen = 1;
-    d.faces = static_cast<std::uint8_t>(std::min(fix.faces, 255));
-    d.reprojection_error = static_cast<float>(fix.reprojection_error);
     remembered_[i][j] = believed + to_world * fix.centre;
     ++seen;
   }
-  for (const MarkerSighting& s : sightings) {
-    const int j = carriers_->target_of(s.id);
-    if (j >= 0 && fixes_[static_cast<std::size_t>(j)].faces > 0)
-      seen_[i].push_back({j, s.corners, ranges_now_[i * m + static_cast<std::size_t>(j)]});
-  }
+  carriers_->outlines(sightings, fixes_, seen_[i]);
   return seen;
 }
 

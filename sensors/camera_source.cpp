@@ -82,6 +82,24 @@ void MarkerCarriers::locate(const std::vector<MarkerSighting>& sightings, std::v
     }
 }
 
+RangeDetection MarkerCarriers::detection(const Fix& fix) {
+  RangeDetection d;
+  d.seen = fix.faces > 0;
+  d.faces = static_cast<std::uint8_t>(std::min(fix.faces, 255));
+  d.reprojection_error = fix.faces > 0 ? static_cast<float>(fix.reprojection_error) : 0.f;
+  return d;
+}
+
+void MarkerCarriers::outlines(const std::vector<MarkerSighting>& sightings, const std::vector<Fix>& fixes,
+                              std::vector<MarkerOutline>& out) const {
+  out.clear();
+  for (const MarkerSighting& s : sightings) {
+    const int j = target_of(s.id);
+    if (j >= 0 && fixes[static_cast<std::size_t>(j)].faces > 0)
+      out.push_back({j, s.corners, fixes[static_cast<std::size_t>(j)].centre.norm()});
+  }
+}
+
 cv::Mat annotate_camera_image(const cv::Mat& image, int agent, std::int64_t k, const std::vector<MarkerOutline>& found,
                               std::size_t targets) {
   cv::Mat out;
@@ -431,23 +449,15 @@ void CameraSource::capture() {
     carriers_->locate(sightings, fixes_, tally);
     counts_.unknown_markers += tally.unknown;
     counts_.absurd += tally.absurd;
-    eye.found.clear();
     for (std::size_t j = 0; j < m; ++j) {
       const MarkerCarriers::Fix& fix = fixes_[j];
       if (fix.faces == 0) continue;
       frame_.ranges[i * m + j] = fix.centre.norm();  // l_ij (7), measured instead of computed from poses
       frame_.range_valid[i * m + j] = 1;
-      RangeDetection& d = frame_.detections[i * m + j];
-      d.seen = 1;
-      d.faces = static_cast<std::uint8_t>(std::min(fix.faces, 255));
-      d.reprojection_error = static_cast<float>(fix.reprojection_error);
+      frame_.detections[i * m + j] = MarkerCarriers::detection(fix);
       ++counts_.sightings;
     }
-    for (const MarkerSighting& s : sightings) {
-      const int j = carriers_->target_of(s.id);
-      if (j >= 0 && frame_.range_valid[i * m + static_cast<std::size_t>(j)])
-        eye.found.push_back({j, s.corners, frame_.ranges[i * m + static_cast<std::size_t>(j)]});
-    }
+    carriers_->outlines(sightings, fixes_, eye.found);
   }
 }
 

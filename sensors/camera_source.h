@@ -60,6 +60,13 @@ class MarkerRanger {
   cv::Mat gray_;
 };
 
+/// A marker drawn on an image for people: its corners and its target's range.
+struct MarkerOutline {
+  int target = 0;
+  std::array<cv::Point2f, 4> corners{};
+  double range = 0;
+};
+
 /// Which marker is on which target, and how far behind the face its centre is. A flat marker (carrier_size 0)
 /// is ranged to its own centre; on a cube of edge carrier_size the target's centre lies half an edge behind each
 /// face, along the face's normal, and the faces found are averaged.
@@ -79,6 +86,11 @@ class MarkerCarriers {
   };
   /// One Fix per target from one image's sightings (fixes is resized to the targets).
   void locate(const std::vector<MarkerSighting>& sightings, std::vector<Fix>& fixes, Tally& tally) const;
+  /// What a fix is in a frame's detections (seen, faces, mean reprojection error).
+  static RangeDetection detection(const Fix& fix);
+  /// The sightings of targets that were fixed, each with its target's range (|centre|), for annotate_camera_image.
+  void outlines(const std::vector<MarkerSighting>& sightings, const std::vector<Fix>& fixes,
+                std::vector<MarkerOutline>& out) const;
   /// The target a marker id is on; -1 for none.
   int target_of(int id) const { return id >= 0 && id < static_cast<int>(target_of_.size()) ? target_of_[id] : -1; }
   std::size_t targets() const { return targets_; }
@@ -87,13 +99,6 @@ class MarkerCarriers {
   std::vector<int> target_of_;
   std::size_t targets_;
   double half_ = 0;
-};
-
-/// A marker drawn on an image for people: its corners and its target's range.
-struct MarkerOutline {
-  int target = 0;
-  std::array<cv::Point2f, 4> corners{};
-  double range = 0;
 };
 
 /// `image` (grey or BGR) with the markers found outlined, each target's range beside its first marker, and the
