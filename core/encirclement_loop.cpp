@@ -12,7 +12,9 @@ namespace encircle {
 
 EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
     : gains_(gains), gamma_(setup.target_weights),
-      estimator_(make_estimator(gains, setup.center_estimate, Vec3::Zero())), radius_(gains), screen_(gains) {
+      estimator_(make_estimator(gains, setup.center_estimate, Vec3::Zero())), radius_(gains), screen_(gains),
+      tracks_(gains, setup.target_weights.size(), setup.center_estimate), ranged_(setup.target_weights.size(), 0),
+      psi_j_(setup.target_weights.size(), 0.0), psi_var_(setup.target_weights.size(), 0.0) {
   last_.center_estimate = setup.center_estimate;
 }
 
@@ -24,6 +26,7 @@ void EncirclementLoop::set_gains(const Gains& gains) {
   gains_ = gains;
   radius_.set_gains(gains);
   screen_.set_gains(gains);
+  tracks_.set_gains(gains);
 }
 
 const StepResult& EncirclementLoop::step(const Frame& f) {
@@ -58,11 +61,46 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   const Vec3 p12 = x_then[0] - x_then[1];  // §2.1, of the ranges' step
 
   out.flags |= screen_.screen(f, usable_);
-  bool measured = m > 0 && then_known;
+  // psi_j (8) of every target both agents ranged (range_ok and passed the screen); the tracks learn from each.
+  std::size_t ranged = 0;
+  for (std::size_t j = 0; j < m; ++j) {
+    ranged_[j] = then_known && usable_[j] && usable_[m + j];
+    if (!ranged_[j]) continue;
+    psi_j_[j] = target_output(x_then[0], x_then[1], f.range(0, j), f.range(1, j));
+    psi_var_[j] = TargetTracks::psi_variance(gains_, f.range(0, j), f.range(1, j));
+    ++ranged;
+  }
+  tracks_.step(p12, psi_j_, psi_var_, ranged_);
+  const bool every_target = m > 0 && ranged == m;
+  // Decision (partial ranges, docs/decisions.md): a step with only some targets ranged by both agents measures the
+  // centre once the tracks have located every target (their shape is known), or before the radius has any
+  // requirement (the blind start: a guess of C_hat is all there is, and a camera pointed at it may never see every
+  // target at once).
+  const bool shape_known = tracks_.all_located();
+  bool measured = every_target || (ranged > 0 && (shape_known || !radius_.started()));
   double psi = 0.0;
-  for (std::size_t j = 0; j < m && measured; ++j) {
-    measured = usable_[j] && usable_[m + j];  // range_ok and passed the screen
-    if (measured) psi += gamma_[j] * target_output(x_then[0], x_then[1], f.range(0, j), f.range(1, j));  // (8)-(9)
+  if (every_target) {
+    for (std::size_t j = 0; j < m; ++j) psi += gamma_[j] * psi_j_[j];  // (9)
+  } else if (measured) {
+    if (shape_known) {
+      // (9) with each unranged target's psi_j from its track, p12^T s_hat_j; the targets ranged give their own, as
+      // on a step with every range. The error is the unranged tracks' alone, weighted by gamma_j, and the
+      // measurement does not jump as targets come and go: the RLS with forgetting 0.1 reads an error that flips
+      // sign between steps of nearly parallel p12 as a large one across p12 (docs/decisions.md).
+      for (std::size_t j = 0; j < m; ++j)
+        psi += gamma_[j] * (ranged_[j] ? psi_j_[j] : p12.dot(tracks_.position(j)));
+    } else {
+      // The blind start: the centre of the targets ranged, the best there is until the tracks know the shape.
+      double weight = 0.0;
+      for (std::size_t j = 0; j < m; ++j) {
+        if (!ranged_[j]) continue;
+        psi += gamma_[j] * psi_j_[j];
+        weight += gamma_[j];
+      }
+      psi /= weight;
+    }
+    measured = std::isfinite(psi);  // gamma_j of the targets ranged all 0: nothing measured after all
+    if (measured) out.flags |= kPartialRanges;
   }
   out.psi = measured ? psi : std::numeric_limits<double>::quiet_NaN();
 
@@ -75,9 +113,30 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   if (est.trained) out.flags |= kFwnnTrained;
   if (est.step_condition_violated) out.flags |= kFwnnStepConditionViolated;
 
-  double radius;
-  if (measured) {
+  // The farthest target from C_hat (19): from the ranges where both agents ranged it, from its track where they
+  // did not. With a target neither ranged nor located there is no requirement: the radius is held.
+  bool requirement_known = every_target;
+  if (every_target) {
     out.radius_requirement = radius_requirement(f, x_then, est.center, gains_.conservative_mirror);
+  } else if (measured) {
+    requirement_known = true;
+    double worst = 0.0;
+    for (std::size_t j = 0; j < m && requirement_known; ++j) {
+      if (ranged_[j]) {
+        worst = std::max(worst, target_distance_from_center(x_then[0], x_then[1], est.center, f.range(0, j),
+                                                            f.range(1, j), gains_.conservative_mirror));
+      } else if (tracks_.located(j)) {
+        // Two standard deviations beyond where the track puts it: a hidden target may have walked.
+        const Vec3 d = tracks_.position(j) - est.center;
+        worst = std::max(worst, std::hypot(d.x(), d.y()) + 2.0 * tracks_.planar_std(j));
+      } else {
+        requirement_known = false;
+      }
+    }
+    if (requirement_known) out.radius_requirement = worst;
+  }
+  double radius;
+  if (requirement_known) {
     radius = radius_.update(out.radius_requirement);  // (19)
   } else {
     out.radius_requirement = last_.radius_requirement;

@@ -4,6 +4,7 @@
 #include "core/gains.h"
 #include "core/radius.h"
 #include "core/range_screen.h"
+#include "core/target_tracks.h"
 #include "core/types.h"
 
 #include <vector>
@@ -15,15 +16,18 @@ struct LoopSetup {
   std::vector<double> target_weights;   ///< gamma_j, sum 1; size M
 };
 
-/// Missing ranges (masked or non-finite) never reach the arithmetic. On such a step:
+/// Missing ranges (masked or non-finite) never reach the arithmetic. psi_j (8) needs both agents' ranges to target
+/// j. A step on which no target is ranged by both agents:
 /// - the estimator predicts only: C_hat(k) = C_hat(k-1) + h_hat(k-1), xi is held;
 /// - no displacement output is formed, so the FWNN neither trains on this step nor on the next (dpsi needs two
 ///   consecutive measured psi); it keeps predicting from the last observed dpsi;
-/// - the radius is held at r(k-1) (b before any measurement);
+/// - the radius is held at r(k-1) (before any requirement: the blind start below);
 /// - the controller runs on the predicted centre, so the agents keep circling.
+/// A step on which some targets are ranged by both agents and some are not (a camera's occluded target, a
+/// dropout) measures the centre from those that are, with the group's shape from the targets' tracks
+/// (target_tracks.h; flagged kPartialRanges); the radius takes a target not ranged from its track, and is held while
+/// a target has never been located. A step with every target ranged is the paper's (9), unchanged.
 /// A range the screen catches (frozen or jumping sensor, range_screen.h) is missing in the same sense, and flagged.
-/// psi_j needs both agents' ranges to target j and psi sums over every target, so one missing range makes the
-/// whole step a prediction step: a partial sum would measure the centre of a different set of targets.
 class EncirclementLoop {
  public:
   EncirclementLoop(const Gains& gains, const LoopSetup& setup);
@@ -48,6 +52,10 @@ class EncirclementLoop {
   RadiusRule radius_;
   RangeScreen screen_;
   std::vector<std::uint8_t> usable_;  ///< ranges that passed the screen this step
+  TargetTracks tracks_;
+  std::vector<std::uint8_t> ranged_;  ///< targets ranged by both agents this step
+  std::vector<double> psi_j_;         ///< their psi_j (8)
+  std::vector<double> psi_var_;       ///< and its variance (TargetTracks::psi_variance)
   double blind_radius_ = 0.0;         ///< r before the first step with every range (0: not yet needed)
   /// The agents' positions of the last kMaxRangeAge + 1 steps, at [k % size] with their k: ranges that are
   /// range_age steps old are paired with the positions of their own step.

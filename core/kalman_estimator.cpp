@@ -13,6 +13,10 @@ KalmanEstimator::KalmanEstimator(const Gains& g, const Vec3& center, const Vec3&
 }
 
 EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured) {
+  return step(p12, psi, measured, g_.kalman_measurement_noise * g_.kalman_measurement_noise);
+}
+
+EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance) {
   if (started_) {
     // Predict: C(k) = C(k-1) + h(k-1), h(k) = h(k-1) + noise.
     x_.head<3>() += x_.tail<3>();
@@ -30,7 +34,7 @@ EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured) 
     Vec6 h;
     h << p12, Vec3::Zero();
     const Vec6 ph = p_ * h;
-    const double r = g_.kalman_measurement_noise * g_.kalman_measurement_noise;
+    const double r = psi_variance;
     const double s = h.dot(ph) + r;
     if (s > 0 && std::isfinite(s)) {
       const Vec6 k = ph / s;

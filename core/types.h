@@ -59,7 +59,7 @@ struct Frame {
 
 /// Bits of StepResult::flags.
 enum StepFlag : std::uint32_t {
-  kMeasurementUsed = 1u << 0,     ///< every range was valid: the estimator corrected on psi(k)
+  kMeasurementUsed = 1u << 0,     ///< some target was ranged by both agents: the estimator corrected on psi(k)
   kFwnnTrained = 1u << 1,         ///< a displacement output existed, the FWNN took a gradient step (12)
   kRadiusHeld = 1u << 2,          ///< no new radius requirement this step; r(k) = r(k-1)
   kAgent1Saturated = 1u << 3,     ///< |u_1| was clipped to the speed limit (Assumption 1)
@@ -70,6 +70,8 @@ enum StepFlag : std::uint32_t {
   kRangeFrozen = 1u << 8,         ///< a range repeated bit for bit while its agent moved: treated as missing
   kRangeJump = 1u << 9,           ///< a range changed more than motion allows: treated as missing this step
   kRadiusBound = 1u << 10,        ///< r(k) was cut to gains.radius_max: the clearance b is not assured this step
+  kPartialRanges = 1u << 11,      ///< some targets were not ranged by both agents: psi(k) from the others and the
+                                  ///< group's shape (EncirclementLoop)
 };
 
 /// Everything the loop computed at step k, and the errors of ALGORITHM.md §3.

@@ -26,7 +26,7 @@ const std::pair<std::uint32_t, const char*> kFlagNames[] = {
     {kAgent2Saturated, "agent2_saturated"},   {kClearanceUnderB, "clearance_under_b"},
     {kFwnnStepConditionViolated, "fwnn_step_condition_violated"}, {kInputRejected, "input_rejected"},
     {kRangeFrozen, "range_frozen"},           {kRangeJump, "range_jump"},
-    {kRadiusBound, "radius_bound"},
+    {kRadiusBound, "radius_bound"},           {kPartialRanges, "partial_ranges"},
 };
 
 // Reading helpers: each names the JSON path of what it reads.

@@ -1,6 +1,7 @@
 // The composed loop against the paper's reported behaviour and the project's safety requirements.
 #include "core/encirclement_loop.h"
 #include "core/range_screen.h"
+#include "core/target_tracks.h"
 #include "simulation_support.h"
 
 #include <Eigen/Eigenvalues>
@@ -84,10 +85,11 @@ TEST(Loop, MissingRangesPredictOnlyAndHoldTheRadiusWithoutNaN) {
     before = loop.step(sim.frame());
     sim.apply(before.commands);
   }
-  // Step 100: one range masked, one NaN, one negative: a prediction step.
+  // Step 100: agent 1's ranges masked, NaN and negative: no target is ranged by both agents, a prediction step.
   Frame f = sim.frame();
-  f.range_valid[1] = 0;
-  f.ranges[3] = std::nan("");
+  f.range_valid[0] = 0;
+  f.ranges[1] = std::nan("");
+  f.ranges[2] = -1.0;
   StepResult gap = loop.step(f);
   EXPECT_FALSE(gap.has(kMeasurementUsed));
   EXPECT_FALSE(gap.has(kFwnnTrained));
@@ -238,7 +240,9 @@ TEST(Faults, InjectedFaultsAreCaughtFlaggedAndPredictedThrough) {
       ASSERT_TRUE(r.center_estimate.allFinite() && r.commands[0].allFinite() && r.commands[1].allFinite()) << r.k;
       if (r.has(kRangeFrozen)) {
         frozen.push_back(r.k);
-        EXPECT_FALSE(r.has(kMeasurementUsed)) << r.k;  // a frozen range never reaches the estimator
+        // A frozen range never reaches the estimator: its target is unranged; the others may measure the centre
+        // through the targets' tracks (docs/decisions.md, "Partial ranges").
+        EXPECT_TRUE(!r.has(kMeasurementUsed) || r.has(kPartialRanges)) << r.k;
       }
       if (r.has(kRangeJump)) jumps.push_back(r.k);
       predicted += !r.has(kMeasurementUsed);
@@ -381,6 +385,74 @@ TEST(Loop, RangesOlderThanTheRunAreNotUsed) {
   f.k = 40;
   f.range_age = 20;  // beyond the 16 steps kept
   EXPECT_FALSE(loop.step(f).has(kMeasurementUsed));
+}
+
+}  // namespace
+}  // namespace encircle
+
+namespace encircle {
+namespace {
+
+/// The simulator's frames with one target unranged by both agents on every step, a different one each step (a
+/// camera's occlusions, at their worst): no step has every range.
+class OneTargetHidden final : public LoopPort {
+ public:
+  explicit OneTargetHidden(const Scenario& s) : sim_(s) {}
+  const Frame& frame() const override {
+    out_ = sim_.frame();
+    const std::size_t m = out_.target_count(), hidden = static_cast<std::size_t>(out_.k) % m;
+    out_.range_valid[hidden] = out_.range_valid[m + hidden] = 0;
+    return out_;
+  }
+  void apply(const std::array<Vec3, 2>& u) override { sim_.apply(u); }
+
+ private:
+  Simulator sim_;
+  mutable Frame out_;
+};
+
+TEST(Loop, StepsWithSomeTargetsUnrangedStillMeasureTheCentre) {
+  // docs/decisions.md, "Partial ranges": before it, this run never corrected once (every step lacks a target).
+  const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  const RunStatistics exact = test::run_closed_loop(s, 300);
+  OneTargetHidden port(s);
+  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()});
+  int measured = 0, partial = 0;
+  for (std::int64_t k = 0; k < 300; ++k)
+    closed.step(port, [&](const Frame&, const StepResult& r) {
+      measured += r.has(kMeasurementUsed);
+      partial += r.has(kPartialRanges);
+    });
+  const RunStatistics hidden = closed.statistics();
+  std::printf("one target unranged each step: mean AS %.4f m (every range: %.4f m), %d of 300 steps corrected, least clearance %.3f m\n",
+              hidden.as_error_mean(), exact.as_error_mean(), measured, hidden.clearance_min);
+  EXPECT_EQ(measured, 300);
+  EXPECT_EQ(partial, 300);
+  EXPECT_LT(hidden.as_error_mean(), exact.as_error_mean() + 0.05);
+  EXPECT_GT(hidden.clearance_min, s.gains.b);
+}
+
+TEST(TargetTracks, ATargetRangedFromTurningDirectionsIsLocatedAndAHiddenOneIsLostInTime) {
+  Gains g;
+  TargetTracks tracks(g, 2, Vec3(0, 0, 0.5));
+  const Vec3 s0(1.0, -0.5, 0.5), s1(-0.7, 0.8, 0.5);
+  std::vector<double> psi(2), var(2, 0.01 * 0.01);
+  std::vector<std::uint8_t> ranged{1, 1};
+  for (int k = 0; k < 80; ++k) {
+    const double a = 0.13 * k;  // p12 turning as the agents circle
+    const Vec3 p12(4.0 * std::cos(a), 4.0 * std::sin(a), 0.0);
+    psi = {p12.dot(s0), p12.dot(s1)};  // (8)
+    ranged[1] = k < 20;                // target 1 hidden from step 20 on
+    tracks.step(p12, psi, var, ranged);
+    if (k == 19) {
+      EXPECT_TRUE(tracks.all_located());
+      EXPECT_LT((tracks.position(1) - s1).head<2>().norm(), 0.02);
+    }
+  }
+  EXPECT_TRUE(tracks.located(0));
+  EXPECT_LT((tracks.position(0) - s0).head<2>().norm(), 0.02);
+  EXPECT_FALSE(tracks.located(1));  // 60 steps unseen (6 s at 10 Hz): its uncertainty has outgrown kLocatedStd
+  EXPECT_GT(tracks.planar_std(1), TargetTracks::kLocatedStd);
 }
 
 }  // namespace

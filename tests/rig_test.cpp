@@ -402,10 +402,10 @@ TEST(LiveCameraRig, AStreamCutMidRunIsFlaggedAndResumes) {
   };
   ASSERT_TRUE(stream_for(10, [&] { return source.started(); })) << source.status().dump();
   int ranged = 0;
-  stream_for(1.0, [&] {
+  stream_for(3.0, [&] {  // about 1 s; more when the machine is loaded and the decoder drops images
     ranged += source.frame().range_ok(0, 0);
     source.apply({Vec3::Zero(), Vec3::Zero()});
-    return false;
+    return ranged > 3;
   });
   EXPECT_GT(ranged, 3);
   // The cut: flagged on the first step after frame_timeout.

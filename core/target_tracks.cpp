@@ -1,0 +1,39 @@
+#include "core/target_tracks.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace encircle {
+
+TargetTracks::TargetTracks(const Gains& g, std::size_t targets, const Vec3& start)
+    : filters_(targets, KalmanEstimator(g, start, Vec3::Zero())), positions_(targets, start),
+      planar_std_(targets, std::numeric_limits<double>::infinity()) {}
+
+void TargetTracks::set_gains(const Gains& g) {
+  for (KalmanEstimator& f : filters_) f.set_gains(g);
+}
+
+double TargetTracks::psi_variance(const Gains& g, double l1, double l2) {
+  const double e = kRangeRelativeStd;
+  return g.kalman_measurement_noise * g.kalman_measurement_noise + e * e * (l1 * l1 * l1 * l1 + l2 * l2 * l2 * l2);
+}
+
+void TargetTracks::step(const Vec3& p12, const std::vector<double>& psi_j, const std::vector<double>& psi_var,
+                        const std::vector<std::uint8_t>& ranged) {
+  for (std::size_t j = 0; j < filters_.size(); ++j) {
+    const EstimatorStep s = filters_[j].step(p12, psi_j[j], ranged[j] != 0, psi_var[j]);
+    positions_[j] = s.center;
+    // Largest eigenvalue of the 2x2 ground-plane block, closed form.
+    const Mat3& c = s.covariance;
+    const double mean = 0.5 * (c(0, 0) + c(1, 1));
+    const double half_gap = std::sqrt(0.25 * (c(0, 0) - c(1, 1)) * (c(0, 0) - c(1, 1)) + c(0, 1) * c(0, 1));
+    planar_std_[j] = std::sqrt(std::max(0.0, mean + half_gap));
+  }
+}
+
+bool TargetTracks::all_located() const {
+  return std::all_of(planar_std_.begin(), planar_std_.end(), [](double s) { return s <= kLocatedStd; });
+}
+
+}  // namespace encircle

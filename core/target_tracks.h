@@ -1,0 +1,50 @@
+#pragma once
+// Each target's own position, tracked from the ranges that reach it, so that a step on which some targets are
+// not ranged by both agents still measures the centre (beyond the paper, docs/decisions.md "Partial ranges").
+//
+// Target j ranged by both agents gives psi_j = p12^T s_j (8): the same scalar measurement the centre gets from
+// (9), of one target. Each track is the constant-velocity Kalman filter of kalman_estimator.h on it (the gains'
+// kalman_* noises), with the variance of psi_j from its ranges, so a target keeps its own walk while it is hidden,
+// its uncertainty grows, and a far target's range counts for less. The tracks are not the centre estimate; they give
+// the group's shape: target j's offset from the group's centre, delta_j = s_hat_j - sum_i gamma_i s_hat_i.
+#include "core/gains.h"
+#include "core/kalman_estimator.h"
+#include "core/types.h"
+
+#include <cstdint>
+#include <vector>
+
+namespace encircle {
+
+class TargetTracks {
+ public:
+  /// A track is "located" while the standard deviation of its ground-plane position is at most this, in every
+  /// direction: the error a shape may carry into the centre, weighted by gamma_j (a fraction of the group's size).
+  static constexpr double kLocatedStd = 0.25;  // [m]
+
+  TargetTracks(const Gains& g, std::size_t targets, const Vec3& start);
+  void set_gains(const Gains& g);
+
+  /// The variance of psi_j (8) from ranges l1, l2 [m^4]: psi_j moves by l1 dl1 - l2 dl2, and a range's error
+  /// grows with the range (a camera's with its square; kRangeRelativeStd of it here), on top of the
+  /// estimator's own measurement noise.
+  static constexpr double kRangeRelativeStd = 0.01;
+  static double psi_variance(const Gains& g, double l1, double l2);
+
+  /// One step of every track: predicted, and corrected on psi_j = p12^T s_j (8) with its variance where ranged[j].
+  void step(const Vec3& p12, const std::vector<double>& psi_j, const std::vector<double>& psi_var,
+            const std::vector<std::uint8_t>& ranged);
+
+  bool located(std::size_t j) const { return planar_std_[j] <= kLocatedStd; }
+  bool all_located() const;
+  const Vec3& position(std::size_t j) const { return positions_[j]; }
+  /// The largest standard deviation of target j's ground-plane position [m].
+  double planar_std(std::size_t j) const { return planar_std_[j]; }
+
+ private:
+  std::vector<KalmanEstimator> filters_;
+  std::vector<Vec3> positions_;
+  std::vector<double> planar_std_;
+};
+
+}  // namespace encircle
