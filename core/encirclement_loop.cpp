@@ -13,7 +13,7 @@ namespace encircle {
 EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
     : gains_(gains), gamma_(setup.target_weights),
       estimator_(make_estimator(gains, setup.center_estimate, Vec3::Zero())), radius_(gains), screen_(gains),
-      tracks_(gains, setup.target_weights.size(), setup.center_estimate), ranged_(setup.target_weights.size(), 0),
+      ranged_(setup.target_weights.size(), 0),
       psi_j_(setup.target_weights.size(), 0.0), psi_var_(setup.target_weights.size(), 0.0) {
   last_.center_estimate = setup.center_estimate;
 }
@@ -26,7 +26,7 @@ void EncirclementLoop::set_gains(const Gains& gains) {
   gains_ = gains;
   radius_.set_gains(gains);
   screen_.set_gains(gains);
-  tracks_.set_gains(gains);
+  if (tracks_) tracks_->set_gains(gains);
 }
 
 const StepResult& EncirclementLoop::step(const Frame& f) {
@@ -70,13 +70,16 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     psi_var_[j] = TargetTracks::psi_variance(gains_, f.range(0, j), f.range(1, j));
     ++ranged;
   }
-  tracks_.step(p12, psi_j_, psi_var_, ranged_);
   const bool every_target = m > 0 && ranged == m;
+  // The tracks start on the first step that lacks a range, from C_hat(k-1): a run whose ranges never miss pays
+  // nothing for them (they cost as much as the loop's step itself).
+  if (!every_target && !tracks_) tracks_.emplace(gains_, m, last_.center_estimate);
+  if (tracks_) tracks_->step(p12, psi_j_, psi_var_, ranged_);
   // Decision (partial ranges, docs/decisions.md): a step with only some targets ranged by both agents measures the
   // centre once the tracks have located every target (their shape is known), or before the radius has any
   // requirement (the blind start: a guess of C_hat is all there is, and a camera pointed at it may never see every
   // target at once).
-  const bool shape_known = tracks_.all_located();
+  const bool shape_known = tracks_ && tracks_->all_located();
   bool measured = every_target || (ranged > 0 && (shape_known || !radius_.started()));
   double psi = 0.0;
   if (every_target) {
@@ -88,7 +91,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       // measurement does not jump as targets come and go: the RLS with forgetting 0.1 reads an error that flips
       // sign between steps of nearly parallel p12 as a large one across p12 (docs/decisions.md).
       for (std::size_t j = 0; j < m; ++j)
-        psi += gamma_[j] * (ranged_[j] ? psi_j_[j] : p12.dot(tracks_.position(j)));
+        psi += gamma_[j] * (ranged_[j] ? psi_j_[j] : p12.dot(tracks_->position(j)));
     } else {
       // The blind start: the centre of the targets ranged, the best there is until the tracks know the shape.
       double weight = 0.0;
@@ -125,10 +128,10 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       if (ranged_[j]) {
         worst = std::max(worst, target_distance_from_center(x_then[0], x_then[1], est.center, f.range(0, j),
                                                             f.range(1, j), gains_.conservative_mirror));
-      } else if (tracks_.located(j)) {
+      } else if (tracks_ && tracks_->located(j)) {
         // Two standard deviations beyond where the track puts it: a hidden target may have walked.
-        const Vec3 d = tracks_.position(j) - est.center;
-        worst = std::max(worst, std::hypot(d.x(), d.y()) + 2.0 * tracks_.planar_std(j));
+        const Vec3 d = tracks_->position(j) - est.center;
+        worst = std::max(worst, std::hypot(d.x(), d.y()) + 2.0 * tracks_->planar_std(j));
       } else {
         requirement_known = false;
       }

@@ -7,6 +7,7 @@
 #include "core/target_tracks.h"
 #include "core/types.h"
 
+#include <optional>
 #include <vector>
 
 namespace encircle {
@@ -52,7 +53,7 @@ class EncirclementLoop {
   RadiusRule radius_;
   RangeScreen screen_;
   std::vector<std::uint8_t> usable_;  ///< ranges that passed the screen this step
-  TargetTracks tracks_;
+  std::optional<TargetTracks> tracks_;  ///< from the first step lacking a range
   std::vector<std::uint8_t> ranged_;  ///< targets ranged by both agents this step
   std::vector<double> psi_j_;         ///< their psi_j (8)
   std::vector<double> psi_var_;       ///< and its variance (TargetTracks::psi_variance)
