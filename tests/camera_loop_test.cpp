@@ -135,7 +135,7 @@ TEST(CameraLoop, ThePaperScenarioClosesTheLoopOnRenderedImages) {
     EXPECT_LE(run.ranges.missing_share(), 0.20);
     EXPECT_LT(run.stats.as_error_mean(), 0.15);  // after step 50
     // The paper's RLS (forgetting 0.1) turns one step's camera noise along p12 into a jump across it now and then
-    // (0.60 m once in this run); the Kalman filter stays below the 0.5 m on every step.
+    // (0.44 m at most in this run, 0.60 m in others); the Kalman filter stays below the 0.5 m on every step.
     EXPECT_LT(run.stats.as_error_max, e == EstimatorKind::kalman ? 0.5 : 1.0);
     EXPECT_EQ(run.steps_closer_than_b, 0);
     EXPECT_GE(run.stats.clearance_min, 0.8);
