@@ -25,9 +25,10 @@ struct LoopSetup {
 /// - the radius is held at r(k-1) (before any requirement: the blind start below);
 /// - the controller runs on the predicted centre, so the agents keep circling.
 /// A step on which some targets are ranged by both agents and some are not (a camera's occluded target, a
-/// dropout) measures the centre from those that are, with the group's shape from the targets' tracks
-/// (target_tracks.h; flagged kPartialRanges); the radius takes a target not ranged from its track, and is held while
-/// a target has never been located. A step with every target ranged is the paper's (9), unchanged.
+/// dropout) is measured (flagged kPartialRanges) once every target's track is located (target_tracks.h): (9) with
+/// each unranged target's psi_j from its track; or, before the radius has had any requirement, as the centre of the
+/// targets ranged; otherwise it predicts as above. The radius takes a target not ranged from its track, and is held
+/// while a target is not located. A step with every target ranged is the paper's (9), unchanged.
 /// A range the screen catches (frozen or jumping sensor, range_screen.h) is missing in the same sense, and flagged.
 class EncirclementLoop {
  public:
@@ -57,7 +58,7 @@ class EncirclementLoop {
   std::vector<std::uint8_t> ranged_;  ///< targets ranged by both agents this step
   std::vector<double> psi_j_;         ///< their psi_j (8)
   std::vector<double> psi_var_;       ///< and its variance (TargetTracks::psi_variance)
-  double blind_radius_ = 0.0;         ///< r before the first step with every range (0: not yet needed)
+  double blind_radius_ = 0.0;         ///< r before the first radius requirement (0: not yet needed)
   /// The agents' positions of the last kMaxRangeAge + 1 steps, at [k % size] with their k: ranges that are
   /// range_age steps old are paired with the positions of their own step.
   struct PastAgents {

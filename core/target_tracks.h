@@ -5,8 +5,8 @@
 // Target j ranged by both agents gives psi_j = p12^T s_j (8): the same scalar measurement the centre gets from
 // (9), of one target. Each track is the constant-velocity Kalman filter of kalman_estimator.h on it (the gains'
 // kalman_* noises), with the variance of psi_j from its ranges, so a target keeps its own walk while it is hidden,
-// its uncertainty grows, and a far target's range counts for less. The tracks are not the centre estimate; they give
-// the group's shape: target j's offset from the group's centre, delta_j = s_hat_j - sum_i gamma_i s_hat_i.
+// its uncertainty grows, and a far target's range counts for less. The tracks are not the centre estimate: they
+// stand in for a target's psi_j on a step it is not ranged, p12^T s_hat_j.
 #include "core/gains.h"
 #include "core/kalman_estimator.h"
 #include "core/types.h"
