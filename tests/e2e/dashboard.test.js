@@ -254,11 +254,11 @@ test('a page opened late plots the run from step 0', async () => {
   const binaryFrames = [];
   late.on('websocket', (ws) => ws.on('framereceived', (f) => { if (typeof f.payload !== 'string') binaryFrames.push(f.payload.length); }));
   await late.goto(`http://127.0.0.1:${port}/`);
-  await until('history plotted', () => late.evaluate(() => {
+  // Read the steps in the same evaluation that sees them: with --repeat the run may begin again right after.
+  const xs = await until('history plotted', () => late.evaluate(() => {
     const xs = window.encircle.plotData('plot-as')[0];
-    return xs.length > 150 && xs[0] === 0;
+    return xs.length > 150 && xs[0] === 0 ? Array.from(xs) : null;
   }));
-  const xs = await late.evaluate(() => window.encircle.plotData('plot-as')[0]);
   assert.ok(xs.every((k, i) => i === 0 || k === xs[i - 1] + 1), 'every step from 0, none missing');
   assert.ok(binaryFrames.length >= 1, 'the history arrived as compressed binary frames');
   assert.ok(binaryFrames[0] < xs.length * 40, `a compressed part of ${binaryFrames[0]} bytes for ${xs.length} steps`);
@@ -436,7 +436,15 @@ test('the plots: hover values, a zoom that survives playing, CSV and PNG export,
   await page.keyboard.press('f');
   await until('following', () => page.isChecked('#follow'));
   await until('whole run in view', () => page.evaluate(() => window.encircle.scale('plot-as').min <= 0));
-  // y past the start transient: the AS error's y range shrinks to the settled errors.
+  // y past the start transient: the AS error's y range shrinks to the settled errors. Paused well past the
+  // transient, so that a slow machine cannot measure across the run's --repeat restart.
+  await until('k >= 100', () => page.evaluate(() => window.encircle.latest().k >= 100), 30000);
+  await page.click('#pause');
+  await until('paused past the transient', () => page.evaluate(() => !window.encircle.latest().playing));
+  await until('the paused run in view', () => page.evaluate(() => {
+    const xs = window.encircle.plotData('plot-as')[0];
+    return xs.length > 60 && xs[0] === 0 && xs[xs.length - 1] === window.encircle.latest().k;
+  }));
   const yAll = await page.evaluate(() => window.encircle.scale('plot-as', 'y').max);
   await page.check('#skip-start');
   await until('y from k = 50', () => page.evaluate((y) => window.encircle.scale('plot-as', 'y').max < y / 2, yAll));
