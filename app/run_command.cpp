@@ -32,6 +32,7 @@ struct RunOptions {
   std::optional<std::int64_t> steps;
   std::optional<std::uint64_t> seed;
   std::string estimator;
+  std::string controller;
   std::int64_t settle = 50;
   bool summary = false;
 };
@@ -72,6 +73,8 @@ std::optional<RunOptions> parse(const std::vector<std::string>& args) {
       o.seed = static_cast<std::uint64_t>(n);
     } else if (a == "--estimator") {
       auto v = value(); if (!v) return std::nullopt; o.estimator = *v;
+    } else if (a == "--controller") {
+      auto v = value(); if (!v) return std::nullopt; o.controller = *v;
     } else if (a == "--settle") {
       auto v = value(); if (!v) return std::nullopt;
       if (!parse_integer(*v, 0, kMaxSteps, n)) {
@@ -108,7 +111,7 @@ void progress(std::int64_t done, std::int64_t total, double seconds) {
 void print_run_help(std::FILE* to) {
   std::fprintf(to,
                "usage: encircle run (--scenario FILE.json | --rig FILE.json) [--out LOG.jsonl|LOG.mcap] [--steps N] [--seed S]\n"
-               "                    [--estimator NAME] [--settle K] [--summary] [--save-frames DIR]\n"
+               "                    [--estimator NAME] [--controller NAME] [--settle K] [--summary] [--save-frames DIR]\n"
                "  --scenario FILE   a simulated run (docs/scenario-format.md)\n"
                "  --rig FILE        ranges from outside: pose streams (UDP, TUM files) or cameras (docs/sources.md);\n"
                "                    a live rig waits for its poses and needs --steps\n"
@@ -120,6 +123,10 @@ void print_run_help(std::FILE* to) {
                "                      paper   the paper's FWNN displacement predictor + RLS (12)-(15)\n"
                "                      kalman  constant-velocity Kalman filter on [C, h], same measurement (9)\n"
                "                    (default: the scenario's gains.estimator, else paper)\n"
+               "  --controller NAME agents' controller:\n"
+               "                      paper        the DASC (18) as published\n"
+               "                      feedforward  (18) steering to where the agent's point on the circle will be\n"
+               "                    (default: the scenario's gains.controller, else paper)\n"
                "  --settle K        summary errors count from step K on (default 50)\n"
                "  --summary         print one JSON object of headline figures to stdout\n"
                "  --save-frames DIR a scenario with a camera sensor: write each agent's rendered image of each step, the\n"
@@ -177,6 +184,10 @@ int run_command(const std::vector<std::string>& args) {
   }
   if (!opt->estimator.empty() && !parse_choice(opt->estimator, gains.estimator)) {
     std::fprintf(stderr, "encircle run: unknown estimator '%s' (known: paper, kalman)\n", opt->estimator.c_str());
+    return 2;
+  }
+  if (!opt->controller.empty() && !parse_choice(opt->controller, gains.controller)) {
+    std::fprintf(stderr, "encircle run: unknown controller '%s' (known: paper, feedforward)\n", opt->controller.c_str());
     return 2;
   }
   header.gains = gains;
@@ -304,6 +315,7 @@ int run_command(const std::vector<std::string>& args) {
     auto finite_or_null = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
     nlohmann::json s{{opt->rig.empty() ? "scenario" : "rig", opt->rig.empty() ? opt->scenario : opt->rig},
                      {"estimator", choice_name(gains.estimator)},
+                     {"controller", choice_name(gains.controller)},
                      {"seed", seed},
                      {"steps", stats.steps},
                      {"settle_step", stats.settle_step},
@@ -312,6 +324,7 @@ int run_command(const std::vector<std::string>& args) {
                      {"as_error_mean", stats.as_error_mean()},
                      {"center_error_max", stats.center_error_max},
                      {"center_error_mean", stats.center_error_mean()},
+                     {"agent_error_mean", stats.agent_error_mean()},
                      {"clearance_min", finite_or_null(stats.clearance_min)},
                      {"clearance_min_settled", finite_or_null(stats.clearance_min_settled)},
                      {"steps_under_b", stats.steps_under_b},

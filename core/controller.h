@@ -26,11 +26,19 @@ struct Commands {
 
 /// u_1 = beta (x_1 - C_hat + Upsilon) + h_hat, u_2 = beta (x_2 - C_hat - Upsilon) + h_hat (18), each clipped to
 /// |u_i| <= max_step (Assumption 1) along its own direction.
+///
+/// `upsilon_advance` = Upsilon(k + 1) - Upsilon(k), or zero for (18) as published. Beyond the paper: with
+/// e_1 = x_1 - C + Upsilon, (18) gives e_1(k+1) = (1 + beta) e_1(k) + dUpsilon + (h - h_hat), so the agents trail
+/// their points by |dUpsilon| / |beta| for good (about r rho pi / 0.85 = 0.3 m at the paper's gains). Steering to
+/// where the point will be (u_1 -= dUpsilon, u_2 += dUpsilon) removes that term and leaves the error dynamics
+/// (1 + beta), hence the proven range of beta (35), as they were; the AS error e_1 + e_2 does not see it at all.
 inline Commands dasc(const std::array<Vec3, 2>& x, const Vec3& center_estimate, const Vec3& upsilon,
-                     const Vec3& displacement_prediction, double beta, double max_step) {
+                     const Vec3& upsilon_advance, const Vec3& displacement_prediction, double beta, double max_step) {
   Commands out;
   out.u[0] = beta * (x[0] - center_estimate + upsilon) + displacement_prediction;  // (18)
   out.u[1] = beta * (x[1] - center_estimate - upsilon) + displacement_prediction;  // (18)
+  out.u[0] -= upsilon_advance;
+  out.u[1] += upsilon_advance;
   for (int i = 0; i < 2; ++i) {
     const double n = out.u[i].norm();
     if (n > max_step) {

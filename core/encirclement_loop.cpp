@@ -164,15 +164,23 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     radius = gains_.radius_max;
     out.flags |= kRadiusBound;
   }
-  out.upsilon = preset_trajectory(radius, gains_.rho, f.k, x1, center);
-  if (gains_.vertical_excitation > 0.0) {
-    // Beyond the paper: with both agents at one height p12 has no z component and C's z is never observed
-    // (ALGORITHM.md §5). Opposite height offsets (agent 1 at C - Upsilon + e, agent 2 at C + Upsilon - e) give
-    // p12 a z component of 2 a sin(2 pi k / T) and leave the AS error x_1 + x_2 - 2C untouched.
-    out.upsilon.z() -= gains_.vertical_excitation *
-                       std::sin(2.0 * M_PI * static_cast<double>(f.k) / gains_.vertical_excitation_period);
-  }
-  const Commands cmd = dasc(f.agents, center, out.upsilon, h, gains_.beta, gains_.max_step);  // (18)
+  // Upsilon at step k for agent 1 at `from` (its elevation from C_hat sets Upsilon's tilt).
+  const auto upsilon_at = [&](std::int64_t k, const Vec3& from) {
+    Vec3 u = preset_trajectory(radius, gains_.rho, k, from, center);
+    if (gains_.vertical_excitation > 0.0) {
+      // Beyond the paper: with both agents at one height p12 has no z component and C's z is never observed
+      // (ALGORITHM.md §5). Opposite height offsets (agent 1 at C - Upsilon + e, agent 2 at C + Upsilon - e) give
+      // p12 a z component of 2 a sin(2 pi k / T) and leave the AS error x_1 + x_2 - 2C untouched.
+      u.z() -= gains_.vertical_excitation *
+               std::sin(2.0 * M_PI * static_cast<double>(k) / gains_.vertical_excitation_period);
+    }
+    return u;
+  };
+  out.upsilon = upsilon_at(f.k, x1);
+  // The feedforward controller steers to Upsilon(k + 1), taken at this step's radius and tilt.
+  const Vec3 advance = gains_.controller == ControllerKind::feedforward ? Vec3(upsilon_at(f.k + 1, x1) - out.upsilon)
+                                                                         : Vec3::Zero();
+  const Commands cmd = dasc(f.agents, center, out.upsilon, advance, h, gains_.beta, gains_.max_step);  // (18)
   out.commands = cmd.u;
   if (cmd.saturated[0]) out.flags |= kAgent1Saturated;
   if (cmd.saturated[1]) out.flags |= kAgent2Saturated;

@@ -30,10 +30,15 @@ const std::vector<std::string>& choice_names(EstimatorKind) {
   static const std::vector<std::string> names = {"paper", "kalman"};
   return names;
 }
+const std::vector<std::string>& choice_names(ControllerKind) {
+  static const std::vector<std::string> names = {"paper", "feedforward"};
+  return names;
+}
 
 const std::vector<GainField>& gain_fields() {
   static const std::vector<GainField> fields = {
       {"estimator", &Gains::estimator, "centre estimator: \"paper\" (FWNN + RLS) or \"kalman\" (constant velocity)"},
+      {"controller", &Gains::controller, "\"paper\" (18) or \"feedforward\" (18) plus the advance of Upsilon to k + 1"},
       {"beta", &Gains::beta, "DASC gain (18)"},
       {"rho", &Gains::rho, "circumnavigation frequency, 0 < rho < 1"},
       {"b", &Gains::b, "clearance added to the radius (19) [m]"},

@@ -9,10 +9,12 @@ namespace encircle {
 
 enum class DisplacementOutputMode { raw, compensated };
 enum class EstimatorKind { paper, kalman };
+enum class ControllerKind { paper, feedforward };
 
 // Names of the choices, as written in files and on the wire.
 const std::vector<std::string>& choice_names(DisplacementOutputMode);
 const std::vector<std::string>& choice_names(EstimatorKind);
+const std::vector<std::string>& choice_names(ControllerKind);
 template <class E>
 const std::string& choice_name(E value) { return choice_names(value)[static_cast<std::size_t>(value)]; }
 template <class E>
@@ -29,6 +31,7 @@ bool parse_choice(std::string_view name, E& out) {
 struct Gains {
   EstimatorKind estimator = EstimatorKind::paper;  ///< which centre estimator (center_estimator.h)
   // Controller and trajectory
+  ControllerKind controller = ControllerKind::paper;  ///< (18) as published, or with Upsilon's advance fed forward (controller.h)
   double beta = -0.85;              ///< DASC gain (18); proven for (-1/sqrt3 - 1, 1/sqrt3 - 1] (35)
   double rho = 1.0 / 24.0;          ///< circumnavigation frequency of Upsilon, 0 < rho < 1
   double b = 0.8;                   ///< clearance added to the radius (19) [m]
@@ -85,7 +88,8 @@ bool has_errors(const std::vector<GainProblem>& problems);
 /// One tunable, by the name used in scenario files, logs and the wire protocol.
 struct GainField {
   const char* name;
-  std::variant<double Gains::*, int Gains::*, bool Gains::*, DisplacementOutputMode Gains::*, EstimatorKind Gains::*> member;
+  std::variant<double Gains::*, int Gains::*, bool Gains::*, DisplacementOutputMode Gains::*, EstimatorKind Gains::*,
+               ControllerKind Gains::*> member;
   const char* help;  ///< meaning and unit, one line
 };
 const std::vector<GainField>& gain_fields();

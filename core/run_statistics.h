@@ -19,6 +19,7 @@ struct RunStatistics {
   double as_error_sum = 0.0;
   double center_error_max = 0.0;  ///< max |e_s| after settling (truth only)
   double center_error_sum = 0.0;
+  double agent_error_sum = 0.0;   ///< sum of (|e_1| + |e_2|) / 2 after settling: how far the agents are from their points
   double clearance_min = std::numeric_limits<double>::infinity();  ///< over the whole run
   double clearance_min_settled = std::numeric_limits<double>::infinity();
   std::int64_t steps_under_b = 0;          ///< after settling
@@ -46,11 +47,13 @@ struct RunStatistics {
     const double es = r.center_error.norm();
     center_error_max = std::max(center_error_max, es);
     center_error_sum += es;
+    agent_error_sum += 0.5 * (r.agent_errors[0].norm() + r.agent_errors[1].norm());
     clearance_min_settled = std::min(clearance_min_settled, r.clearance);
     if (r.has(kClearanceUnderB)) ++steps_under_b;
   }
   double as_error_mean() const { return settled_steps ? as_error_sum / settled_steps : 0.0; }
   double center_error_mean() const { return settled_steps ? center_error_sum / settled_steps : 0.0; }
+  double agent_error_mean() const { return settled_steps ? agent_error_sum / settled_steps : 0.0; }
 };
 
 /// How measured ranges compare with the truth (simulated runs): the share missing, and quantiles of the relative

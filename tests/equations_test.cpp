@@ -258,14 +258,38 @@ TEST(Trajectory, UpsilonAsWrittenInThePaper) {
 TEST(Dasc, ControlLawAndSaturation) {  // (18)
   const std::array<Vec3, 2> x = {Vec3(0, 3, 0.5), Vec3(0, 6, 0.5)};
   const Vec3 c(0, 0, 0.5), ups(0, 1, 0), h(0.01, 0, 0);
-  const Commands free = dasc(x, c, ups, h, -0.85, 100.0);
+  const Commands free = dasc(x, c, ups, Vec3::Zero(), h, -0.85, 100.0);
   EXPECT_EIGEN_NEAR(free.u[0], Vec3(-0.85 * (x[0] - c + ups) + h), 1e-15);
   EXPECT_EIGEN_NEAR(free.u[1], Vec3(-0.85 * (x[1] - c - ups) + h), 1e-15);
   EXPECT_FALSE(free.saturated[0] || free.saturated[1]);
-  const Commands clipped = dasc(x, c, ups, h, -0.85, 1.0);
+  const Commands clipped = dasc(x, c, ups, Vec3::Zero(), h, -0.85, 1.0);
   EXPECT_NEAR(clipped.u[0].norm(), 1.0, 1e-12);
   EXPECT_EIGEN_NEAR(clipped.u[0].normalized(), free.u[0].normalized(), 1e-12);  // direction kept
   EXPECT_TRUE(clipped.saturated[0] && clipped.saturated[1]);
+}
+
+// The error recursion that (18) implies, e_i(k+1) = (1 + beta) e_i(k) + dUpsilon (+ h - h_hat): with the advance of
+// Upsilon fed forward, an agent on its point stays on it as Upsilon turns; without, it trails by |dUpsilon| / |beta|.
+TEST(Dasc, FeedingUpsilonsAdvanceForwardKeepsTheAgentsOnTheirPoints) {
+  const Vec3 c(1, 2, 0.5), h = Vec3::Zero();
+  const double r = 2.0, rho = 1.0 / 24.0, beta = -0.85;
+  for (bool feedforward : {false, true}) {
+    std::array<Vec3, 2> x = {c - preset_trajectory(r, rho, 0, Vec3(1, 5, 0.5), c), Vec3::Zero()};
+    x[1] = c + preset_trajectory(r, rho, 0, x[0], c);
+    double worst = 0.0;
+    for (std::int64_t k = 0; k < 200; ++k) {
+      const Vec3 ups = preset_trajectory(r, rho, k, x[0], c);
+      worst = std::max({worst, (x[0] - c + ups).norm(), (x[1] - c - ups).norm()});
+      const Vec3 advance = feedforward ? Vec3(preset_trajectory(r, rho, k + 1, x[0], c) - ups) : Vec3::Zero();
+      const Commands u = dasc(x, c, ups, advance, h, beta, 100.0);
+      x[0] += u.u[0];
+      x[1] += u.u[1];
+      EXPECT_NEAR((x[0] + x[1] - 2.0 * c).norm(), 0.0, 1e-12) << "the AS error does not see the advance, k " << k;
+    }
+    if (feedforward) EXPECT_LT(worst, 1e-12);
+    // |dUpsilon| = 2 r sin(rho pi / 2) = 0.2616 m; the trailing error settles at that over |beta|.
+    else EXPECT_NEAR(worst, 2.0 * r * std::sin(rho * M_PI / 2.0) / 0.85, 0.01);
+  }
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <set>
 
 namespace encircle {
 namespace {
@@ -138,6 +139,48 @@ TEST(Scenario, HybridRunEncirclesARealDroneFlight) {
   }
 }
 
+// Issue 17: (18) trails each agent's point by |dUpsilon| / |beta| (0.29 m at the paper's gains); the feedforward
+// controller steers to where the point will be. On every suite scenario with exact ranges and both estimators it
+// must bring the agents closer to their points, leave the AS error as it was (the advance cancels in e_1 + e_2; the
+// estimator sees slightly different p12, hence the 5 %), and keep b. On the smooth motions the agents sit on their
+// points up to the centre estimate's own error, which with the Kalman filter is under a millimetre (3d-excited:
+// 0.018 m, its tilt changing with the agents' height offsets, which the advance takes at this step's).
+TEST(Scenario, TheFeedforwardControllerPutsTheAgentsOnTheirPoints) {
+  const std::set<std::string> smooth = {"static", "circle", "drift", "m2", "m5", "m10", "spreading"};
+  int scenarios = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(test::source_dir() + "/scenarios/suite")) {
+    const std::string name = entry.path().stem().string();
+    if (entry.path().extension() != ".json" || name.rfind("camera-", 0) == 0) continue;  // rendering: camera_loop_test
+    ++scenarios;
+    const Scenario s = load_scenario(entry.path().string());
+    for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman}) {
+      RunStatistics by[2];
+      for (ControllerKind c : {ControllerKind::paper, ControllerKind::feedforward}) {
+        Scenario run = s;
+        run.gains.estimator = e;
+        run.gains.controller = c;
+        by[static_cast<int>(c)] = test::run_closed_loop(run, run.steps);
+      }
+      const RunStatistics &paper = by[0], &ff = by[1];
+      std::printf("%-24s %-6s mean |e_i| %.4f -> %.4f m (centre error %.4f m), mean AS %.4f -> %.4f m\n", name.c_str(),
+                  choice_name(e).c_str(), paper.agent_error_mean(), ff.agent_error_mean(), ff.center_error_mean(),
+                  paper.as_error_mean(), ff.as_error_mean());
+      const std::string what = name + " with " + choice_name(e);
+      EXPECT_LT(ff.agent_error_mean(), paper.agent_error_mean()) << what;
+      EXPECT_LE(ff.as_error_mean(), 1.05 * paper.as_error_mean() + 1e-3) << what;
+      EXPECT_EQ(ff.steps_under_b, 0) << what;
+      if (smooth.count(name)) {
+        EXPECT_LT(paper.agent_error_mean(), 0.5) << what;  // today's trailing error is there to remove
+        EXPECT_GT(paper.agent_error_mean(), 0.2) << what;
+        EXPECT_LE(ff.agent_error_mean(), ff.center_error_mean() + 0.01) << what;
+        if (e == EstimatorKind::kalman) EXPECT_LE(ff.agent_error_mean(), 0.03) << what;
+      }
+      if (name == "3d-excited") EXPECT_LE(ff.agent_error_mean(), 0.03) << what;
+    }
+  }
+  EXPECT_GE(scenarios, 19);
+}
+
 TEST(Scenario, EachMistakeGetsItsOwnMessageWithThePath) {
   struct Case { std::string text, expected; };
   const std::vector<Case> cases = {
@@ -162,7 +205,7 @@ TEST(Scenario, EachMistakeGetsItsOwnMessageWithThePath) {
        "s.json: targets[1].start: not allowed: a track or trajectory_file motion gives the position itself"},
       {with("\"targets\": [", "\"gains\": {\"beta\": 0.5}, \"targets\": ["),
        "s.json: gains.beta: beta = 0.5 makes |1 + beta| >= 1"},
-      {with("\"targets\": [", "\"gains\": {\"bta\": -0.5}, \"targets\": ["), "s.json: gains.bta: unknown gain (known: estimator, beta"},
+      {with("\"targets\": [", "\"gains\": {\"bta\": -0.5}, \"targets\": ["), "s.json: gains.bta: unknown gain (known: estimator, controller, beta"},
       {with("\"targets\": [", "\"gains\": {\"rho\": 1.5}, \"targets\": ["), "s.json: gains.rho: rho = 1.5 is outside (0, 1)"},
       {with("\"targets\": [", "\"noise\": {\"dropout\": 2}, \"targets\": ["), "s.json: noise.dropout: 2 is outside [0, 1]"},
       {with("\"targets\": [", "\"gains\": {\"estimator\": \"magic\"}, \"targets\": ["),
