@@ -57,6 +57,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   g.displacement_output = options & 2 ? DisplacementOutputMode::raw : DisplacementOutputMode::compensated;
   if (options & 4) g.vertical_excitation = 0.1;
   g.conservative_mirror = !(options & 8);
+  if (options & 64) g.controller = ControllerKind::feedforward;
   EncirclementLoop loop(g, {Vec3(0, 0, 0.5), std::vector<double>(m, 1.0 / m)});
   Frame f;
   f.ranges.resize(2 * m);
