@@ -5,6 +5,7 @@
     beta: [-1.99, -0.01, 0.01], rho: [0.005, 0.5, 0.005], b: [0.1, 3, 0.05],
     forgetting: [0.01, 1, 0.01], information: [0.01, 1, 0.01], alpha: [0, 0.99, 0.001],
   };
+  const MAIN_CHOICES = ['estimator', 'controller'];  // shown above the sliders, not under "More parameters"
   const HISTORY_FIELDS = ['t', 'flags', 'as_error_norm', 'agent_error_norms', 'radius', 'radius_requirement', 'clearance',
                           'center_error_norm', 'estimate_difference'];
   const TRAIL_POINTS = 600;  // positions kept per trail
@@ -356,6 +357,7 @@
   function buildGains(fields) {
     const main = $('gains-main'), more = $('gains-more');
     main.innerHTML = ''; more.innerHTML = '';
+    const choices = [];
     for (const f of fields) {
       const wrap = document.createElement('div');
       wrap.dataset.gain = f.name;
@@ -391,7 +393,7 @@
         } else input = Object.assign(document.createElement('input'), { type: 'number', step: 'any' });
         input.setAttribute('aria-label', f.name);
         wrap.appendChild(input);
-        more.appendChild(wrap);
+        if (MAIN_CHOICES.includes(f.name)) choices.push(wrap); else more.appendChild(wrap);
       }
       input.addEventListener('change', () => {
         let v;
@@ -405,6 +407,7 @@
       });
       gainInputs[f.name] = { wrap, input, slider, kind: f.kind, range: wrap.querySelector('.range') };
     }
+    main.prepend(...choices);
     renderGains();
   }
 

@@ -171,6 +171,29 @@ test('moving a gain slider changes the gain the server reports', async () => {
   assert.strictEqual(await page.evaluate(() => window.encircle.latest().gains.beta), -1.7);
 });
 
+test('the controller is switched live from the panel, and the agents close on their points', async () => {
+  // Both choices sit above the sliders, not under "More parameters".
+  assert.ok(await page.isVisible('#gains-main [aria-label="controller"]'), 'the controller choice is in view');
+  assert.ok(await page.isVisible('#gains-main [aria-label="estimator"]'), 'the estimator choice is in view');
+  await page.fill('[aria-label="beta"]', '-0.85');
+  await page.press('[aria-label="beta"]', 'Enter');
+  await until('server beta -0.85', () => page.evaluate(() => window.encircle.latest().gains.beta === -0.85));
+  // (18) trails each point by about 0.3 m; steering to where the point will be removes that within a few steps.
+  const trailing = () => page.evaluate(() => {
+    const m = window.encircle.latest();
+    return m.k > 60 ? Math.max(...m.agent_error_norms) : null;
+  });
+  await until('settled under (18)', async () => (await trailing()) > 0.2, 30000);
+  await page.selectOption('[aria-label="controller"]', 'feedforward');
+  await until('server controller feedforward', () => page.evaluate(() => window.encircle.latest().gains.controller === 'feedforward'));
+  await until('agents on their points', async () => { const e = await trailing(); return e !== null && e < 0.05; }, 30000);
+  await page.locator('#gains-main').scrollIntoViewIfNeeded();
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-controller-feedforward.png') });
+  await page.selectOption('[aria-label="controller"]', 'paper');
+  await until('server controller paper', () => page.evaluate(() => window.encircle.latest().gains.controller === 'paper'));
+  assert.deepStrictEqual(pageErrors, []);
+});
+
 test('switching the source to another scenario restarts the view', async () => {
   const runBefore = await page.evaluate(() => window.encircle.latest().run);
   await page.selectOption('#source', 'scenario:paper-drift');
