@@ -31,13 +31,15 @@ using namespace suite;
 
 constexpr std::size_t kMaxScenarios = 10'000;
 
-RunRow run_one(const Scenario& s, const std::string& name, EstimatorKind estimator, int seed_index,
-               std::int64_t settle) {
+RunRow run_one(const Scenario& s, const std::string& name, EstimatorKind estimator, ControllerKind controller,
+               int seed_index, std::int64_t settle) {
   Gains g = s.gains;
   g.estimator = estimator;
+  g.controller = controller;
   RunRow row;
   row.scenario = name;
   row.estimator = choice_name(estimator);
+  row.controller = choice_name(controller);
   row.seed_index = seed_index;
   row.seed = s.noise.seed + static_cast<std::uint64_t>(seed_index);
   Simulator sim(s, row.seed);
@@ -60,6 +62,7 @@ RunRow run_one(const Scenario& s, const std::string& name, EstimatorKind estimat
   row.as_error_mean = stats.as_error_mean();
   row.as_error_max = stats.as_error_max;
   row.center_error_mean = stats.center_error_mean();
+  row.agent_error_mean = stats.agent_error_mean();
   row.converged_from_step = stats.first_converged_step;
   row.clearance_min = std::isfinite(stats.clearance_min_settled) ? stats.clearance_min_settled : 0.0;
   row.steps_under_b = stats.steps_under_b;
@@ -115,6 +118,7 @@ struct SuiteOptions {
   std::int64_t settle = 50;
   int shard = 0, shards = 0;
   std::vector<EstimatorKind> estimators{EstimatorKind::paper, EstimatorKind::kalman};
+  std::vector<ControllerKind> controllers{ControllerKind::paper, ControllerKind::feedforward};
 };
 
 std::optional<SuiteOptions> parse(const std::vector<std::string>& args) {
@@ -171,6 +175,21 @@ std::optional<SuiteOptions> parse(const std::vector<std::string>& args) {
         std::fprintf(stderr, "encircle suite: --estimators needs at least one name\n");
         return std::nullopt;
       }
+    } else if (a == "--controllers") {
+      o.controllers.clear();
+      std::stringstream ss(v);
+      for (std::string c; std::getline(ss, c, ',');) {
+        ControllerKind k;
+        if (!parse_choice(c, k)) {
+          std::fprintf(stderr, "encircle suite: unknown controller '%s' (known: paper, feedforward)\n", c.c_str());
+          return std::nullopt;
+        }
+        if (std::find(o.controllers.begin(), o.controllers.end(), k) == o.controllers.end()) o.controllers.push_back(k);
+      }
+      if (o.controllers.empty()) {
+        std::fprintf(stderr, "encircle suite: --controllers needs at least one name\n");
+        return std::nullopt;
+      }
     } else {
       std::fprintf(stderr, "encircle suite: unknown option '%s' (see encircle suite --help)\n", a.c_str());
       return std::nullopt;
@@ -195,14 +214,15 @@ void show_progress(std::size_t done, std::size_t total, double seconds) {
 
 void print_suite_help(std::FILE* to) {
   std::fprintf(to,
-               "usage: encircle suite [--scenarios DIR] [--seeds N] [--estimators LIST] [--threads N]\n"
-               "                      [--settle K] [--shard I/N] --out FILE\n"
+               "usage: encircle suite [--scenarios DIR] [--seeds N] [--estimators LIST] [--controllers LIST]\n"
+               "                      [--threads N] [--settle K] [--shard I/N] --out FILE\n"
                "       encircle suite merge PART... --out FILE.md\n"
-               "Runs every scenario (*.json) of DIR for every estimator and N seeds (seed = the scenario's\n"
+               "Runs every scenario (*.json) of DIR for every estimator, controller and N seeds (seed = the scenario's\n"
                "noise.seed + 0..N-1) and writes the comparison table FILE (markdown) and FILE's .csv beside it.\n"
                "  --scenarios DIR    default scenarios/suite\n"
                "  --seeds N          default 20\n"
                "  --estimators LIST  comma-separated, default paper,kalman\n"
+               "  --controllers LIST comma-separated, default paper,feedforward\n"
                "  --threads N        parallel runs, default: every core\n"
                "  --settle K         errors count from step K on (default 50)\n"
                "  --shard I/N        run only every N-th run from the I-th and write FILE as a part (CSV);\n"
@@ -238,6 +258,7 @@ int suite_command(const std::vector<std::string>& args) {
   spec.seeds = opt->seeds;
   spec.settle = opt->settle;
   spec.estimators = opt->estimators;
+  spec.controllers = opt->controllers;
   std::vector<Scenario> scenarios;
   for (const auto& f : files) {
     try {
@@ -258,14 +279,16 @@ int suite_command(const std::vector<std::string>& args) {
   struct Job {
     std::size_t scenario;
     EstimatorKind estimator;
+    ControllerKind controller;
     int seed_index;
   };
   std::vector<Job> jobs;
   std::size_t index = 0;
   for (std::size_t s = 0; s < scenarios.size(); ++s)
     for (EstimatorKind e : spec.estimators)
-      for (int seed = 0; seed < spec.seeds; ++seed, ++index)
-        if (opt->shards == 0 || static_cast<int>(index % opt->shards) == opt->shard - 1) jobs.push_back({s, e, seed});
+      for (ControllerKind c : spec.controllers)
+        for (int seed = 0; seed < spec.seeds; ++seed, ++index)
+          if (opt->shards == 0 || static_cast<int>(index % opt->shards) == opt->shard - 1) jobs.push_back({s, e, c, seed});
 
   std::vector<RunRow> rows(jobs.size());
   std::atomic<std::size_t> next{0}, done{0};
@@ -276,7 +299,8 @@ int suite_command(const std::vector<std::string>& args) {
     workers.emplace_back([&] {
       for (std::size_t i; (i = next.fetch_add(1)) < jobs.size();) {
         const Job& j = jobs[i];
-        rows[i] = run_one(scenarios[j.scenario], spec.scenarios[j.scenario].name, j.estimator, j.seed_index, spec.settle);
+        rows[i] = run_one(scenarios[j.scenario], spec.scenarios[j.scenario].name, j.estimator, j.controller, j.seed_index,
+                          spec.settle);
         done.fetch_add(1);
       }
     });

@@ -25,15 +25,16 @@ std::string format(const char* f, ...) {
 }
 
 constexpr const char* kRunColumns =
-    "scenario,estimator,seed_index,seed,steps,moving,as_error_mean,as_error_max,center_error_mean,"
-    "converged_from_step,clearance_min,steps_under_b,radius_changes,ns_per_step,missing_share,range_error_median,"
+    "scenario,estimator,controller,seed_index,seed,steps,moving,as_error_mean,as_error_max,center_error_mean,"
+    "agent_error_mean,converged_from_step,clearance_min,steps_under_b,radius_changes,ns_per_step,missing_share,range_error_median,"
     "range_error_p95";
 
 std::string format_row(const RunRow& r) {
   char buf[512];
-  std::snprintf(buf, sizeof buf, "%s,%s,%d,%llu,%lld,%d,%.9g,%.9g,%.9g,%lld,%.9g,%lld,%d,%.1f,%.6g,%.6g,%.6g", r.scenario.c_str(),
-                r.estimator.c_str(), r.seed_index, (unsigned long long)r.seed, (long long)r.steps, r.moving ? 1 : 0,
-                r.as_error_mean, r.as_error_max, r.center_error_mean, (long long)r.converged_from_step,
+  std::snprintf(buf, sizeof buf, "%s,%s,%s,%d,%llu,%lld,%d,%.9g,%.9g,%.9g,%.9g,%lld,%.9g,%lld,%d,%.1f,%.6g,%.6g,%.6g",
+                r.scenario.c_str(), r.estimator.c_str(), r.controller.c_str(), r.seed_index, (unsigned long long)r.seed,
+                (long long)r.steps, r.moving ? 1 : 0, r.as_error_mean, r.as_error_max, r.center_error_mean,
+                r.agent_error_mean, (long long)r.converged_from_step,
                 r.clearance_min, (long long)r.steps_under_b, r.radius_changes, r.ns_per_step, r.missing_share,
                 r.range_error_median, r.range_error_p95);
   return buf;
@@ -44,7 +45,10 @@ std::string parse_row(const std::string& line, RunRow& r) {
   std::vector<std::string> f;
   std::stringstream ss(line);
   for (std::string cell; std::getline(ss, cell, ',');) f.push_back(cell);
-  if (f.size() != 17) return "expected 17 comma-separated fields (" + std::string(kRunColumns) + "), got " + std::to_string(f.size());
+  constexpr std::size_t kFields = 19, kNames = 3;  // scenario, estimator, controller; then numbers
+  if (f.size() != kFields)
+    return "expected " + std::to_string(kFields) + " comma-separated fields (" + std::string(kRunColumns) + "), got " +
+           std::to_string(f.size());
   auto number = [&](std::size_t i, double& out) {
     try {
       std::size_t used = 0;
@@ -54,13 +58,16 @@ std::string parse_row(const std::string& line, RunRow& r) {
       return false;
     }
   };
-  double v[15];
-  for (std::size_t i = 2; i < 17; ++i)
-    if (!number(i, v[i - 2])) return "field " + std::to_string(i + 1) + " '" + f[i] + "' is not a finite number";
+  double v[kFields - kNames];
+  for (std::size_t i = kNames; i < kFields; ++i)
+    if (!number(i, v[i - kNames])) return "field " + std::to_string(i + 1) + " '" + f[i] + "' is not a finite number";
   r.scenario = f[0];
   r.estimator = f[1];
+  r.controller = f[2];
   EstimatorKind kind;
   if (!parse_choice(r.estimator, kind)) return "unknown estimator '" + r.estimator + "'";
+  ControllerKind controller;
+  if (!parse_choice(r.controller, controller)) return "unknown controller '" + r.controller + "'";
   r.seed_index = static_cast<int>(v[0]);
   r.seed = static_cast<std::uint64_t>(v[1]);
   r.steps = static_cast<std::int64_t>(v[2]);
@@ -68,14 +75,15 @@ std::string parse_row(const std::string& line, RunRow& r) {
   r.as_error_mean = v[4];
   r.as_error_max = v[5];
   r.center_error_mean = v[6];
-  r.converged_from_step = static_cast<std::int64_t>(v[7]);
-  r.clearance_min = v[8];
-  r.steps_under_b = static_cast<std::int64_t>(v[9]);
-  r.radius_changes = static_cast<int>(v[10]);
-  r.ns_per_step = v[11];
-  r.missing_share = v[12];
-  r.range_error_median = v[13];
-  r.range_error_p95 = v[14];
+  r.agent_error_mean = v[7];
+  r.converged_from_step = static_cast<std::int64_t>(v[8]);
+  r.clearance_min = v[9];
+  r.steps_under_b = static_cast<std::int64_t>(v[10]);
+  r.radius_changes = static_cast<int>(v[11]);
+  r.ns_per_step = v[12];
+  r.missing_share = v[13];
+  r.range_error_median = v[14];
+  r.range_error_p95 = v[15];
   if (v[0] < 0 || v[0] >= kMaxSeeds) return "seed_index out of range";
   return "";
 }
@@ -147,7 +155,7 @@ std::optional<SuiteSpec> spec_from_fingerprint(const std::string& fp, const std:
   SuiteSpec s;
   std::istringstream in(fp);
   std::string item;
-  bool seen[4] = {false, false, false, false};
+  bool seen[5] = {false, false, false, false, false};
   while (in >> item) {
     const auto eq = item.find('=');
     if (eq == std::string::npos) return std::nullopt;
@@ -168,6 +176,15 @@ std::optional<SuiteSpec> spec_from_fingerprint(const std::string& fp, const std:
           s.estimators.push_back(k);
         }
         seen[2] = !s.estimators.empty();
+      } else if (key == "controllers") {
+        s.controllers.clear();
+        std::stringstream ss(value);
+        for (std::string c; std::getline(ss, c, ',');) {
+          ControllerKind k;
+          if (!parse_choice(c, k)) return std::nullopt;
+          s.controllers.push_back(k);
+        }
+        seen[4] = !s.controllers.empty();
       } else if (key == "scenarios") {
         std::stringstream ss(value);
         for (std::string e; std::getline(ss, e, ',');) {
@@ -183,7 +200,7 @@ std::optional<SuiteSpec> spec_from_fingerprint(const std::string& fp, const std:
       return std::nullopt;
     }
   }
-  if (!(seen[0] && seen[1] && seen[2] && seen[3])) return std::nullopt;
+  if (!(seen[0] && seen[1] && seen[2] && seen[3] && seen[4])) return std::nullopt;
   return s;
 }
 
@@ -192,6 +209,8 @@ std::optional<SuiteSpec> spec_from_fingerprint(const std::string& fp, const std:
 std::string SuiteSpec::fingerprint() const {
   std::string s = "seeds=" + std::to_string(seeds) + " settle=" + std::to_string(settle) + " estimators=";
   for (std::size_t i = 0; i < estimators.size(); ++i) s += (i ? "," : "") + choice_name(estimators[i]);
+  s += " controllers=";
+  for (std::size_t i = 0; i < controllers.size(); ++i) s += (i ? "," : "") + choice_name(controllers[i]);
   s += " scenarios=";
   for (std::size_t i = 0; i < scenarios.size(); ++i) s += (i ? "," : "") + scenarios[i].name + "@" + scenarios[i].hash;
   return s;
@@ -252,8 +271,8 @@ bool join_parts(const std::vector<std::string>& files, SuiteSpec& spec, std::vec
   std::set<int> shards;
   for (std::size_t i = 0; i < parts.size(); ++i) {
     if (parts[i].fingerprint != first.fingerprint || parts[i].shards != first.shards) {
-      error = format("%s belongs to a different suite than %s (scenario files, seeds, estimators, settling or shard "
-                     "count differ)", files[i].c_str(), files[0].c_str());
+      error = format("%s belongs to a different suite than %s (scenario files, seeds, estimators, controllers, "
+                     "settling or shard count differ)", files[i].c_str(), files[0].c_str());
       return false;
     }
     if (!shards.insert(parts[i].shard).second) {
@@ -275,12 +294,12 @@ bool join_parts(const std::vector<std::string>& files, SuiteSpec& spec, std::vec
     return false;
   }
   rows.clear();
-  std::set<std::tuple<std::string, std::string, int>> seen;
+  std::set<std::tuple<std::string, std::string, std::string, int>> seen;
   for (std::size_t i = 0; i < parts.size(); ++i)
     for (const RunRow& r : parts[i].rows) {
-      if (!seen.insert({r.scenario, r.estimator, r.seed_index}).second) {
-        error = format("%s: run %s/%s/seed %d appears twice", files[i].c_str(),
-                     r.scenario.c_str(), r.estimator.c_str(), r.seed_index);
+      if (!seen.insert({r.scenario, r.estimator, r.controller, r.seed_index}).second) {
+        error = format("%s: run %s/%s/%s/seed %d appears twice", files[i].c_str(), r.scenario.c_str(),
+                       r.estimator.c_str(), r.controller.c_str(), r.seed_index);
         return false;
       }
       rows.push_back(r);

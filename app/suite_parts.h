@@ -19,11 +19,13 @@ constexpr std::uintmax_t kMaxPartBytes = 256u << 20;
 struct RunRow {
   std::string scenario;
   std::string estimator;
+  std::string controller = "paper";
   int seed_index = 0;
   std::uint64_t seed = 0;
   std::int64_t steps = 0;
   bool moving = false;  ///< the true centre moved more than 1 cm from its start during the run
   double as_error_mean = 0, as_error_max = 0, center_error_mean = 0;
+  double agent_error_mean = 0;            ///< mean (|e_1| + |e_2|) / 2 after settling: the agents from their points
   std::int64_t converged_from_step = -1;  ///< first step from which |e| < 0.5 held to the end; -1: never
   double clearance_min = 0;               ///< after settling
   std::int64_t steps_under_b = 0;         ///< after settling
@@ -39,12 +41,13 @@ struct SuiteSpec {
   int seeds = 20;
   std::int64_t settle = 50;
   std::vector<EstimatorKind> estimators{EstimatorKind::paper, EstimatorKind::kalman};
+  std::vector<ControllerKind> controllers{ControllerKind::paper, ControllerKind::feedforward};
   struct Entry {
     std::string name, description, hash;
   };
   std::vector<Entry> scenarios;
 
-  std::size_t run_count() const { return scenarios.size() * estimators.size() * seeds; }
+  std::size_t run_count() const { return scenarios.size() * estimators.size() * controllers.size() * seeds; }
   std::string fingerprint() const;
 };
 

@@ -54,20 +54,25 @@ TEST(Suite, SafetyHoldsOnEverySuiteScenarioAtOneSeedAndTheTableIsWellFormed) {
   for (const auto& e : fs::directory_iterator(test::source_dir() + "/scenarios/suite"))
     scenarios += e.path().extension() == ".json";
   const auto rows = read_csv(out / "results.csv");
-  ASSERT_EQ(rows.size(), 2 * scenarios);
-  std::set<std::string> estimators;
+  ASSERT_EQ(rows.size(), 4 * scenarios);
+  std::set<std::string> estimators, controllers;
   for (const auto& row : rows) {
     estimators.insert(row.at("estimator"));
-    // Issue 5: no step after settling closer than b to a target, for either estimator.
-    EXPECT_EQ(row.at("steps_under_b"), "0") << row.at("scenario") << " " << row.at("estimator");
-    EXPECT_GE(std::stod(row.at("clearance_min")), 0.8) << row.at("scenario") << " " << row.at("estimator");
+    controllers.insert(row.at("controller"));
+    const std::string what = row.at("scenario") + " " + row.at("estimator") + " " + row.at("controller");
+    // Issue 5: no step after settling closer than b to a target, for either estimator and either controller.
+    EXPECT_EQ(row.at("steps_under_b"), "0") << what;
+    EXPECT_GE(std::stod(row.at("clearance_min")), 0.8) << what;
+    EXPECT_TRUE(std::isfinite(std::stod(row.at("agent_error_mean")))) << what;
     EXPECT_EQ(row.at("runs"), "1");
     const double as = std::stod(row.at("as_error_mean"));
     EXPECT_TRUE(std::isfinite(as) && as >= 0) << row.at("scenario");
-    std::printf("%-26s %-7s mean AS %.4f m, least clearance %.3f m\n", row.at("scenario").c_str(),
-                row.at("estimator").c_str(), as, std::stod(row.at("clearance_min")));
+    std::printf("%-26s %-7s %-12s mean AS %.4f m, mean |e_i| %.4f m, least clearance %.3f m\n",
+                row.at("scenario").c_str(), row.at("estimator").c_str(), row.at("controller").c_str(), as,
+                std::stod(row.at("agent_error_mean")), std::stod(row.at("clearance_min")));
   }
   EXPECT_EQ(estimators, (std::set<std::string>{"paper", "kalman"}));
+  EXPECT_EQ(controllers, (std::set<std::string>{"paper", "feedforward"}));
 
   const std::string md = read_text(out / "results.md");
   std::size_t table_rows = 0;
@@ -75,15 +80,19 @@ TEST(Suite, SafetyHoldsOnEverySuiteScenarioAtOneSeedAndTheTableIsWellFormed) {
   for (std::string line; std::getline(ss, line);) {
     if (line.rfind("| ", 0) != 0) continue;
     // Every table line has the same number of cells as its header.
-    EXPECT_TRUE(std::count(line.begin(), line.end(), '|') == 14 || std::count(line.begin(), line.end(), '|') == 7) << line;
-    if (std::count(line.begin(), line.end(), '|') == 14 && line.find("scenario") == std::string::npos) ++table_rows;
+    // Cells: the main table 15, the estimators' comparison 6, the controllers' 7 (an escaped \\| is not a cell).
+    std::size_t cells = 0;
+    for (std::size_t i = 0; i < line.size(); ++i) cells += line[i] == '|' && (i == 0 || line[i - 1] != '\\');
+    EXPECT_TRUE(cells == 16 || cells == 7 || cells == 8) << line;
+    if (cells == 16 && line.find("scenario") == std::string::npos) ++table_rows;
   }
-  EXPECT_EQ(table_rows, 2 * scenarios);
-  for (const char* section : {"## kalman against paper", "## Safety", "## The paper's own figures", "## Scenarios",
+  EXPECT_EQ(table_rows, 4 * scenarios);
+  for (const char* section : {"## kalman against paper", "## the feedforward controller against the paper's (18)", "## Safety", "## The paper's own figures", "## Scenarios",
                               "#SBATCH --array", "parallel -S", "encircle suite merge"})
     EXPECT_NE(md.find(section), std::string::npos) << section;
-  EXPECT_NE(md.find("- kalman: 0 steps"), std::string::npos);
-  EXPECT_NE(md.find("- paper: 0 steps"), std::string::npos);
+  for (const char* line : {"- paper estimator, paper controller: 0 steps", "- paper estimator, feedforward controller: 0 steps",
+                           "- kalman estimator, paper controller: 0 steps", "- kalman estimator, feedforward controller: 0 steps"})
+    EXPECT_NE(md.find(line), std::string::npos) << line;
   fs::remove_all(out);
 }
 
@@ -101,7 +110,7 @@ TEST(Suite, ShardsMergeIntoTheTableOfTheWholeRun) {
   const Result merged = run("suite merge" + parts + " --out " + (dir / "merged.md").string());
   ASSERT_EQ(merged.code, 0) << merged.err;
   const auto a = read_csv(dir / "whole.csv"), b = read_csv(dir / "merged.csv");
-  ASSERT_EQ(a.size(), 6u);
+  ASSERT_EQ(a.size(), 12u);  // 3 scenarios x 2 estimators x 2 controllers
   ASSERT_EQ(a.size(), b.size());
   for (std::size_t i = 0; i < a.size(); ++i)
     for (const auto& [column, value] : a[i])
@@ -126,7 +135,7 @@ TEST(Suite, ShardsMergeIntoTheTableOfTheWholeRun) {
   EXPECT_NE(r.err.find("belongs to a different suite"), std::string::npos) << r.err;
   {
     std::ofstream damaged(dir / "part-2.csv", std::ios::app);
-    damaged << "drift,kalman,9,10,600,1,not-a-number,0,0,0,0,0,0,0,0,0,0\n";
+    damaged << "drift,kalman,paper,9,10,600,1,not-a-number,0,0,0,0,0,0,0,0,0,0,0\n";
   }
   r = merge_of(p1 + " " + p2 + " " + p3 + " " + p4);
   EXPECT_EQ(r.code, 1);
@@ -143,6 +152,7 @@ TEST(Suite, BadArgumentsAreNamed) {
       {"suite --seeds 0" + out, "--seeds '0' is not an integer"},
       {"suite --shard 3/2" + out, "--shard '3/2' is not I/N"},
       {"suite --estimators paper,magic" + out, "unknown estimator 'magic'"},
+      {"suite --controllers paper,magic" + out, "unknown controller 'magic'"},
       {"suite --scenarios /nonexistent/dir" + out, "cannot list /nonexistent/dir"},
       {"suite --scenarios " + dir.string(), "--out FILE is required"},
       {"suite --bogus 1" + out, "unknown option '--bogus'"},
