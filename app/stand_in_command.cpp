@@ -70,19 +70,13 @@ std::optional<std::pair<std::int64_t, std::array<Vec3, 2>>> parse_command_line(c
   return std::make_pair(j["k"].get<std::int64_t>(), u);
 }
 
-/// Agent i's camera as an H.264 elementary stream in UDP datagrams, as a Tello sends it. OpenCV's FFmpeg writer
-/// does not write to udp:// (docs/sources.md), so GStreamer encodes: zero-latency x264, a key frame at least
-/// every 10 images, and the parameter sets before each one (config-interval=-1), so that a reader that starts
-/// late, or loses datagrams, decodes again within a second.
+/// Agent i's camera as an H.264 elementary stream in UDP datagrams, as a Tello sends it (tello_h264_pipeline).
 class CameraStreams {
  public:
   bool open(const UdpAddress& first, const CameraSensorSpec& spec, double fps, std::string& why) {
     for (int i = 0; i < 2; ++i) {
-      const std::string pipeline =
-          "appsrc ! videoconvert ! x264enc tune=zerolatency speed-preset=ultrafast bitrate=4000 key-int-max=10 ! "
-          "video/x-h264,stream-format=byte-stream ! h264parse config-interval=-1 ! chopmydata min-size=1460 max-size=1460 step-size=1 ! udpsink host=" + first.host +
-          " port=" + std::to_string(first.port + i) + " sync=false";
-      writers_[i].open(pipeline, cv::CAP_GSTREAMER, 0, fps, cv::Size(spec.width, spec.height), false);
+      writers_[i].open(tello_h264_pipeline(first.host, first.port + i), cv::CAP_GSTREAMER, 0, fps,
+                       cv::Size(spec.width, spec.height), false);
       if (!writers_[i].isOpened()) {
         why = "cannot start the H.264 stream to udp " + first.host + ":" + std::to_string(first.port + i) +
               " (GStreamer's x264enc, h264parse and udpsink: Debian's gstreamer1.0-plugins-ugly, -bad and -good)";
@@ -106,6 +100,13 @@ class CameraStreams {
 };
 
 }  // namespace
+
+std::string tello_h264_pipeline(const std::string& host, int port) {
+  return "appsrc ! videoconvert ! x264enc tune=zerolatency speed-preset=ultrafast bitrate=4000 key-int-max=10 ! "
+         "video/x-h264,stream-format=byte-stream ! h264parse config-interval=-1 ! "
+         "chopmydata min-size=1460 max-size=1460 step-size=1 ! udpsink host=" + host + " port=" + std::to_string(port) +
+         " sync=false";
+}
 
 int stand_in_command(const std::vector<std::string>& args) {
   std::string scenario_path, poses_text, commands_text, cameras_text;

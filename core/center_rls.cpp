@@ -1,5 +1,7 @@
 #include "core/center_rls.h"
 
+#include "core/symmetric_2x2.h"
+
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
@@ -72,8 +74,7 @@ void CenterRls::bound_covariance() {
 void CenterRls::bound_block(int i, int j) {
   const double lo = g_.covariance_min, hi = g_.covariance_max;
   const double a = xi_(i, i), b = xi_(i, j), c = xi_(j, j);
-  const double mean = 0.5 * (a + c), half_gap = std::sqrt(0.25 * (a - c) * (a - c) + b * b);
-  const double l1 = mean + half_gap, l2 = mean - half_gap;  // eigenvalues of [a b; b c], l1 >= l2
+  const auto [l1, l2] = symmetric_eigenvalues(a, b, c);  // l1 >= l2
   if (l2 >= lo && l1 <= hi) return;
   if (!std::isfinite(l1) || !std::isfinite(l2)) {
     xi_(i, i) = xi_(j, j) = hi;

@@ -67,14 +67,17 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     ranged_[j] = then_known && usable_[j] && usable_[m + j];
     if (!ranged_[j]) continue;
     psi_j_[j] = target_output(x_then[0], x_then[1], f.range(0, j), f.range(1, j));
-    psi_var_[j] = TargetTracks::psi_variance(gains_, f.range(0, j), f.range(1, j));
     ++ranged;
   }
   const bool every_target = m > 0 && ranged == m;
   // The tracks start on the first step that lacks a range, from C_hat(k-1): a run whose ranges never miss pays
   // nothing for them (they cost as much as the loop's step itself).
   if (!every_target && !tracks_) tracks_.emplace(gains_, m, last_.center_estimate);
-  if (tracks_) tracks_->step(p12, psi_j_, psi_var_, ranged_);
+  if (tracks_) {
+    for (std::size_t j = 0; j < m; ++j)
+      if (ranged_[j]) psi_var_[j] = TargetTracks::psi_variance(gains_, f.range(0, j), f.range(1, j));
+    tracks_->step(p12, psi_j_, psi_var_, ranged_);
+  }
   // Decision (partial ranges, docs/decisions.md): a step with only some targets ranged by both agents measures the
   // centre once the tracks have located every target (their shape is known), or before the radius has any
   // requirement (the blind start: a guess of C_hat is all there is, and a camera pointed at it may never see every
@@ -123,12 +126,10 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     out.radius_requirement = radius_requirement(f, x_then, est.center, gains_.conservative_mirror);
   } else if (measured) {
     requirement_known = true;
-    double worst = 0.0;
+    double worst = radius_requirement(f, x_then, est.center, gains_.conservative_mirror, ranged_);
     for (std::size_t j = 0; j < m && requirement_known; ++j) {
-      if (ranged_[j]) {
-        worst = std::max(worst, target_distance_from_center(x_then[0], x_then[1], est.center, f.range(0, j),
-                                                            f.range(1, j), gains_.conservative_mirror));
-      } else if (tracks_ && tracks_->located(j)) {
+      if (ranged_[j]) continue;
+      if (tracks_ && tracks_->located(j)) {
         // Two standard deviations beyond where the track puts it: a hidden target may have walked.
         const Vec3 d = tracks_->position(j) - est.center;
         worst = std::max(worst, std::hypot(d.x(), d.y()) + 2.0 * tracks_->planar_std(j));
@@ -164,9 +165,9 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     radius = gains_.radius_max;
     out.flags |= kRadiusBound;
   }
-  // Upsilon at step k for agent 1 at `from` (its elevation from C_hat sets Upsilon's tilt).
-  const auto upsilon_at = [&](std::int64_t k, const Vec3& from) {
-    Vec3 u = preset_trajectory(radius, gains_.rho, k, from, center);
+  // Upsilon at step k, at this step's radius and tilt (agent 1's elevation from C_hat).
+  const auto upsilon_at = [&](std::int64_t k) {
+    Vec3 u = preset_trajectory(radius, gains_.rho, k, x1, center);
     if (gains_.vertical_excitation > 0.0) {
       // Beyond the paper: with both agents at one height p12 has no z component and C's z is never observed
       // (ALGORITHM.md §5). Opposite height offsets (agent 1 at C - Upsilon + e, agent 2 at C + Upsilon - e) give
@@ -176,10 +177,10 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     }
     return u;
   };
-  out.upsilon = upsilon_at(f.k, x1);
-  // The feedforward controller steers to Upsilon(k + 1), taken at this step's radius and tilt.
-  const Vec3 advance = gains_.controller == ControllerKind::feedforward ? Vec3(upsilon_at(f.k + 1, x1) - out.upsilon)
-                                                                         : Vec3::Zero();
+  out.upsilon = upsilon_at(f.k);
+  // The feedforward controller steers to where the agents' points will be at k + 1 (controller.h).
+  const Vec3 advance =
+      gains_.controller == ControllerKind::feedforward ? Vec3(upsilon_at(f.k + 1) - out.upsilon) : Vec3::Zero();
   const Commands cmd = dasc(f.agents, center, out.upsilon, advance, h, gains_.beta, gains_.max_step);  // (18)
   out.commands = cmd.u;
   if (cmd.saturated[0]) out.flags |= kAgent1Saturated;

@@ -54,11 +54,12 @@ double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& c
   return Geometry(x1, x2, c).distance(l1j, l2j, conservative_mirror);
 }
 
-double radius_requirement(const Frame& f, const std::array<Vec3, 2>& agents, const Vec3& c, bool conservative_mirror) {
+double radius_requirement(const Frame& f, const std::array<Vec3, 2>& agents, const Vec3& c, bool conservative_mirror,
+                          const std::vector<std::uint8_t>& ranged) {
   const Geometry geometry(agents[0], agents[1], c);
   double worst = 0.0;
   for (std::size_t j = 0; j < f.target_count(); ++j)
-    worst = std::max(worst, geometry.distance(f.range(0, j), f.range(1, j), conservative_mirror));
+    if (ranged.empty() || ranged[j]) worst = std::max(worst, geometry.distance(f.range(0, j), f.range(1, j), conservative_mirror));
   return worst;
 }
 

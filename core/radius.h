@@ -5,6 +5,8 @@
 #include "core/types.h"
 
 #include <array>
+#include <cstdint>
+#include <vector>
 
 namespace encircle {
 
@@ -12,10 +14,10 @@ namespace encircle {
 double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& center_estimate, double l1j,
                                    double l2j, bool conservative_mirror);
 
-/// max_j d_j over the frame's targets, seen from `agents` (where the agents were when the ranges were measured);
-/// requires every range valid.
+/// max_j d_j over the frame's targets, seen from `agents` (where the agents were when the ranges were measured):
+/// over every target (each range valid), or over those with `ranged[j]` set (0 when none is).
 double radius_requirement(const Frame& f, const std::array<Vec3, 2>& agents, const Vec3& center_estimate,
-                          bool conservative_mirror);
+                          bool conservative_mirror, const std::vector<std::uint8_t>& ranged = {});
 
 /// R{.}: quantised ceiling with hysteresis.
 /// Decision (rounding): rounding to the nearest level lets a target sit closer than b to the circle, so r rises

@@ -1,5 +1,7 @@
 #include "core/target_tracks.h"
 
+#include "core/symmetric_2x2.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -24,11 +26,9 @@ void TargetTracks::step(const Vec3& p12, const std::vector<double>& psi_j, const
   for (std::size_t j = 0; j < filters_.size(); ++j) {
     const EstimatorStep s = filters_[j].step(p12, psi_j[j], ranged[j] != 0, psi_var[j]);
     positions_[j] = s.center;
-    // Largest eigenvalue of the 2x2 ground-plane block, closed form.
+    // The spread along the ground plane's worst direction.
     const Mat3& c = s.covariance;
-    const double mean = 0.5 * (c(0, 0) + c(1, 1));
-    const double half_gap = std::sqrt(0.25 * (c(0, 0) - c(1, 1)) * (c(0, 0) - c(1, 1)) + c(0, 1) * c(0, 1));
-    planar_std_[j] = std::sqrt(std::max(0.0, mean + half_gap));
+    planar_std_[j] = std::sqrt(std::max(0.0, symmetric_eigenvalues(c(0, 0), c(0, 1), c(1, 1)).high));
   }
 }
 

@@ -1,4 +1,5 @@
 // Rigs (issue 4): ranges from recorded and live pose streams and from cameras, and the commands going out.
+#include "app/stand_in_command.h"
 #include "marker_render.h"
 #include "replay/log_reader.h"
 #include "json/json_read.h"
@@ -382,10 +383,7 @@ TEST(LiveCameraRig, AStreamCutMidRunIsFlaggedAndResumes) {
   RigSource source(parse_rig(rig, "rig.json", dir));
   std::array<cv::VideoWriter, 2> writers;
   for (int i = 0; i < 2; ++i) {
-    writers[i].open("appsrc ! videoconvert ! x264enc tune=zerolatency speed-preset=ultrafast bitrate=4000 key-int-max=10 ! "
-                    "video/x-h264,stream-format=byte-stream ! h264parse config-interval=-1 ! chopmydata min-size=1460 "
-                    "max-size=1460 step-size=1 ! udpsink host=127.0.0.1 port=" + std::to_string(port + i) + " sync=false",
-                    cv::CAP_GSTREAMER, 0, 10.0, cv::Size(640, 480), false);
+    writers[i].open(tello_h264_pipeline("127.0.0.1", port + i), cv::CAP_GSTREAMER, 0, 10.0, cv::Size(640, 480), false);
     ASSERT_TRUE(writers[i].isOpened()) << "GStreamer's x264enc, h264parse, chopmydata and udpsink (scripts/dev deps)";
   }
   cv::Mat k;
