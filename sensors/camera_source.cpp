@@ -8,6 +8,7 @@
 #include <opencv2/core/persistence.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <limits>
@@ -106,32 +107,39 @@ cv::Mat annotate_camera_image(const cv::Mat& image, int agent, std::int64_t k, c
   if (image.empty()) return out;
   if (image.channels() == 1) cv::cvtColor(image, out, cv::COLOR_GRAY2BGR);
   else image.copyTo(out);
-  const cv::Scalar green(60, 200, 60), red(40, 40, 230), white(255, 255, 255);
+  const cv::Scalar green(60, 200, 60), red(40, 40, 230), white(255, 255, 255), black(0, 0, 0);
+  // Sizes for a 640-pixel-wide image, which the dashboard shows at about a third of that: text about 10 screen
+  // pixels high there, drawn over a dark edge so that it reads on the grey floor and the bright sky alike.
+  const double unit = std::max(1.0, out.cols / 640.0);
+  const int thickness = static_cast<int>(std::lround(2 * unit)), row = static_cast<int>(std::lround(30 * unit));
+  const auto text = [&](const std::string& what, cv::Point at, const cv::Scalar& colour) {
+    cv::putText(out, what, at, cv::FONT_HERSHEY_SIMPLEX, 1.0 * unit, black, thickness + 3, cv::LINE_AA);
+    cv::putText(out, what, at, cv::FONT_HERSHEY_SIMPLEX, 1.0 * unit, colour, thickness, cv::LINE_AA);
+  };
   std::vector<char> seen(targets, 0);
   int labels = 0;
   for (const MarkerOutline& s : found) {
     if (s.target < 0 || static_cast<std::size_t>(s.target) >= targets) continue;
     std::vector<cv::Point> outline;
     for (const cv::Point2f& c : s.corners) outline.emplace_back(cvRound(c.x), cvRound(c.y));
-    cv::polylines(out, outline, true, green, 2, cv::LINE_AA);
+    cv::polylines(out, outline, true, green, thickness, cv::LINE_AA);
     if (seen[static_cast<std::size_t>(s.target)]) continue;
     // One label per target, below its first marker found, on one of three rows so that a tight group stays legible.
     seen[static_cast<std::size_t>(s.target)] = 1;
     const cv::Rect box = cv::boundingRect(outline);
     char label[48];
     std::snprintf(label, sizeof label, "T%d %.2f m", s.target + 1, s.range);
-    cv::putText(out, label, {box.x, box.y + box.height + 16 + 16 * (labels++ % 3)}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
-                green, 1, cv::LINE_AA);
+    const int x = std::clamp(box.x, 4, std::max(4, out.cols - static_cast<int>(170 * unit)));
+    text(label, {x, box.y + box.height + row * (1 + labels++ % 3)}, green);
   }
   std::string missing;
   for (std::size_t j = 0; j < targets; ++j)
     if (!seen[j]) missing += (missing.empty() ? "" : ", ") + std::string("T") + std::to_string(j + 1);
   char header[64];
   std::snprintf(header, sizeof header, "agent %d  k %lld", agent + 1, static_cast<long long>(k));
-  cv::putText(out, header, {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.55, white, 1, cv::LINE_AA);
+  text(header, {8, row}, white);
   if (!missing.empty())
-    cv::putText(out, "not seen: " + (missing.size() > 60 ? missing.substr(0, 57) + "..." : missing), {8, 42},
-                cv::FONT_HERSHEY_SIMPLEX, 0.55, red, 1, cv::LINE_AA);
+    text("not seen: " + (missing.size() > 40 ? missing.substr(0, 37) + "..." : missing), {8, 2 * row + 4}, red);
   return out;
 }
 
