@@ -160,34 +160,18 @@ std::optional<SuiteOptions> parse(const std::vector<std::string>& args) {
         std::fprintf(stderr, "encircle suite: --shard '%s' is not I/N with 1 <= I <= N\n", v.c_str());
         return std::nullopt;
       }
-    } else if (a == "--estimators") {
-      o.estimators.clear();
-      std::stringstream ss(v);
-      for (std::string e; std::getline(ss, e, ',');) {
-        EstimatorKind k;
-        if (!parse_choice(e, k)) {
-          std::fprintf(stderr, "encircle suite: unknown estimator '%s' (known: paper, kalman)\n", e.c_str());
-          return std::nullopt;
-        }
-        if (std::find(o.estimators.begin(), o.estimators.end(), k) == o.estimators.end()) o.estimators.push_back(k);
-      }
-      if (o.estimators.empty()) {
-        std::fprintf(stderr, "encircle suite: --estimators needs at least one name\n");
+    } else if (a == "--estimators" || a == "--controllers") {
+      std::string unknown;
+      const bool estimators = a == "--estimators";
+      const bool known = estimators ? parse_choice_list(v, o.estimators, unknown, true)
+                                    : parse_choice_list(v, o.controllers, unknown, true);
+      if (!known) {
+        std::fprintf(stderr, "encircle suite: unknown %s '%s' (known: %s)\n", estimators ? "estimator" : "controller",
+                     unknown.c_str(), estimators ? "paper, kalman" : "paper, feedforward");
         return std::nullopt;
       }
-    } else if (a == "--controllers") {
-      o.controllers.clear();
-      std::stringstream ss(v);
-      for (std::string c; std::getline(ss, c, ',');) {
-        ControllerKind k;
-        if (!parse_choice(c, k)) {
-          std::fprintf(stderr, "encircle suite: unknown controller '%s' (known: paper, feedforward)\n", c.c_str());
-          return std::nullopt;
-        }
-        if (std::find(o.controllers.begin(), o.controllers.end(), k) == o.controllers.end()) o.controllers.push_back(k);
-      }
-      if (o.controllers.empty()) {
-        std::fprintf(stderr, "encircle suite: --controllers needs at least one name\n");
+      if (estimators ? o.estimators.empty() : o.controllers.empty()) {
+        std::fprintf(stderr, "encircle suite: %s needs at least one name\n", a.c_str());
         return std::nullopt;
       }
     } else {

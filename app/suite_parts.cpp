@@ -168,22 +168,12 @@ std::optional<SuiteSpec> spec_from_fingerprint(const std::string& fp, const std:
         s.settle = std::stoll(value);
         seen[1] = true;
       } else if (key == "estimators") {
-        s.estimators.clear();
-        std::stringstream ss(value);
-        for (std::string e; std::getline(ss, e, ',');) {
-          EstimatorKind k;
-          if (!parse_choice(e, k)) return std::nullopt;
-          s.estimators.push_back(k);
-        }
+        std::string unknown;
+        if (!parse_choice_list(value, s.estimators, unknown, false)) return std::nullopt;
         seen[2] = !s.estimators.empty();
       } else if (key == "controllers") {
-        s.controllers.clear();
-        std::stringstream ss(value);
-        for (std::string c; std::getline(ss, c, ',');) {
-          ControllerKind k;
-          if (!parse_choice(c, k)) return std::nullopt;
-          s.controllers.push_back(k);
-        }
+        std::string unknown;
+        if (!parse_choice_list(value, s.controllers, unknown, false)) return std::nullopt;
         seen[4] = !s.controllers.empty();
       } else if (key == "scenarios") {
         std::stringstream ss(value);

@@ -3,10 +3,12 @@
 // suite a part belongs to, so that `encircle suite merge` joins only parts of one suite, each shard once.
 #include "core/gains.h"
 
+#include <algorithm>
 #include <cstdint>
 #include <filesystem>
 #include <map>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -50,6 +52,23 @@ struct SuiteSpec {
   std::size_t run_count() const { return scenarios.size() * estimators.size() * controllers.size() * seeds; }
   std::string fingerprint() const;
 };
+
+/// A comma-separated list of choice names (`paper,kalman`) into `out`, in order; `each_once` drops repeats. False
+/// with the first name that is not a choice of E in `unknown`.
+template <class E>
+bool parse_choice_list(const std::string& csv, std::vector<E>& out, std::string& unknown, bool each_once) {
+  out.clear();
+  std::stringstream names(csv);
+  for (std::string name; std::getline(names, name, ',');) {
+    E k;
+    if (!parse_choice(name, k)) {
+      unknown = name;
+      return false;
+    }
+    if (!each_once || std::find(out.begin(), out.end(), k) == out.end()) out.push_back(k);
+  }
+  return true;
+}
 
 /// FNV-1a of `bytes` as 16 hex digits: a scenario document's hash in the fingerprint.
 std::string fnv1a(const std::string& bytes);
