@@ -8,7 +8,15 @@ function(encircle_test name)
   target_compile_definitions(${name} PRIVATE ENCIRCLE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                              ENCIRCLE_BINARY="$<TARGET_FILE:encircle>")
   add_dependencies(${name} encircle)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30)
+  if(name STREQUAL "rig_test")
+    # The live camera rigs stream H.264 in real time for 15-25 s: beside the camera loop's renders on two cores an
+    # image read late is matched to the wrong step and the loop barely corrects (7 of 150 steps, seen before and
+    # after issue 17's radius change). They run alone.
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 TEST_FILTER "-LiveCameraRig.*")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 TEST_FILTER "LiveCameraRig.*" PROPERTIES RUN_SERIAL TRUE)
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30)
+  endif()
 endfunction()
 
 encircle_test(equations_test LIBS encircle_core SOURCES equations_test.cpp)
