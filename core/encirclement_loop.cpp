@@ -121,27 +121,25 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
 
   // The farthest target from C_hat (19): from the ranges where both agents ranged it, from its track where they
   // did not. With a target neither ranged nor located there is no requirement: the radius is held.
-  bool requirement_known = every_target;
-  if (every_target) {
-    out.radius_requirement = radius_requirement(f, x_then, est.center, gains_.conservative_mirror);
-  } else if (measured) {
-    requirement_known = true;
-    double worst = radius_requirement(f, x_then, est.center, gains_.conservative_mirror, ranged_);
-    for (std::size_t j = 0; j < m && requirement_known; ++j) {
-      if (ranged_[j]) continue;
-      if (tracks_ && tracks_->located(j)) {
-        // Two standard deviations beyond where the track puts it: a hidden target may have walked.
-        const Vec3 d = tracks_->position(j) - est.center;
-        worst = std::max(worst, std::hypot(d.x(), d.y()) + 2.0 * tracks_->planar_std(j));
-      } else {
-        requirement_known = false;
-      }
+  bool requirement_known = measured;
+  sample_.clear();
+  sample_.agents = x_then;
+  for (std::size_t j = 0; j < m && requirement_known; ++j) {
+    if (ranged_[j]) {
+      sample_.target.push_back(static_cast<std::uint32_t>(j));
+      sample_.ranges.push_back({f.range(0, j), f.range(1, j)});
+    } else if (tracks_ && tracks_->located(j)) {
+      // Two standard deviations beyond where the track puts it: a hidden target may have walked.
+      sample_.located.push_back(tracks_->position(j));
+      sample_.located_margin.push_back(2.0 * tracks_->planar_std(j));
+    } else {
+      requirement_known = false;
     }
-    if (requirement_known) out.radius_requirement = worst;
   }
   double radius;
   if (requirement_known) {
-    radius = radius_.update(out.radius_requirement);  // (19)
+    radius = radius_.update(sample_, est.center, h);  // (19)
+    out.radius_requirement = radius_.requirement();
   } else {
     out.radius_requirement = last_.radius_requirement;
     radius = radius_.hold();

@@ -58,6 +58,7 @@ class EncirclementLoop {
   std::vector<std::uint8_t> ranged_;  ///< targets ranged by both agents this step
   std::vector<double> psi_j_;         ///< their psi_j (8)
   std::vector<double> psi_var_;       ///< and its variance (TargetTracks::psi_variance)
+  RequirementSample sample_;          ///< this step's radius requirement, as read by radius_
   double blind_radius_ = 0.0;         ///< r before the first radius requirement (0: not yet needed)
   /// The agents' positions of the last kMaxRangeAge + 1 steps, at [k % size] with their k: ranges that are
   /// range_age steps old are paired with the positions of their own step.

@@ -170,8 +170,10 @@ std::vector<GainProblem> validate(const Gains& g) {
     error("frozen_range_steps", "frozen_range_steps = " + std::to_string(g.frozen_range_steps) + " is outside 0..1000000");
   if (!(g.range_jump_limit >= 0.0 && g.range_jump_limit <= 1e6))
     error("range_jump_limit", "range_jump_limit = " + number(g.range_jump_limit) + " is outside [0, 1e6] m");
-  if (g.radius_hold_steps < 0 || g.radius_hold_steps > 1000000)
-    error("radius_hold_steps", "radius_hold_steps = " + std::to_string(g.radius_hold_steps) + " is outside 0..1000000");
+  // The radius rule keeps and may read again this many steps' samples each step (radius.h): bounded before held.
+  if (g.radius_hold_steps < 0 || g.radius_hold_steps > kMaxRadiusHoldSteps)
+    error("radius_hold_steps", "radius_hold_steps = " + std::to_string(g.radius_hold_steps) + " is outside 0.." +
+                                   std::to_string(kMaxRadiusHoldSteps));
 
   for (const auto& range : proven_ranges(g)) {
     const auto* f = find_gain_field(range.field);

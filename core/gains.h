@@ -28,6 +28,9 @@ bool parse_choice(std::string_view name, E& out) {
   return false;
 }
 
+/// Largest radius_hold_steps: the radius rule keeps that many steps' ranges and may read them again on a step.
+constexpr int kMaxRadiusHoldSteps = 200;
+
 struct Gains {
   EstimatorKind estimator = EstimatorKind::paper;  ///< which centre estimator (center_estimator.h)
   // Controller and trajectory

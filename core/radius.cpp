@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <optional>
 
 namespace encircle {
 
@@ -20,20 +22,36 @@ Angle angle_at_agent2(double to_point, double ell12, double from_agent1) {
   return {c, std::sqrt(1.0 - c * c)};
 }
 
+/// Where target j can be in the plane, from the two ranges: the two mirror images across the agents' line (the
+/// one on C_hat's side first), and how far each is from C_hat (19).
+struct Readings {
+  std::array<Eigen::Vector2d, 2> at;
+  std::array<double, 2> distance;
+};
+
 /// The per-frame part of (19): lengths that do not depend on the target.
 struct Geometry {
   double lhat2c, ell12, dz1, dz2;
   Angle th_c;
+  Eigen::Vector2d a2, along, across;  ///< agent 2 in the plane; unit vectors to agent 1 and to C_hat's side
   Geometry(const Vec3& x1, const Vec3& x2, const Vec3& c)
       : lhat2c(xy_norm(x2 - c)), ell12(xy_norm(x1 - x2)), dz1(x1.z() - c.z()), dz2(x2.z() - c.z()),
-        th_c(angle_at_agent2(lhat2c, ell12, xy_norm(x1 - c))) {}
+        th_c(angle_at_agent2(lhat2c, ell12, xy_norm(x1 - c))), a2(x2.x(), x2.y()) {
+    along = ell12 > 1e-9 ? Eigen::Vector2d(x1.x() - x2.x(), x1.y() - x2.y()) / ell12 : Eigen::Vector2d(1, 0);
+    across = Eigen::Vector2d(-along.y(), along.x());
+    if (across.dot(Eigen::Vector2d(c.x(), c.y()) - a2) < 0) across = -across;
+  }
 
-  double distance(double l1j, double l2j, bool conservative_mirror) const {
+  Readings readings(double l1j, double l2j) const {
     // Ground-plane projection of the range, taking the target's height as C_hat's. The paper writes z_2 for
     // both agents, which is the same when they share a height; each agent's own z is right when they do not.
     const double lt1 = std::sqrt(std::max(0.0, l1j * l1j - dz1 * dz1));
     const double lt2 = std::sqrt(std::max(0.0, l2j * l2j - dz2 * dz2));
-    if (!(ell12 > 1e-9)) return lt2 + lhat2c;  // agents coincide in plane: no angle, use the triangle bound
+    if (!(ell12 > 1e-9)) {
+      // Agents coincide in plane: no angle, use the triangle bound; the target is anywhere on a circle.
+      const double d = lt2 + lhat2c;
+      return {{a2, a2}, {d, d}};
+    }
     const Angle th_j = angle_at_agent2(lt2, ell12, lt1);
     // cos(th_C -+ th_j) expanded, so no acos or cos is evaluated; the same numbers as (19) as written.
     const double cos_diff = th_c.cos * th_j.cos + th_c.sin * th_j.sin;
@@ -41,11 +59,64 @@ struct Geometry {
     auto dist = [&](double cos_angle) {
       return std::sqrt(std::max(0.0, lt2 * lt2 + lhat2c * lhat2c - 2.0 * lt2 * lhat2c * cos_angle));  // (19)
     };
+    const Eigen::Vector2d on_line = a2 + lt2 * th_j.cos * along, off_line = lt2 * th_j.sin * across;
+    return {{on_line + off_line, on_line - off_line}, {dist(cos_diff), dist(cos_sum)}};
+  }
+
+  double distance(double l1j, double l2j, bool conservative_mirror) const {
     // Decision (mirror ambiguity): acos is unsigned, so a target across the agents' line from C_hat is at
     // cos(th_C + th_j). The conservative reading takes the larger distance.
-    return conservative_mirror ? std::max(dist(cos_diff), dist(cos_sum)) : dist(cos_diff);
+    const Readings r = readings(l1j, l2j);
+    return conservative_mirror ? std::max(r.distance[0], r.distance[1]) : r.distance[0];
   }
 };
+
+/// The hidden targets' part of max_j d_j: each track's planar distance from C_hat plus its margin.
+double located_requirement(const RequirementSample& sample, const Vec3& c) {
+  double worst = 0.0;
+  for (std::size_t j = 0; j < sample.located.size(); ++j) {
+    const Vec3 d = sample.located[j] - c;
+    worst = std::max(worst, std::hypot(d.x(), d.y()) + sample.located_margin[j]);
+  }
+  return worst;
+}
+
+/// max_j d_j of two consecutive samples with each target taken at the pair of images, one from each sample,
+/// nearest each other: the target moved between them, its mirror images jump as the agents' line turns. A target
+/// in one sample only is taken at its larger reading.
+std::array<double, 2> matched_requirements(const RequirementSample& now, const Vec3& c_now,
+                                           const RequirementSample& then, const Vec3& c_then) {
+  std::array<double, 2> worst{0.0, 0.0};
+  const Geometry g_now(now.agents[0], now.agents[1], c_now), g_then(then.agents[0], then.agents[1], c_then);
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < now.ranges.size(); ++i) {
+    const Readings r = g_now.readings(now.ranges[i][0], now.ranges[i][1]);
+    for (; n < then.target.size() && then.target[n] < now.target[i]; ++n) {
+      const Readings p = g_then.readings(then.ranges[n][0], then.ranges[n][1]);
+      worst[1] = std::max(worst[1], std::max(p.distance[0], p.distance[1]));
+    }
+    if (n < then.target.size() && then.target[n] == now.target[i]) {
+      const Readings p = g_then.readings(then.ranges[n][0], then.ranges[n][1]);
+      double best = std::numeric_limits<double>::infinity();
+      std::array<double, 2> pair{0.0, 0.0};
+      for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b)
+          if (const double apart = (r.at[a] - p.at[b]).squaredNorm(); apart < best) {
+            best = apart;
+            pair = {r.distance[a], p.distance[b]};
+          }
+      worst = {std::max(worst[0], pair[0]), std::max(worst[1], pair[1])};
+      ++n;
+    } else {
+      worst[0] = std::max(worst[0], std::max(r.distance[0], r.distance[1]));
+    }
+  }
+  for (; n < then.target.size(); ++n) {
+    const Readings p = g_then.readings(then.ranges[n][0], then.ranges[n][1]);
+    worst[1] = std::max(worst[1], std::max(p.distance[0], p.distance[1]));
+  }
+  return {std::max(worst[0], located_requirement(now, c_now)), std::max(worst[1], located_requirement(then, c_then))};
+}
 
 }  // namespace
 
@@ -54,19 +125,63 @@ double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& c
   return Geometry(x1, x2, c).distance(l1j, l2j, conservative_mirror);
 }
 
-double radius_requirement(const Frame& f, const std::array<Vec3, 2>& agents, const Vec3& c, bool conservative_mirror,
-                          const std::vector<std::uint8_t>& ranged) {
-  const Geometry geometry(agents[0], agents[1], c);
+double requirement_at(const RequirementSample& sample, const Vec3& c, MirrorReading mirror,
+                      const RequirementSample* neighbour, double target_step_max) {
   double worst = 0.0;
-  for (std::size_t j = 0; j < f.target_count(); ++j)
-    if (ranged.empty() || ranged[j]) worst = std::max(worst, geometry.distance(f.range(0, j), f.range(1, j), conservative_mirror));
-  return worst;
+  if (!sample.ranges.empty()) {
+    const Geometry geometry(sample.agents[0], sample.agents[1], c);
+    const bool check = mirror == MirrorReading::larger && neighbour && target_step_max > 0.0 &&
+                       !neighbour->ranges.empty();
+    const std::optional<Geometry> other =
+        check ? std::optional<Geometry>(std::in_place, neighbour->agents[0], neighbour->agents[1], c) : std::nullopt;
+    std::size_t n = 0;  // both samples list their targets in increasing order
+    for (std::size_t i = 0; i < sample.ranges.size(); ++i) {
+      const Readings r = geometry.readings(sample.ranges[i][0], sample.ranges[i][1]);
+      double d = mirror == MirrorReading::paper     ? r.distance[0]
+                 : mirror == MirrorReading::smaller ? std::min(r.distance[0], r.distance[1])
+                                                    : std::max(r.distance[0], r.distance[1]);
+      if (other) {
+        while (n < neighbour->target.size() && neighbour->target[n] < sample.target[i]) ++n;
+        if (n < neighbour->target.size() && neighbour->target[n] == sample.target[i]) {
+          // Decision (mirror from motion): the target is at one of the two images now and at one of the
+          // neighbour's then, at most a target's largest step apart; the agents' line turns as they circle, so the
+          // false image of one step is rarely near either image of the next. An image near neither is not where
+          // the target is. When both or neither are, the larger distance stands.
+          const Readings then = other->readings(neighbour->ranges[n][0], neighbour->ranges[n][1]);
+          const auto near_then = [&](const Eigen::Vector2d& q) {
+            return std::min((q - then.at[0]).norm(), (q - then.at[1]).norm()) <= target_step_max;
+          };
+          const bool near0 = near_then(r.at[0]), near1 = near_then(r.at[1]);
+          if (near0 != near1) d = near0 ? r.distance[0] : r.distance[1];
+        }
+      }
+      worst = std::max(worst, d);
+    }
+  }
+  return std::max(worst, located_requirement(sample, c));
 }
+
+RadiusRule::RadiusRule(const Gains& g) : g_(g), samples_(static_cast<std::size_t>(g.radius_hold_steps) + 1) {}
 
 void RadiusRule::set_gains(const Gains& g) {
   const bool relevel = g.radius_step != g_.radius_step || g.b != g_.b;
+  if (g.radius_hold_steps != g_.radius_hold_steps) {
+    // Keep the newest samples, oldest first, in a ring of the new length.
+    std::vector<RequirementSample> resized(static_cast<std::size_t>(g.radius_hold_steps) + 1);
+    const int keep = std::min(count_, static_cast<int>(resized.size()));
+    for (int i = 0; i < keep; ++i) resized[static_cast<std::size_t>(i)] = std::move(samples_[static_cast<std::size_t>(
+        (newest_ - (keep - 1 - i) + static_cast<int>(samples_.size())) % static_cast<int>(samples_.size()))]);
+    samples_ = std::move(resized);
+    count_ = keep;
+    newest_ = keep - 1;
+  }
   g_ = g;
   if (relevel && started_) radius_ = level_ + g_.b;
+}
+
+const RequirementSample& RadiusRule::kept(int age) const {
+  const int n = static_cast<int>(samples_.size());
+  return samples_[static_cast<std::size_t>((newest_ - age + n) % n)];
 }
 
 double RadiusRule::level_for(double requirement) const {
@@ -75,35 +190,70 @@ double RadiusRule::level_for(double requirement) const {
   return std::max(0.0, std::ceil((requirement - 1e-9) / q)) * q;
 }
 
-double RadiusRule::update(double requirement) {
+double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const Vec3& h) {
+  const MirrorReading mirror = g_.conservative_mirror ? MirrorReading::larger : MirrorReading::paper;
+  const double step_max = g_.range_jump_limit;
+  const double requirement = requirement_at(sample, c, mirror, count_ > 0 ? &kept(0) : nullptr, step_max);
   if (!std::isfinite(requirement)) return hold();
-  const double growth = started_ ? std::max(0.0, requirement - last_requirement_) : 0.0;
+  // Where the centre was `age` steps ago, by the present estimate.
+  const auto then = [&](int age) { return Vec3(c - static_cast<double>(age) * h); };
+  // The growth of D from the step before, with each target at its own images in both (the paper's reading when
+  // the mirror is not conservative).
+  double growth = 0.0;
+  if (count_ > 0) {
+    if (mirror == MirrorReading::larger) {
+      const auto both = matched_requirements(sample, c, kept(0), then(1));
+      growth = std::max(0.0, both[0] - both[1]);
+    } else {
+      growth = std::max(0.0, requirement - requirement_at(kept(0), then(1), mirror));
+    }
+  }
+  newest_ = (newest_ + 1) % static_cast<int>(samples_.size());
+  RequirementSample& slot = samples_[static_cast<std::size_t>(newest_)];
+  slot.agents = sample.agents;
+  slot.target.assign(sample.target.begin(), sample.target.end());
+  slot.ranges.assign(sample.ranges.begin(), sample.ranges.end());
+  slot.located.assign(sample.located.begin(), sample.located.end());
+  slot.located_margin.assign(sample.located_margin.begin(), sample.located_margin.end());
+  count_ = std::min(count_ + 1, static_cast<int>(samples_.size()));
+  ++updates_;
+  requirement_ = requirement;
+
   const double leaving = growth_[growth_at_];
   growth_[growth_at_] = growth;
   growth_at_ = (growth_at_ + 1) % kGrowthWindow;
-  last_requirement_ = requirement;
   if (growth >= growth_max_) growth_max_ = growth;
   else if (leaving == growth_max_) growth_max_ = *std::max_element(growth_.begin(), growth_.end());
-  const double recent_growth = growth_max_;
-  const double wanted = level_for(requirement + g_.radius_lead * recent_growth);
+  const double wanted = level_for(requirement + g_.radius_lead * growth_max_);
   if (!started_) {
     started_ = true;
     level_ = wanted;
   } else if (wanted > level_) {
     level_ = wanted;  // rise at once
-    below_count_ = 0;
     ++changes_;
-  } else if (requirement + g_.radius_fall_margin <= level_ - g_.radius_step) {
-    window_max_ = below_count_ == 0 ? requirement : std::max(window_max_, requirement);
-    if (++below_count_ >= g_.radius_hold_steps) {
-      // Fall to the lowest level that kept the margin over the whole window, not just one level: after a
-      // transient (a wrong first estimate) one level per window would take hundreds of steps to come down.
-      level_ = std::min(level_ - g_.radius_step, level_for(window_max_ + g_.radius_fall_margin));
-      below_count_ = 0;
-      ++changes_;
+    since_change_ = 0;
+  } else if (++since_change_ >= g_.radius_hold_steps || updates_ <= g_.radius_hold_steps) {
+    // Fall when every sample of the window, read at the present estimate, kept the margin below the next lower
+    // level; oldest first, as the oldest of a shrinking requirement is the one that stops it. The hold is against
+    // a requirement that dips and comes back, not for the clearance (this step's requirement, read conservatively,
+    // raises r at once), so a past sample is read at its nearer mirror image: the two agree once the agents are
+    // opposite (their line passes through C_hat), and before that the farther image holds the start's circle.
+    const MirrorReading past = g_.conservative_mirror ? MirrorReading::smaller : MirrorReading::paper;
+    const double ceiling = level_ - g_.radius_step - g_.radius_fall_margin;
+    const int window = std::max(1, std::min(count_, g_.radius_hold_steps));
+    double window_max = 0.0;
+    bool below = true;
+    for (int age = window - 1; age >= 0 && below; --age) {
+      const double d = age == 0 ? requirement : requirement_at(kept(age), then(age), past);
+      window_max = std::max(window_max, d);
+      below = d <= ceiling;
     }
-  } else {
-    below_count_ = 0;
+    // Never below the lead's level: r would rise again on the next step.
+    if (below && std::max(wanted, level_for(window_max + g_.radius_fall_margin)) < level_) {
+      level_ = std::max(wanted, level_for(window_max + g_.radius_fall_margin));
+      ++changes_;
+      since_change_ = 0;
+    }
   }
   radius_ = level_ + g_.b;
   return radius_;

@@ -14,27 +14,55 @@ namespace encircle {
 double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& center_estimate, double l1j,
                                    double l2j, bool conservative_mirror);
 
-/// max_j d_j over the frame's targets, seen from `agents` (where the agents were when the ranges were measured):
-/// over every target (each range valid), or over those with `ranged[j]` set (0 when none is).
-double radius_requirement(const Frame& f, const std::array<Vec3, 2>& agents, const Vec3& center_estimate,
-                          bool conservative_mirror, const std::vector<std::uint8_t>& ranged = {});
+/// What one step's requirement max_j d_j is computed from, kept so that the radius rule can read it again at a
+/// later, better estimate of the centre: where the agents were when they ranged, the ranges of every target both
+/// agents ranged, and the hidden targets' track positions with their margins.
+struct RequirementSample {
+  std::array<Vec3, 2> agents{Vec3::Zero(), Vec3::Zero()};
+  std::vector<std::uint32_t> target;          ///< j of each target both agents ranged, increasing
+  std::vector<std::array<double, 2>> ranges;  ///< and its (l_1j, l_2j)
+  std::vector<Vec3> located;                  ///< a hidden target's position, from its track
+  std::vector<double> located_margin;         ///< and how far beyond it the target may be [m]
+
+  void clear() { target.clear(), ranges.clear(), located.clear(), located_margin.clear(); }
+};
+
+/// Which of the two mirror readings of d_j (19) to take: the paper's (cos(th_C - th_j)), the larger, the smaller.
+enum class MirrorReading { paper, larger, smaller };
+
+/// max_j d_j (19) of `sample` seen from `center_estimate`: d_j from the ranges, or the track's planar distance plus
+/// its margin; 0 for an empty sample. With the larger reading and a `neighbour` sample (the step before or after),
+/// an image of target j farther than target_step_max from both of the neighbour's images is not taken.
+double requirement_at(const RequirementSample& sample, const Vec3& center_estimate, MirrorReading mirror,
+                      const RequirementSample* neighbour = nullptr, double target_step_max = 0.0);
 
 /// R{.}: quantised ceiling with hysteresis.
 /// Decision (rounding): rounding to the nearest level lets a target sit closer than b to the circle, so r rises
-/// at once to ceil(D / q) q + b and falls only after D has stayed radius_fall_margin below the next lower level
-/// for radius_hold_steps consecutive steps, then to the lowest level that kept that margin over those steps.
+/// at once to ceil(D / q) q + b and falls only when D has stayed radius_fall_margin below the next lower level
+/// for radius_hold_steps consecutive steps since r last changed, then to the lowest level that kept that margin
+/// over those steps (and not below the lead's level, or r would rise again on the next step).
 /// Decision (lead): the agents reach a new radius only on the next step, and then only by the factor 1 + beta of
 /// the DASC, so a target moving out (D growing) would sit closer than b for a step or two. The rise is decided on
 /// D + radius_lead * G, G the largest one-step growth max(0, D(i) - D(i-1)) over the last kGrowthWindow steps:
 /// where the farthest target can be at the rate it has recently moved out (a random walk's next step is as large
 /// as its recent ones, not as its last one).
+/// Decision (read again at the present estimate): D is a distance from C_hat, and C_hat moves for two reasons: the
+/// targets move, and the estimate corrects itself (by 2 m at k = 2 on the paper scenario, as it converges). Read
+/// at the estimate of their own step, past requirements mistake a correction for the targets moving: a correction
+/// towards the group reads as D growing (a lead to 10 m) and the hold keeps the circle the wrong first guess
+/// needed (3.8 m) for 20 steps. So the growth D(k) - D(k-1) and the hold's window are read from the kept samples at
+/// the present estimate, moved back by h_hat per step: C_hat(k) - i h_hat(k) for the sample i steps old. While
+/// the estimate only predicts, the two readings agree. In the first radius_hold_steps steps the window is every
+/// sample since the start, whatever changed r: the start's circle was drawn around a guess.
 class RadiusRule {
  public:
-  explicit RadiusRule(const Gains& g) : g_(g) {}
+  explicit RadiusRule(const Gains& g);
   void set_gains(const Gains& g);
 
-  /// r(k) for requirement D = max_j d_j.
-  double update(double requirement);
+  /// r(k) for this step's sample, seen from C_hat of the ranges' step, moving `displacement` a step.
+  double update(const RequirementSample& sample, const Vec3& center_estimate, const Vec3& displacement);
+  /// D = max_j d_j of the last update.
+  double requirement() const { return requirement_; }
   /// r(k) = r(k-1) on a step without a requirement (missing ranges). Before any requirement: b.
   double hold() const { return started_ ? radius_ : g_.b; }
   /// Whether any requirement has been given yet.
@@ -44,15 +72,20 @@ class RadiusRule {
 
  private:
   double level_for(double requirement) const;
+  /// The sample `age` steps before the newest (0: the newest); age < count_.
+  const RequirementSample& kept(int age) const;
 
   Gains g_;
   bool started_ = false;
   double level_ = 0.0;   ///< quantised requirement; r = level + b
   double radius_ = 0.0;
-  int below_count_ = 0;
-  double window_max_ = 0.0;  ///< largest requirement since below_count_ started
+  double requirement_ = 0.0;
+  std::vector<RequirementSample> samples_;  ///< ring of the last radius_hold_steps + 1 samples
+  int newest_ = -1;
+  int count_ = 0;
+  std::int64_t updates_ = 0;
+  int since_change_ = 0;  ///< updates since r last rose or fell, the current one included
   static constexpr int kGrowthWindow = 16;
-  double last_requirement_ = 0.0;
   std::array<double, kGrowthWindow> growth_{};  ///< ring of recent one-step growths of D
   int growth_at_ = 0;
   double growth_max_ = 0.0;  ///< the ring's largest entry, scanned again only when that entry leaves it

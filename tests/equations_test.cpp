@@ -192,46 +192,105 @@ TEST(Radius, DegenerateGeometryIsFiniteAndConservative) {
   EXPECT_TRUE(std::isfinite(target_distance_from_center(Vec3(0, 3, 5), Vec3(0, 6, 5), c, 0.1, 0.1, true)));
 }
 
+/// A requirement of `d` for the radius rule: one target at distance d from a still centre.
+double feed(RadiusRule& rule, double d) {
+  RequirementSample sample;
+  sample.located = {Vec3(d, 0, 0)};
+  sample.located_margin = {0.0};
+  return rule.update(sample, Vec3::Zero(), Vec3::Zero());
+}
+
 TEST(RadiusRule, QuantisedCeilingRisesAtOnceAndFallsAfterHold) {
   Gains g;  // q = 0.1, b = 0.8, margin 0.05, hold 20
   g.radius_lead = 0.0;  // the ceiling alone; the lead has its own test
   RadiusRule rule(g);
-  EXPECT_NEAR(rule.update(1.0), 1.8, 1e-12);           // exact multiple: no jump on rounding error
-  EXPECT_NEAR(rule.update(1.0 + 1e-12), 1.8, 1e-12);   // within the 1e-9 tolerance
-  EXPECT_NEAR(rule.update(1.01), 1.9, 1e-12);          // ceiling, not nearest: 1.01 -> 1.1
-  EXPECT_NEAR(rule.update(1.04), 1.9, 1e-12);
+  EXPECT_NEAR(feed(rule, 1.0), 1.8, 1e-12);           // exact multiple: no jump on rounding error
+  EXPECT_NEAR(feed(rule, 1.0 + 1e-12), 1.8, 1e-12);   // within the 1e-9 tolerance
+  EXPECT_NEAR(feed(rule, 1.01), 1.9, 1e-12);          // ceiling, not nearest: 1.01 -> 1.1
+  EXPECT_NEAR(feed(rule, 1.04), 1.9, 1e-12);
   // 0.96 is not a margin below the lower level 1.0: no fall however long it lasts.
-  for (int i = 0; i < 100; ++i) EXPECT_NEAR(rule.update(0.96), 1.9, 1e-12);
+  for (int i = 0; i < 100; ++i) EXPECT_NEAR(feed(rule, 0.96), 1.9, 1e-12);
   // 0.9 is: falls after 20 steps, to the lowest level that kept the margin (ceil(0.9 + 0.05) = 1.0).
-  for (int i = 0; i < 19; ++i) EXPECT_NEAR(rule.update(0.9), 1.9, 1e-12) << i;
-  EXPECT_NEAR(rule.update(0.9), 1.8, 1e-12);
+  for (int i = 0; i < 19; ++i) EXPECT_NEAR(feed(rule, 0.9), 1.9, 1e-12) << i;
+  EXPECT_NEAR(feed(rule, 0.9), 1.8, 1e-12);
   // A single step above the level interrupts the count and raises r at once.
-  for (int i = 0; i < 10; ++i) rule.update(0.5);
-  EXPECT_NEAR(rule.update(1.25), 2.1, 1e-12);
+  for (int i = 0; i < 10; ++i) feed(rule, 0.5);
+  EXPECT_NEAR(feed(rule, 1.25), 2.1, 1e-12);
   EXPECT_EQ(rule.changes(), 3);
 }
 
 TEST(RadiusRule, LeadRisesEarlyByTheRecentGrowthOfTheRequirement) {
   Gains g;  // q = 0.1, b = 0.8, lead 2 steps
   RadiusRule rule(g);
-  EXPECT_NEAR(rule.update(1.0), 1.8, 1e-12);
+  EXPECT_NEAR(feed(rule, 1.0), 1.8, 1e-12);
   // Growing 0.02 per step: at 1.02 the target will be at 1.06 in two steps -> level 1.1 now, not one step late.
-  EXPECT_NEAR(rule.update(1.02), 1.9, 1e-12);
+  EXPECT_NEAR(feed(rule, 1.02), 1.9, 1e-12);
   // Without the lead the same input waits until the requirement itself crosses 1.1.
   Gains no_lead = g;
   no_lead.radius_lead = 0.0;
   RadiusRule late(no_lead);
-  late.update(1.0);
-  EXPECT_NEAR(late.update(1.02), 1.9, 1e-12);  // ceiling of 1.02 is 1.1 as well
+  feed(late, 1.0);
+  EXPECT_NEAR(feed(late, 1.02), 1.9, 1e-12);  // ceiling of 1.02 is 1.1 as well
   RadiusRule a(g), b(no_lead);
-  a.update(1.0);
-  b.update(1.0);
-  EXPECT_NEAR(a.update(1.09), 2.1, 1e-12);  // 1.09 + 2 * 0.09 = 1.27 -> 1.3
-  EXPECT_NEAR(b.update(1.09), 1.9, 1e-12);
-  // The lead only raises; the fall is the hysteresis rule's: 20 steps a margin below the next lower level,
-  // then to the lowest level that kept the margin (ceil(1.09 + 0.05) = 1.2).
-  for (int i = 0; i < 19; ++i) EXPECT_NEAR(a.update(1.09), 2.1, 1e-12) << i;
-  EXPECT_NEAR(a.update(1.09), 2.0, 1e-12);
+  for (int i = 0; i < 25; ++i) feed(a, 1.0), feed(b, 1.0);  // past the start's 20 steps, whose falls are free
+  EXPECT_NEAR(feed(a, 1.09), 2.1, 1e-12);  // 1.09 + 2 * 0.09 = 1.27 -> 1.3
+  EXPECT_NEAR(feed(b, 1.09), 1.9, 1e-12);
+  // The lead only raises; the fall is the hysteresis rule's: 20 steps a margin below the next lower level, then
+  // to the lowest level that kept the margin (ceil(1.09 + 0.05) = 1.2).
+  for (int i = 0; i < 19; ++i) EXPECT_NEAR(feed(a, 1.09), 2.1, 1e-12) << i;
+  EXPECT_NEAR(feed(a, 1.09), 2.0, 1e-12);
+  // After the start's 20 steps, a rise is held 20 steps as well.
+  RadiusRule held(no_lead);
+  for (int i = 0; i < 25; ++i) feed(held, 1.0);
+  EXPECT_NEAR(feed(held, 1.25), 2.1, 1e-12);
+  for (int i = 0; i < 19; ++i) EXPECT_NEAR(feed(held, 1.0), 2.1, 1e-12) << i;
+  EXPECT_NEAR(feed(held, 1.0), 1.9, 1e-12);
+}
+
+TEST(RadiusRule, ACorrectionOfTheEstimateIsNeitherGrowthNorHeld) {
+  Gains g;  // q = 0.1, b = 0.8, lead 2 steps, hold 20
+  RadiusRule rule(g);
+  RequirementSample sample;
+  sample.located = {Vec3(0.5, 0, 0), Vec3(-0.5, 0, 0)};
+  sample.located_margin = {0.0, 0.0};
+  // A first guess 3 m off: the targets are 3.5 m from it.
+  EXPECT_NEAR(rule.update(sample, Vec3(3, 0, 0), Vec3::Zero()), 3.5 + 0.8, 1e-12);
+  // The estimate corrects itself onto the group. Read at their own estimates the requirements would have shrunk
+  // from 3.5 to 0.5 m and the hold kept 4.3 m for 20 steps; read at the present estimate both are 0.5 m.
+  EXPECT_NEAR(rule.update(sample, Vec3::Zero(), Vec3::Zero()), 0.6 + 0.8, 1e-12);
+  EXPECT_NEAR(rule.requirement(), 0.5, 1e-12);
+  // The other way, a correction away from the group is not growth: no lead.
+  RadiusRule away(g);
+  away.update(sample, Vec3::Zero(), Vec3::Zero());
+  EXPECT_NEAR(away.update(sample, Vec3(1, 0, 0), Vec3::Zero()), 1.5 + 0.8, 1e-12);
+  // A group moving with the estimate's own prediction reads the same as a still one.
+  RadiusRule moving(g);
+  RequirementSample then = sample;
+  for (int k = 0; k < 30; ++k) {
+    for (std::size_t j = 0; j < 2; ++j) then.located[j] = sample.located[j] + Vec3(0.05 * k, 0, 0);
+    EXPECT_NEAR(moving.update(then, Vec3(0.05 * k, 0, 0), Vec3(0.05, 0, 0)), 0.5 + 0.8, 1e-12) << k;
+  }
+}
+
+TEST(RadiusRule, AShorterOrLongerHoldSetLiveKeepsTheNewestSamples) {
+  Gains g;
+  g.radius_lead = 0.0;
+  RadiusRule rule(g);
+  for (int i = 0; i < 30; ++i) feed(rule, 1.0);
+  EXPECT_NEAR(feed(rule, 1.5), 2.3, 1e-12);
+  g.radius_hold_steps = 5;
+  rule.set_gains(g);
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(feed(rule, 1.0), 2.3, 1e-12) << i;
+  EXPECT_NEAR(feed(rule, 1.0), 1.9, 1e-12);  // 5 steps below since the rise: falls to ceil(1.0 + 0.05)
+  g.radius_hold_steps = kMaxRadiusHoldSteps;
+  rule.set_gains(g);
+  EXPECT_NEAR(feed(rule, 1.5), 2.3, 1e-12);
+  for (int i = 0; i < kMaxRadiusHoldSteps - 1; ++i) ASSERT_NEAR(feed(rule, 1.0), 2.3, 1e-12) << i;
+  EXPECT_NEAR(feed(rule, 1.0), 1.9, 1e-12);
+  g.radius_hold_steps = 0;  // no hold: a fall as soon as the requirement is a margin below
+  rule.set_gains(g);
+  EXPECT_NEAR(feed(rule, 1.5), 2.3, 1e-12);
+  EXPECT_NEAR(feed(rule, 1.0), 1.9, 1e-12);
 }
 
 TEST(RadiusRule, ClearanceNeverBelowBForTheFarthestTarget) {
@@ -240,7 +299,7 @@ TEST(RadiusRule, ClearanceNeverBelowBForTheFarthestTarget) {
   std::uniform_real_distribution<double> u(0.0, 5.0);
   for (int i = 0; i < 5000; ++i) {
     const double d = u(rng);
-    EXPECT_GE(rule.update(d) - d, g.b - 1e-9);  // the circle passes at least b beyond the farthest target
+    EXPECT_GE(feed(rule, d) - d, g.b - 1e-9);  // the circle passes at least b beyond the farthest target
   }
 }
 

@@ -368,7 +368,9 @@ TEST(Loop, LateRangesPairedWithThePositionsOfTheirStepKeepTheEncirclement) {
               told.as_error_mean(), untold.as_error_mean(), exact.as_error_mean(), told.clearance_min, untold.clearance_min);
   EXPECT_LT(told.as_error_mean(), exact.as_error_mean() + 0.1);
   EXPECT_GT(told.clearance_min, s.gains.b);
-  EXPECT_GT(untold.as_error_mean(), 3 * told.as_error_mean());  // the reason for the rule (on camera ranges: metres)
+  // The reason for the rule (on camera ranges: metres). 0.053 m told against 0.135 m untold (0.238 m untold
+  // before the radius rule read its samples at the present estimate: a smaller start circle).
+  EXPECT_GT(untold.as_error_mean(), 2 * told.as_error_mean());
 }
 
 TEST(Loop, RangesOlderThanTheRunAreNotUsed) {

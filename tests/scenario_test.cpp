@@ -3,6 +3,7 @@
 #include "sensors/tum.h"
 #include "simulation_support.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -173,12 +174,57 @@ TEST(Scenario, TheFeedforwardControllerPutsTheAgentsOnTheirPoints) {
         EXPECT_LT(paper.agent_error_mean(), 0.5) << what;  // today's trailing error is there to remove
         EXPECT_GT(paper.agent_error_mean(), 0.2) << what;
         EXPECT_LE(ff.agent_error_mean(), ff.center_error_mean() + 0.01) << what;
-        if (e == EstimatorKind::kalman) EXPECT_LE(ff.agent_error_mean(), 0.03) << what;
+        if (e == EstimatorKind::kalman) {
+          EXPECT_LE(ff.agent_error_mean(), 0.03) << what;
+        }
       }
-      if (name == "3d-excited") EXPECT_LE(ff.agent_error_mean(), 0.03) << what;
+      if (name == "3d-excited") {
+        EXPECT_LE(ff.agent_error_mean(), 0.03) << what;
+      }
     }
   }
   EXPECT_GE(scenarios, 19);
+}
+
+TEST(Scenario, NoStartExcursionTheRadiusStaysNearTheSettledOneFromStep3) {
+  // Issue 17: the radius lead once read the estimate's convergence (C_hat moving 2 m at k = 2) as target motion
+  // and flew the agents out to 10 m for 20 steps. From step 3 to 49, r(k) within 1 m of the settled radius (the
+  // median r over steps 50-99), with both estimators and both controllers, on the paper scenario and every
+  // non-camera suite scenario. A step without any requirement (a dropout before the tracks know every target)
+  // holds r as documented, and is not counted.
+  std::vector<std::string> paths = {test::source_dir() + "/scenarios/paper.json"};
+  for (const auto& entry : std::filesystem::directory_iterator(test::source_dir() + "/scenarios/suite"))
+    if (entry.path().extension() == ".json" && entry.path().stem().string().rfind("camera-", 0) != 0)
+      paths.push_back(entry.path().string());
+  std::sort(paths.begin(), paths.end());
+  double worst_seen = 0.0;
+  for (const std::string& path : paths) {
+    const Scenario s = load_scenario(path);
+    for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman})
+      for (ControllerKind c : {ControllerKind::paper, ControllerKind::feedforward}) {
+        Scenario run = s;
+        run.gains.estimator = e;
+        run.gains.controller = c;
+        std::vector<double> r;
+        std::vector<bool> held;
+        test::run_closed_loop(run, 100, [&](const Frame&, const StepResult& res) {
+          r.push_back(res.radius);
+          held.push_back(res.has(kRadiusHeld));
+        });
+        ASSERT_EQ(r.size(), 100u) << path;
+        std::vector<double> late(r.begin() + 50, r.end());
+        std::nth_element(late.begin(), late.begin() + 25, late.end());
+        const double settled = late[25];
+        const std::string what = path + " with " + choice_name(e) + " and " + choice_name(c);
+        for (std::size_t k = 3; k < 50; ++k) {
+          if (held[k]) continue;
+          worst_seen = std::max(worst_seen, std::abs(r[k] - settled));
+          EXPECT_LE(std::abs(r[k] - settled), 1.0) << what << ": r(" << k << ") = " << r[k] << ", settled " << settled;
+        }
+      }
+  }
+  std::printf("largest |r(k) - settled| over steps 3-49: %.2f m\n", worst_seen);
+  EXPECT_GE(paths.size(), 20u);
 }
 
 TEST(Scenario, EachMistakeGetsItsOwnMessageWithThePath) {
