@@ -81,82 +81,83 @@ double located_requirement(const RequirementSample& sample, const Vec3& c) {
   return worst;
 }
 
-/// max_j d_j of two consecutive samples with each target taken at the pair of images, one from each sample,
-/// nearest each other: the target moved between them, its mirror images jump as the agents' line turns. A target
-/// in one sample only is taken at its larger reading.
-std::array<double, 2> matched_requirements(const RequirementSample& now, const Vec3& c_now,
-                                           const RequirementSample& then, const Vec3& c_then) {
-  std::array<double, 2> worst{0.0, 0.0};
-  const Geometry g_now(now.agents[0], now.agents[1], c_now), g_then(then.agents[0], then.agents[1], c_then);
-  std::size_t n = 0;
-  for (std::size_t i = 0; i < now.ranges.size(); ++i) {
-    const Readings r = g_now.readings(now.ranges[i][0], now.ranges[i][1]);
-    for (; n < then.target.size() && then.target[n] < now.target[i]; ++n) {
-      const Readings p = g_then.readings(then.ranges[n][0], then.ranges[n][1]);
-      worst[1] = std::max(worst[1], std::max(p.distance[0], p.distance[1]));
-    }
-    if (n < then.target.size() && then.target[n] == now.target[i]) {
-      const Readings p = g_then.readings(then.ranges[n][0], then.ranges[n][1]);
-      double best = std::numeric_limits<double>::infinity();
-      std::array<double, 2> pair{0.0, 0.0};
-      for (int a = 0; a < 2; ++a)
-        for (int b = 0; b < 2; ++b)
-          if (const double apart = (r.at[a] - p.at[b]).squaredNorm(); apart < best) {
-            best = apart;
-            pair = {r.distance[a], p.distance[b]};
-          }
-      worst = {std::max(worst[0], pair[0]), std::max(worst[1], pair[1])};
-      ++n;
-    } else {
-      worst[0] = std::max(worst[0], std::max(r.distance[0], r.distance[1]));
-    }
+double reading(const Readings& r, MirrorReading mirror) {
+  switch (mirror) {
+    case MirrorReading::paper: return r.distance[0];
+    case MirrorReading::smaller: return std::min(r.distance[0], r.distance[1]);
+    case MirrorReading::larger: break;
   }
-  for (; n < then.target.size(); ++n) {
-    const Readings p = g_then.readings(then.ranges[n][0], then.ranges[n][1]);
-    worst[1] = std::max(worst[1], std::max(p.distance[0], p.distance[1]));
-  }
-  return {std::max(worst[0], located_requirement(now, c_now)), std::max(worst[1], located_requirement(then, c_then))};
+  return std::max(r.distance[0], r.distance[1]);
 }
 
 }  // namespace
+
+PresentRequirement present_requirement(const RequirementSample& now, const Vec3& c, const RequirementSample* before,
+                                       const Vec3& c_before, MirrorReading mirror, double target_step_max) {
+  // Both samples list their targets in increasing order: one merge pass reads each target once in each.
+  double requirement = 0.0;                  // max_j d_j now, at `mirror` (its larger image checked, below)
+  std::array<double, 2> matched{0.0, 0.0};   // max_j d_j now and before, each target at its nearest pair
+  const Geometry g_now(now.agents[0], now.agents[1], c);
+  const std::optional<Geometry> g_before =
+      before ? std::optional<Geometry>(std::in_place, before->agents[0], before->agents[1], c_before) : std::nullopt;
+  const std::size_t n_before = before ? before->ranges.size() : 0;
+  std::size_t n = 0;
+  const auto only_before = [&](std::size_t i) {
+    matched[1] = std::max(matched[1], reading(g_before->readings(before->ranges[i][0], before->ranges[i][1]), mirror));
+  };
+  for (std::size_t i = 0; i < now.ranges.size(); ++i) {
+    const Readings r = g_now.readings(now.ranges[i][0], now.ranges[i][1]);
+    double d = reading(r, mirror);
+    for (; n < n_before && before->target[n] < now.target[i]; ++n) only_before(n);
+    if (n < n_before && before->target[n] == now.target[i]) {
+      const Readings p = g_before->readings(before->ranges[n][0], before->ranges[n][1]);
+      if (mirror == MirrorReading::larger) {
+        // Decision (mirror from motion): the target is at one of the two images now and at one of the step
+        // before's, at most a target's largest step apart; the agents' line turns as they circle, so the false
+        // image of one step is rarely near either image of the next. An image near neither is not where the
+        // target is; when both or neither are, the larger distance stands.
+        const auto near_before = [&](const Eigen::Vector2d& q) {
+          return std::min((q - p.at[0]).norm(), (q - p.at[1]).norm()) <= target_step_max;
+        };
+        const bool near0 = near_before(r.at[0]), near1 = near_before(r.at[1]);
+        if (target_step_max > 0.0 && near0 != near1) d = near0 ? r.distance[0] : r.distance[1];
+        // The growth takes the target at its pair of images nearest each other: where it moved from and to.
+        double best = std::numeric_limits<double>::infinity();
+        std::array<double, 2> pair{0.0, 0.0};
+        for (int a = 0; a < 2; ++a)
+          for (int b = 0; b < 2; ++b)
+            if (const double apart = (r.at[a] - p.at[b]).squaredNorm(); apart < best) {
+              best = apart;
+              pair = {r.distance[a], p.distance[b]};
+            }
+        matched = {std::max(matched[0], pair[0]), std::max(matched[1], pair[1])};
+      } else {
+        matched = {std::max(matched[0], d), std::max(matched[1], reading(p, mirror))};
+      }
+      ++n;
+    } else {
+      matched[0] = std::max(matched[0], d);
+    }
+    requirement = std::max(requirement, d);
+  }
+  for (; n < n_before; ++n) only_before(n);
+  const double hidden = located_requirement(now, c);
+  requirement = std::max(requirement, hidden);
+  if (!before) return {requirement, 0.0};
+  matched = {std::max(matched[0], hidden), std::max(matched[1], located_requirement(*before, c_before))};
+  return {requirement, std::max(0.0, matched[0] - matched[1])};
+}
 
 double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& c, double l1j, double l2j,
                                    bool conservative_mirror) {
   return Geometry(x1, x2, c).distance(l1j, l2j, conservative_mirror);
 }
 
-double requirement_at(const RequirementSample& sample, const Vec3& c, MirrorReading mirror,
-                      const RequirementSample* neighbour, double target_step_max) {
+double requirement_at(const RequirementSample& sample, const Vec3& c, MirrorReading mirror) {
   double worst = 0.0;
   if (!sample.ranges.empty()) {
     const Geometry geometry(sample.agents[0], sample.agents[1], c);
-    const bool check = mirror == MirrorReading::larger && neighbour && target_step_max > 0.0 &&
-                       !neighbour->ranges.empty();
-    const std::optional<Geometry> other =
-        check ? std::optional<Geometry>(std::in_place, neighbour->agents[0], neighbour->agents[1], c) : std::nullopt;
-    std::size_t n = 0;  // both samples list their targets in increasing order
-    for (std::size_t i = 0; i < sample.ranges.size(); ++i) {
-      const Readings r = geometry.readings(sample.ranges[i][0], sample.ranges[i][1]);
-      double d = mirror == MirrorReading::paper     ? r.distance[0]
-                 : mirror == MirrorReading::smaller ? std::min(r.distance[0], r.distance[1])
-                                                    : std::max(r.distance[0], r.distance[1]);
-      if (other) {
-        while (n < neighbour->target.size() && neighbour->target[n] < sample.target[i]) ++n;
-        if (n < neighbour->target.size() && neighbour->target[n] == sample.target[i]) {
-          // Decision (mirror from motion): the target is at one of the two images now and at one of the
-          // neighbour's then, at most a target's largest step apart; the agents' line turns as they circle, so the
-          // false image of one step is rarely near either image of the next. An image near neither is not where
-          // the target is. When both or neither are, the larger distance stands.
-          const Readings then = other->readings(neighbour->ranges[n][0], neighbour->ranges[n][1]);
-          const auto near_then = [&](const Eigen::Vector2d& q) {
-            return std::min((q - then.at[0]).norm(), (q - then.at[1]).norm()) <= target_step_max;
-          };
-          const bool near0 = near_then(r.at[0]), near1 = near_then(r.at[1]);
-          if (near0 != near1) d = near0 ? r.distance[0] : r.distance[1];
-        }
-      }
-      worst = std::max(worst, d);
-    }
+    for (const auto& l : sample.ranges) worst = std::max(worst, reading(geometry.readings(l[0], l[1]), mirror));
   }
   return std::max(worst, located_requirement(sample, c));
 }
@@ -192,22 +193,12 @@ double RadiusRule::level_for(double requirement) const {
 
 double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const Vec3& h) {
   const MirrorReading mirror = g_.conservative_mirror ? MirrorReading::larger : MirrorReading::paper;
-  const double step_max = g_.range_jump_limit;
-  const double requirement = requirement_at(sample, c, mirror, count_ > 0 ? &kept(0) : nullptr, step_max);
-  if (!std::isfinite(requirement)) return hold();
   // Where the centre was `age` steps ago, by the present estimate.
   const auto then = [&](int age) { return Vec3(c - static_cast<double>(age) * h); };
-  // The growth of D from the step before, with each target at its own images in both (the paper's reading when
-  // the mirror is not conservative).
-  double growth = 0.0;
-  if (count_ > 0) {
-    if (mirror == MirrorReading::larger) {
-      const auto both = matched_requirements(sample, c, kept(0), then(1));
-      growth = std::max(0.0, both[0] - both[1]);
-    } else {
-      growth = std::max(0.0, requirement - requirement_at(kept(0), then(1), mirror));
-    }
-  }
+  const PresentRequirement present =
+      present_requirement(sample, c, count_ > 0 ? &kept(0) : nullptr, then(1), mirror, g_.range_jump_limit);
+  const double requirement = present.requirement, growth = present.growth;
+  if (!std::isfinite(requirement) || !std::isfinite(growth)) return hold();
   newest_ = (newest_ + 1) % static_cast<int>(samples_.size());
   RequirementSample& slot = samples_[static_cast<std::size_t>(newest_)];
   slot.agents = sample.agents;

@@ -30,11 +30,20 @@ struct RequirementSample {
 /// Which of the two mirror readings of d_j (19) to take: the paper's (cos(th_C - th_j)), the larger, the smaller.
 enum class MirrorReading { paper, larger, smaller };
 
-/// max_j d_j (19) of `sample` seen from `center_estimate`: d_j from the ranges, or the track's planar distance plus
-/// its margin; 0 for an empty sample. With the larger reading and a `neighbour` sample (the step before or after),
-/// an image of target j farther than target_step_max from both of the neighbour's images is not taken.
-double requirement_at(const RequirementSample& sample, const Vec3& center_estimate, MirrorReading mirror,
-                      const RequirementSample* neighbour = nullptr, double target_step_max = 0.0);
+/// max_j d_j (19) of `sample` seen from `center_estimate`: d_j from the ranges at the `mirror` reading, or the
+/// track's planar distance plus its margin; 0 for an empty sample.
+double requirement_at(const RequirementSample& sample, const Vec3& center_estimate, MirrorReading mirror);
+
+struct PresentRequirement {
+  double requirement;  ///< max_j d_j of this step
+  double growth;       ///< max(0, its growth from the step before), each target at its nearest pair of images
+};
+/// This step's max_j d_j and its growth from `before` (the step before, seen from `before_center`; none: growth 0).
+/// With the larger reading, an image of target j farther than target_step_max from both of the step before's
+/// images is not taken (0: every image is).
+PresentRequirement present_requirement(const RequirementSample& now, const Vec3& center_estimate,
+                                       const RequirementSample* before, const Vec3& before_center,
+                                       MirrorReading mirror, double target_step_max);
 
 /// R{.}: quantised ceiling with hysteresis.
 /// Decision (rounding): rounding to the nearest level lets a target sit closer than b to the circle, so r rises
