@@ -62,7 +62,9 @@ PresentRequirement present_requirement(const RequirementSample& now, const Vec3&
 /// needed (3.8 m) for 20 steps. So the growth D(k) - D(k-1) and the hold's window are read from the kept samples at
 /// the present estimate, moved back by h_hat per step: C_hat(k) - i h_hat(k) for the sample i steps old. While
 /// the estimate only predicts, the two readings agree. In the first radius_hold_steps steps the window is every
-/// sample since the start, whatever changed r: the start's circle was drawn around a guess.
+/// sample since the start, whatever changed r: the start's circle was drawn around a guess. A past sample is read
+/// at its nearer mirror image (the hold is against a requirement that dips and returns), this step's at the larger
+/// one unless the step before rules that image out (present_requirement).
 class RadiusRule {
  public:
   explicit RadiusRule(const Gains& g);
