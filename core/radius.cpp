@@ -63,12 +63,6 @@ struct Geometry {
     return {{on_line + off_line, on_line - off_line}, {dist(cos_diff), dist(cos_sum)}};
   }
 
-  double distance(double l1j, double l2j, bool conservative_mirror) const {
-    // Decision (mirror ambiguity): acos is unsigned, so a target across the agents' line from C_hat is at
-    // cos(th_C + th_j). The conservative reading takes the larger distance.
-    const Readings r = readings(l1j, l2j);
-    return conservative_mirror ? std::max(r.distance[0], r.distance[1]) : r.distance[0];
-  }
 };
 
 /// The hidden targets' part of max_j d_j: each track's planar distance from C_hat plus its margin.
@@ -81,6 +75,8 @@ double located_requirement(const RequirementSample& sample, const Vec3& c) {
   return worst;
 }
 
+/// Decision (mirror ambiguity): acos is unsigned, so a target across the agents' line from C_hat is at
+/// cos(th_C + th_j). The conservative reading takes the larger distance.
 double reading(const Readings& r, MirrorReading mirror) {
   switch (mirror) {
     case MirrorReading::paper: return r.distance[0];
@@ -150,7 +146,8 @@ PresentRequirement present_requirement(const RequirementSample& now, const Vec3&
 
 double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& c, double l1j, double l2j,
                                    bool conservative_mirror) {
-  return Geometry(x1, x2, c).distance(l1j, l2j, conservative_mirror);
+  return reading(Geometry(x1, x2, c).readings(l1j, l2j),
+                 conservative_mirror ? MirrorReading::larger : MirrorReading::paper);
 }
 
 double requirement_at(const RequirementSample& sample, const Vec3& c, MirrorReading mirror) {
@@ -200,12 +197,7 @@ double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const 
   const double requirement = present.requirement, growth = present.growth;
   if (!std::isfinite(requirement) || !std::isfinite(growth)) return hold();
   newest_ = (newest_ + 1) % static_cast<int>(samples_.size());
-  RequirementSample& slot = samples_[static_cast<std::size_t>(newest_)];
-  slot.agents = sample.agents;
-  slot.target.assign(sample.target.begin(), sample.target.end());
-  slot.ranges.assign(sample.ranges.begin(), sample.ranges.end());
-  slot.located.assign(sample.located.begin(), sample.located.end());
-  slot.located_margin.assign(sample.located_margin.begin(), sample.located_margin.end());
+  samples_[static_cast<std::size_t>(newest_)] = sample;  // the slot's vectors keep their capacity
   count_ = std::min(count_ + 1, static_cast<int>(samples_.size()));
   ++updates_;
   requirement_ = requirement;
@@ -232,10 +224,11 @@ double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const 
     const MirrorReading past = g_.conservative_mirror ? MirrorReading::smaller : MirrorReading::paper;
     const double ceiling = level_ - g_.radius_step - g_.radius_fall_margin;
     const int window = std::max(1, std::min(count_, g_.radius_hold_steps));
-    double window_max = 0.0;
-    bool below = true;
-    for (int age = window - 1; age >= 0 && below; --age) {
-      const double d = age == 0 ? requirement : requirement_at(kept(age), then(age), past);
+    // This step first: above the ceiling, no past sample is read.
+    double window_max = requirement;
+    bool below = requirement <= ceiling;
+    for (int age = window - 1; age >= 1 && below; --age) {
+      const double d = requirement_at(kept(age), then(age), past);
       window_max = std::max(window_max, d);
       below = d <= ceiling;
     }
