@@ -1,5 +1,6 @@
 #include "core/encirclement_loop.h"
 
+#include "core/clearance_guard.h"
 #include "core/controller.h"
 #include "core/displacement_output.h"
 #include "core/radius.h"
@@ -158,14 +159,14 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   }
 
   if (gains_.radius_max > 0.0 && radius > gains_.radius_max) {
-    // Beyond the paper: a workspace bound (a room's walls, a camera's reach). Flagged: where the group needs more,
-    // the clearance b is not assured, and the loop says so rather than leave the room.
+    // Beyond the paper: a workspace bound (a room's walls, a camera's reach). Flagged: the group needs more, and
+    // the loop stays in the room; the clearance guard below says whether b still holds.
     radius = gains_.radius_max;
     out.flags |= kRadiusBound;
   }
-  // Upsilon at step k, at this step's radius and tilt (agent 1's elevation from C_hat).
-  const auto upsilon_at = [&](std::int64_t k) {
-    Vec3 u = preset_trajectory(radius, gains_.rho, k, x1, center);
+  // Upsilon at step k, at radius r and this step's tilt (agent 1's elevation from C_hat).
+  const auto upsilon_at = [&](double r, std::int64_t k) {
+    Vec3 u = preset_trajectory(r, gains_.rho, k, x1, center);
     if (gains_.vertical_excitation > 0.0) {
       // Beyond the paper: with both agents at one height p12 has no z component and C's z is never observed
       // (ALGORITHM.md §5). Opposite height offsets (agent 1 at C - Upsilon + e, agent 2 at C + Upsilon - e) give
@@ -175,11 +176,56 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     }
     return u;
   };
-  out.upsilon = upsilon_at(f.k);
-  // The feedforward controller steers to where the agents' points will be at k + 1 (controller.h).
-  const Vec3 advance =
-      gains_.controller == ControllerKind::feedforward ? Vec3(upsilon_at(f.k + 1) - out.upsilon) : Vec3::Zero();
-  const Commands cmd = dasc(f.agents, center, out.upsilon, advance, h, gains_.beta, gains_.max_step);  // (18)
+  const auto commands_at = [&](double r, double max_step) {
+    const Vec3 upsilon = upsilon_at(r, f.k);
+    // The feedforward controller steers to where the agents' points will be at k + 1 (controller.h).
+    const Vec3 advance =
+        gains_.controller == ControllerKind::feedforward ? Vec3(upsilon_at(r, f.k + 1) - upsilon) : Vec3::Zero();
+    return dasc(f.agents, center, upsilon, advance, h, gains_.beta, max_step);  // (18)
+  };
+  // Decision (clearance by construction, docs/decisions.md): r(k) is raised until the agents' next positions, as
+  // commanded, keep b from every place a target can be at k + 1; where no circle does, the agent steers clear. A
+  // target not ranged and not located has no place: nothing is assured then.
+  // How far a target may step before k + 1, for each step since the ranges' own: the speed limit the loop was
+  // told, or else the largest step seen lately; before any step is seen nothing bounds it, and b is not claimed.
+  const bool step_bounded = gains_.target_max_step > 0.0 || radius_.target_steps_seen() > 0;
+  const double target_step =
+      static_cast<double>(1 + age) *
+      (gains_.target_max_step > 0.0 ? gains_.target_max_step : radius_.recent_target_step());
+  const std::vector<TargetPlace>& places = radius_.places();
+  if (requirement_known) {
+    const auto next_positions = [&](double r) {
+      const Commands c = commands_at(r, gains_.max_step);
+      return std::array<Vec3, 2>{x1 + c.u[0], x2 + c.u[1]};
+    };
+    const double limit = gains_.radius_max > 0.0 ? gains_.radius_max : radius + 2.0 * gains_.max_step / std::abs(gains_.beta);
+    const GuardedRadius guarded =
+        guard_radius(next_positions, radius, gains_.radius_step, limit, gains_.b, places, target_step);
+    if (guarded.radius > radius) {
+      // Held as any rise of (19) is; the rule's own level is on the same grid as the guard's steps from r(k).
+      radius = radius_.started() ? std::max(guarded.radius, radius_.raise_to(guarded.radius)) : guarded.radius;
+      if (gains_.radius_max > 0.0) radius = std::min(radius, gains_.radius_max);
+      out.flags |= kRadiusGuarded;
+    }
+  }
+  out.upsilon = upsilon_at(radius, f.k);
+  Commands cmd = commands_at(radius, gains_.max_step);
+  if (requirement_known) {
+    for (int i = 0; i < 2; ++i) {
+      const Vec3& x = f.agents[static_cast<std::size_t>(i)];
+      if (next_clearance(x + cmd.u[i], places, target_step) >= gains_.b) continue;
+      // Where (18) wanted the agent, before the speed limit.
+      const Vec3 wanted = commands_at(radius, std::numeric_limits<double>::infinity()).u[i];
+      const SteeredCommand steered = steer_clear(x, cmd.u[i], wanted, gains_.max_step, gains_.b, places, target_step);
+      if (steered.changed) {
+        cmd.u[i] = steered.u;
+        cmd.saturated[i] = false;
+        out.flags |= kSteeredClear;
+      }
+      if (steered.clearance < gains_.b) out.flags |= kClearanceNotAssured;
+    }
+  }
+  if (!requirement_known || !step_bounded) out.flags |= kClearanceNotAssured;
   out.commands = cmd.u;
   if (cmd.saturated[0]) out.flags |= kAgent1Saturated;
   if (cmd.saturated[1]) out.flags |= kAgent2Saturated;

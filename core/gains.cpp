@@ -63,6 +63,7 @@ const std::vector<GainField>& gain_fields() {
       {"radius_lead", &Gains::radius_lead, "r covers the farthest target this many steps ahead [steps]"},
       {"radius_max", &Gains::radius_max, "workspace bound on the radius, flagged when it binds [m]; 0 = none"},
       {"conservative_mirror", &Gains::conservative_mirror, "take the larger mirror reading of d_j"},
+      {"target_max_step", &Gains::target_max_step, "the targets' speed limit per step, for the clearance guard [m]; 0 = their largest recent step"},
       {"frozen_range_steps", &Gains::frozen_range_steps, "steps a bit-identical range marks a frozen sensor; 0 = off"},
       {"range_jump_limit", &Gains::range_jump_limit, "largest plausible target step; larger range changes are jumps [m]; 0 = off"},
       {"vertical_excitation", &Gains::vertical_excitation, "opposite height offsets of the agents, makes z observable [m]"},
@@ -166,6 +167,8 @@ std::vector<GainProblem> validate(const Gains& g) {
     error("radius_lead", "radius_lead = " + number(g.radius_lead) + " is outside [0, 100] steps");
   if (!(g.radius_max == 0.0 || (g.radius_max >= g.b && g.radius_max <= 1e6)))
     error("radius_max", "radius_max = " + number(g.radius_max) + " is neither 0 (no bound) nor in [b, 1e6] m");
+  if (!(g.target_max_step >= 0.0 && g.target_max_step <= 100.0))
+    error("target_max_step", "target_max_step = " + number(g.target_max_step) + " is outside [0, 100] m");
   if (g.frozen_range_steps < 0 || g.frozen_range_steps > 1000000)
     error("frozen_range_steps", "frozen_range_steps = " + std::to_string(g.frozen_range_steps) + " is outside 0..1000000");
   if (!(g.range_jump_limit >= 0.0 && g.range_jump_limit <= 1e6))

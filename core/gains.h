@@ -62,6 +62,7 @@ struct Gains {
   double radius_lead = 2.0;         ///< r covers max d_j this many steps ahead at its present growth [steps]
   double radius_max = 0.0;          ///< workspace bound on r(k) [m]: a room, a camera's range; 0 = none (the paper)
   bool conservative_mirror = true;  ///< take the larger of the two acos readings of d_j
+  double target_max_step = 0.0;     ///< the targets' speed limit per step [m], for the clearance guard; 0 = the largest step seen lately
   // Beyond the paper: range screening (range_screen.h)
   int frozen_range_steps = 3;       ///< a range repeated bit for bit this many steps while its agent moves is frozen; 0 = off
   double range_jump_limit = 1.0;    ///< a target's largest plausible step [m]; a range changing by more than that plus its agent's motion jumped; 0 = off

@@ -11,6 +11,16 @@ namespace {
 
 double xy_norm(const Vec3& v) { return std::sqrt(v.x() * v.x() + v.y() * v.y()); }
 
+/// Writes `value` into slot `at` of a ring, keeping `max` its largest entry: scanned again only when the largest
+/// leaves.
+template <std::size_t N>
+void put_in_window(std::array<double, N>& ring, int at, double& max, double value) {
+  const double leaving = ring[static_cast<std::size_t>(at)];
+  ring[static_cast<std::size_t>(at)] = value;
+  if (value >= max) max = value;
+  else if (leaving == max) max = *std::max_element(ring.begin(), ring.end());
+}
+
 /// cos and sin of the angle at agent 2 between agent 1 and a point `to_point` from agent 2 and `from_agent1` from
 /// agent 1 (law of cosines), clamped as acos's argument would be. The angle lies in [0, pi], so sin >= 0. A zero
 /// length makes the angle irrelevant (it multiplies that length), so return angle 0.
@@ -89,43 +99,55 @@ double reading(const Readings& r, MirrorReading mirror) {
 }  // namespace
 
 PresentRequirement present_requirement(const RequirementSample& now, const Vec3& c, const RequirementSample* before,
-                                       const Vec3& c_before, MirrorReading mirror, double target_step_max) {
+                                       const Vec3& c_before, MirrorReading mirror, double target_step_max,
+                                       std::vector<TargetPlace>* places) {
   // Both samples list their targets in increasing order: one merge pass reads each target once in each.
   double requirement = 0.0;                  // max_j d_j now, at `mirror` (its larger image checked, below)
   std::array<double, 2> matched{0.0, 0.0};   // max_j d_j now and before, each target at its nearest pair
+  double target_step = 0.0;
+  bool stepped = false;
   const Geometry g_now(now.agents[0], now.agents[1], c);
   const std::optional<Geometry> g_before =
       before ? std::optional<Geometry>(std::in_place, before->agents[0], before->agents[1], c_before) : std::nullopt;
   const std::size_t n_before = before ? before->ranges.size() : 0;
   std::size_t n = 0;
+  if (places) places->clear();
   const auto only_before = [&](std::size_t i) {
     matched[1] = std::max(matched[1], reading(g_before->readings(before->ranges[i][0], before->ranges[i][1]), mirror));
   };
   for (std::size_t i = 0; i < now.ranges.size(); ++i) {
     const Readings r = g_now.readings(now.ranges[i][0], now.ranges[i][1]);
     double d = reading(r, mirror);
+    // Both images, unless the step before rules one out; agents that coincide in the plane place it nowhere.
+    TargetPlace place{r.at, g_now.ell12 > 1e-9 ? 2 : 0, 0.0};
     for (; n < n_before && before->target[n] < now.target[i]; ++n) only_before(n);
     if (n < n_before && before->target[n] == now.target[i]) {
       const Readings p = g_before->readings(before->ranges[n][0], before->ranges[n][1]);
+      // The target moved from one of the step before's images to one of this step's, most likely between the
+      // pair nearest each other.
+      double best = std::numeric_limits<double>::infinity();
+      std::array<double, 2> pair{0.0, 0.0};
+      for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b)
+          if (const double apart = (r.at[a] - p.at[b]).squaredNorm(); apart < best) {
+            best = apart;
+            pair = {r.distance[a], p.distance[b]};
+          }
+      target_step = std::max(target_step, std::sqrt(best));
+      stepped = true;
+      // Decision (mirror from motion): the target is at one of the two images now and at one of the step
+      // before's, at most a target's largest step apart; the agents' line turns as they circle, so the false
+      // image of one step is rarely near either image of the next. An image near neither is not where the
+      // target is; when both or neither are, both stand (the larger distance for (19)).
+      const auto near_before = [&](const Eigen::Vector2d& q) {
+        return std::min((q - p.at[0]).norm(), (q - p.at[1]).norm()) <= target_step_max;
+      };
+      const bool near0 = near_before(r.at[0]), near1 = near_before(r.at[1]);
+      const bool one_image = target_step_max > 0.0 && near0 != near1 && place.count == 2;
+      if (one_image) place = {{near0 ? r.at[0] : r.at[1], near0 ? r.at[0] : r.at[1]}, 1, 0.0};
       if (mirror == MirrorReading::larger) {
-        // Decision (mirror from motion): the target is at one of the two images now and at one of the step
-        // before's, at most a target's largest step apart; the agents' line turns as they circle, so the false
-        // image of one step is rarely near either image of the next. An image near neither is not where the
-        // target is; when both or neither are, the larger distance stands.
-        const auto near_before = [&](const Eigen::Vector2d& q) {
-          return std::min((q - p.at[0]).norm(), (q - p.at[1]).norm()) <= target_step_max;
-        };
-        const bool near0 = near_before(r.at[0]), near1 = near_before(r.at[1]);
-        if (target_step_max > 0.0 && near0 != near1) d = near0 ? r.distance[0] : r.distance[1];
+        if (one_image) d = near0 ? r.distance[0] : r.distance[1];
         // The growth takes the target at its pair of images nearest each other: where it moved from and to.
-        double best = std::numeric_limits<double>::infinity();
-        std::array<double, 2> pair{0.0, 0.0};
-        for (int a = 0; a < 2; ++a)
-          for (int b = 0; b < 2; ++b)
-            if (const double apart = (r.at[a] - p.at[b]).squaredNorm(); apart < best) {
-              best = apart;
-              pair = {r.distance[a], p.distance[b]};
-            }
         matched = {std::max(matched[0], pair[0]), std::max(matched[1], pair[1])};
       } else {
         matched = {std::max(matched[0], d), std::max(matched[1], reading(p, mirror))};
@@ -135,13 +157,19 @@ PresentRequirement present_requirement(const RequirementSample& now, const Vec3&
       matched[0] = std::max(matched[0], d);
     }
     requirement = std::max(requirement, d);
+    if (places) places->push_back(place);
   }
   for (; n < n_before; ++n) only_before(n);
   const double hidden = located_requirement(now, c);
+  if (places)
+    for (std::size_t j = 0; j < now.located.size(); ++j) {
+      const Eigen::Vector2d at(now.located[j].x(), now.located[j].y());
+      places->push_back({{at, at}, 1, now.located_margin[j]});
+    }
   requirement = std::max(requirement, hidden);
-  if (!before) return {requirement, 0.0};
+  if (!before) return {requirement, 0.0, 0.0, false};
   matched = {std::max(matched[0], hidden), std::max(matched[1], located_requirement(*before, c_before))};
-  return {requirement, std::max(0.0, matched[0] - matched[1])};
+  return {requirement, std::max(0.0, matched[0] - matched[1]), target_step, stepped};
 }
 
 double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& c, double l1j, double l2j,
@@ -192,8 +220,8 @@ double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const 
   const MirrorReading mirror = g_.conservative_mirror ? MirrorReading::larger : MirrorReading::paper;
   // Where the centre was `age` steps ago, by the present estimate.
   const auto then = [&](int age) { return Vec3(c - static_cast<double>(age) * h); };
-  const PresentRequirement present =
-      present_requirement(sample, c, count_ > 0 ? &kept(0) : nullptr, then(1), mirror, g_.range_jump_limit);
+  const PresentRequirement present = present_requirement(sample, c, count_ > 0 ? &kept(0) : nullptr, then(1), mirror,
+                                                         g_.range_jump_limit, &places_);
   const double requirement = present.requirement, growth = present.growth;
   if (!std::isfinite(requirement) || !std::isfinite(growth)) return hold();
   newest_ = (newest_ + 1) % static_cast<int>(samples_.size());
@@ -202,11 +230,10 @@ double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const 
   ++updates_;
   requirement_ = requirement;
 
-  const double leaving = growth_[growth_at_];
-  growth_[growth_at_] = growth;
+  put_in_window(growth_, growth_at_, growth_max_, growth);
+  put_in_window(steps_, growth_at_, step_max_, present.target_step);
+  if (present.target_step_seen) ++steps_seen_;
   growth_at_ = (growth_at_ + 1) % kGrowthWindow;
-  if (growth >= growth_max_) growth_max_ = growth;
-  else if (leaving == growth_max_) growth_max_ = *std::max_element(growth_.begin(), growth_.end());
   const double wanted = level_for(requirement + g_.radius_lead * growth_max_);
   if (!started_) {
     started_ = true;
@@ -240,6 +267,17 @@ double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const 
     }
   }
   radius_ = level_ + g_.b;
+  return radius_;
+}
+
+double RadiusRule::raise_to(double radius) {
+  const double wanted = level_for(radius - g_.b);
+  if (started_ && wanted > level_) {
+    level_ = wanted;
+    ++changes_;
+    since_change_ = 0;
+    radius_ = level_ + g_.b;
+  }
   return radius_;
 }
 

@@ -34,16 +34,27 @@ enum class MirrorReading { paper, larger, smaller };
 /// track's planar distance plus its margin; 0 for an empty sample.
 double requirement_at(const RequirementSample& sample, const Vec3& center_estimate, MirrorReading mirror);
 
+/// Where one target can be in the plane at the ranges' step: one or both mirror images of its ranges (19), or its
+/// track; `margin` is how far beyond those points it may be (a track's uncertainty; 0 for ranges).
+struct TargetPlace {
+  std::array<Eigen::Vector2d, 2> at;
+  int count = 1;  ///< how many of `at` hold (1: the step before ruled one image out, or a track)
+  double margin = 0.0;
+};
+
 struct PresentRequirement {
   double requirement;  ///< max_j d_j of this step
   double growth;       ///< max(0, its growth from the step before), each target at its nearest pair of images
+  double target_step;  ///< the largest planar step of a target ranged at both steps, at its nearest pair of images
+  bool target_step_seen;  ///< some target was ranged at both steps
 };
 /// This step's max_j d_j and its growth from `before` (the step before, seen from `before_center`; none: growth 0).
 /// With the larger reading, an image of target j farther than target_step_max from both of the step before's
-/// images is not taken (0: every image is).
+/// images is not taken (0: every image is). `places`, when given, receives where each target of `now` can be.
 PresentRequirement present_requirement(const RequirementSample& now, const Vec3& center_estimate,
                                        const RequirementSample* before, const Vec3& before_center,
-                                       MirrorReading mirror, double target_step_max);
+                                       MirrorReading mirror, double target_step_max,
+                                       std::vector<TargetPlace>* places = nullptr);
 
 /// R{.}: quantised ceiling with hysteresis.
 /// Decision (rounding): rounding to the nearest level lets a target sit closer than b to the circle, so r rises
@@ -74,6 +85,14 @@ class RadiusRule {
   double update(const RequirementSample& sample, const Vec3& center_estimate, const Vec3& displacement);
   /// D = max_j d_j of the last update.
   double requirement() const { return requirement_; }
+  /// Where each target could be at the last update's ranges (the clearance guard's input).
+  const std::vector<TargetPlace>& places() const { return places_; }
+  /// The largest target step seen over the last kGrowthWindow updates [m].
+  double recent_target_step() const { return step_max_; }
+  /// How many updates have measured a target's step (a target ranged on two consecutive updates).
+  std::int64_t target_steps_seen() const { return steps_seen_; }
+  /// Raise r to at least `radius` now, quantised upwards as a rise of (19) is, and hold it as any rise.
+  double raise_to(double radius);
   /// r(k) = r(k-1) on a step without a requirement (missing ranges). Before any requirement: b.
   double hold() const { return started_ ? radius_ : g_.b; }
   /// Whether any requirement has been given yet.
@@ -100,6 +119,10 @@ class RadiusRule {
   std::array<double, kGrowthWindow> growth_{};  ///< ring of recent one-step growths of D
   int growth_at_ = 0;
   double growth_max_ = 0.0;  ///< the ring's largest entry, scanned again only when that entry leaves it
+  std::array<double, kGrowthWindow> steps_{};  ///< ring of recent largest target steps, beside growth_
+  double step_max_ = 0.0;
+  std::int64_t steps_seen_ = 0;
+  std::vector<TargetPlace> places_;
   int changes_ = 0;
 };
 

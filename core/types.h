@@ -69,9 +69,14 @@ enum StepFlag : std::uint32_t {
   kInputRejected = 1u << 7,       ///< agent positions not finite or beyond kMaxMetres: nothing was updated
   kRangeFrozen = 1u << 8,         ///< a range repeated bit for bit while its agent moved: treated as missing
   kRangeJump = 1u << 9,           ///< a range changed more than motion allows: treated as missing this step
-  kRadiusBound = 1u << 10,        ///< r(k) was cut to gains.radius_max: the clearance b is not assured this step
+  kRadiusBound = 1u << 10,        ///< r(k) was cut to gains.radius_max (whether b still holds: kClearanceNotAssured)
   kPartialRanges = 1u << 11,      ///< some targets were not ranged by both agents: psi(k) from the others and the
                                   ///< group's shape (EncirclementLoop)
+  kRadiusGuarded = 1u << 12,      ///< r(k) was raised so that the agents' next positions keep b (clearance_guard.h)
+  kClearanceNotAssured = 1u << 13,  ///< neither a radius nor steering keeps b at k + 1 from every place a target
+                                    ///< can be, a target has no place (neither ranged nor located), or nothing yet
+                                    ///< bounds the targets' step: the loop does not claim b
+  kSteeredClear = 1u << 14,       ///< no circle kept b: an agent's command was turned round the targets (clearance_guard.h)
 };
 
 /// Everything the loop computed at step k, and the errors of ALGORITHM.md §3.

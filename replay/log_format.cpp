@@ -27,6 +27,8 @@ const std::pair<std::uint32_t, const char*> kFlagNames[] = {
     {kFwnnStepConditionViolated, "fwnn_step_condition_violated"}, {kInputRejected, "input_rejected"},
     {kRangeFrozen, "range_frozen"},           {kRangeJump, "range_jump"},
     {kRadiusBound, "radius_bound"},           {kPartialRanges, "partial_ranges"},
+    {kRadiusGuarded, "radius_guarded"},       {kClearanceNotAssured, "clearance_not_assured"},
+    {kSteeredClear, "steered_clear"},
 };
 
 // Reading helpers: each names the JSON path of what it reads.
