@@ -953,7 +953,12 @@
       `<span>|e|${est} <b>${f(m.as_error_norm)}</b> m</span><span>r <b>${f(m.radius, 2)}</b> m</span>` +
       `<span>|e_s| <b>${f(m.center_error_norm)}</b> m</span>` +
       `<span class="${under ? 'bad' : ''}">clearance <b>${f(m.clearance)}</b> m${under ? ' &lt; b' : ''}</span>` +
-      `<span>${m.flags.includes('agent1_saturated') || m.flags.includes('agent2_saturated') ? 'speed-limited' : ''}</span>`;
+      `<span>${m.flags.includes('agent1_saturated') || m.flags.includes('agent2_saturated') ? 'speed-limited' : ''}</span>` +
+      // The clearance guard (docs/decisions.md "Clearance by construction"): steering round the targets, or b not claimed.
+      (m.flags.includes('steered_clear') ? '<span data-flag="steered_clear">steering round the targets</span>' : '') +
+      (m.flags.includes('clearance_not_assured') ? '<span class="bad" data-flag="clearance_not_assured" ' +
+        'title="no radius or steering keeps b at the next step, a target has no known place, or nothing yet bounds the targets\' step">' +
+        'b not assured next step</span>' : '');
     // Sensor faults caught by the range screen: flagged now, and counted over the run.
     const faults = m.sensor_faults || {};
     for (const [flag, count, label] of [['range_frozen', faults.range_frozen_steps, 'frozen range'],

@@ -43,6 +43,12 @@ const silentPorts = [20000 + 2 * (process.pid % 6000), 20001 + 2 * (process.pid 
 function startServer() {
   // A recorded flight for the replay tests, written by the headless run.
   execFileSync(binary, ['run', '--scenario', scenario, '--steps', '400', '--out', path.join(logsDir, 'flight.jsonl')]);
+  // The paper's start with a target near agent 1's straight way through the group: the loop steers it round.
+  const crossing = path.join(rigsDir, '..', path.basename(rigsDir) + '-crossing.json');
+  fs.writeFileSync(crossing, JSON.stringify({ steps: 60, agents: [[0, 3, 0.5], [0, 6, 0.5]], center_estimate: [0, 0, 0.5],
+    targets: [{ start: [0, 0.8, 0.5] }, { start: [0.3, 1.4, 0.5] }, { start: [-0.4, -0.3, 0.5] }],
+    gains: { target_max_step: 0.05 } }));
+  execFileSync(binary, ['run', '--scenario', crossing, '--out', path.join(logsDir, 'crossing.jsonl')]);
   return new Promise((resolve, reject) => {
     server = spawn(binary, ['serve', '--port', '0', '--speed', '3', '--repeat', '--logs', logsDir, '--rigs', rigsDir],
                    { stdio: ['ignore', 'pipe', 'inherit'] });
@@ -324,6 +330,35 @@ test('a logged flight replays, and a seek makes the plots jump to that step', as
   const bytes = await page.evaluate(async (u) => (await (await fetch(u)).arrayBuffer()).byteLength, href);
   assert.strictEqual(bytes, fs.statSync(path.join(logsDir, 'flight.jsonl')).size);
   assert.strictEqual(await page.isDisabled('[aria-label="beta"]'), true, 'recorded gains are not tunable in a replay');
+});
+
+test('the readout says when the loop steers round the targets, and when it does not claim b', async () => {
+  await page.selectOption('#source', 'log:replay:crossing.jsonl');
+  await until('replay mode', () => page.evaluate(() => {
+    const s = window.encircle.latest();
+    return s.replay && s.replay.mode === 'replay' && s.replay.frames === 60;
+  }));
+  await until('replay bar shown', () => page.isVisible('#replay-bar'));
+  if (await page.evaluate(() => window.encircle.latest().playing)) await page.click('#pause');
+  const seek = (k) => page.locator('#scrub').evaluate((el, v) => { el.value = String(v); el.dispatchEvent(new Event('change', { bubbles: true })); }, k);
+  // Step 0 of this run: agent 1's way through the group is turned round it.
+  await seek(0);
+  await until('k = 0', () => page.evaluate(() => window.encircle.latest().k === 0));
+  await until('steering shown', () => page.isVisible('#readout [data-flag="steered_clear"]'));
+  assert.match(await page.textContent('#readout [data-flag="steered_clear"]'), /steering round the targets/);
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-steered-clear.png') });
+  await seek(40);
+  await until('k = 40', () => page.evaluate(() => window.encircle.latest().k === 40));
+  await until('steering no longer shown at k = 40', async () => !(await page.isVisible('#readout [data-flag="steered_clear"]')));
+  // The paper scenario's first step, untold the targets' speed: nothing bounds their step yet, and b is not claimed.
+  await page.selectOption('#source', 'log:replay:flight.jsonl');
+  await until('flight', () => page.evaluate(() => { const s = window.encircle.latest(); return s.replay && s.replay.frames === 400; }));
+  if (await page.evaluate(() => window.encircle.latest().playing)) await page.click('#pause');
+  await seek(0);
+  await until('k = 0', () => page.evaluate(() => window.encircle.latest().k === 0));
+  await until('not assured shown', () => page.isVisible('#readout [data-flag="clearance_not_assured"]'));
+  await until('the whole log plotted', () => page.evaluate(() => window.encircle.plotData('plot-as')[0].length === 400));
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-not-assured.png') });
 });
 
 test('the same flight as recorded range input recomputes beside the recording', async () => {
