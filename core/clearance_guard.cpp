@@ -15,16 +15,17 @@ double next_clearance(const Vec3& next, const std::vector<TargetPlace>& places, 
 }
 
 SteeredCommand steer_clear(const Vec3& x, const Vec3& commanded, const Vec3& wanted, double max_step, double b,
-                           const std::vector<TargetPlace>& places, double target_step) {
-  SteeredCommand kept{commanded, next_clearance(x + commanded, places, target_step), false};
+                           const std::vector<TargetPlace>& places, double target_step, const Geofence& fence) {
+  SteeredCommand kept{commanded, next_clearance(x + commanded, places, target_step), false, false};
   if (kept.clearance >= b) return kept;
   const Vec3 goal = x + wanted;
   double kept_miss = std::numeric_limits<double>::infinity();  // how far from the goal the kept command ends
-  const auto consider = [&](const Vec3& u) {
+  const auto consider = [&](Vec3 u) {
+    const bool fenced = fence_in(x, u, fence, max_step);
     const double c = next_clearance(x + u, places, target_step);
     const double miss = (x + u - goal).norm();
     const bool better = c >= b ? (kept.clearance < b || miss < kept_miss) : (kept.clearance < b && c > kept.clearance);
-    if (better) kept = {u, c, true}, kept_miss = miss;
+    if (better) kept = {u, c, true, fenced}, kept_miss = miss;
   };
   consider(Vec3(0.0, 0.0, commanded.z()));
   constexpr int kHeadings = 32;

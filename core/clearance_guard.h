@@ -4,6 +4,7 @@
 // step, and the speed limit clips them; the targets move on before the agents arrive. The guard checks where the
 // commands will actually put each agent at k + 1 against every place a target can be by then, and raises r
 // (which moves each agent's point, and so its command, outwards) until that clearance is at least b.
+#include "core/controller.h"
 #include "core/radius.h"
 #include "core/types.h"
 
@@ -42,14 +43,15 @@ struct SteeredCommand {
   Vec3 u;            ///< the command kept
   double clearance;  ///< its next_clearance
   bool changed;      ///< u is not the one asked for
+  bool fenced;       ///< the kept candidate was cut at the geofence
 };
 
 /// Decision (steer clear): where no circle keeps b (both agents start on one side of the group, and the DASC sends
 /// one of them straight through it to the far side), the agent's own command is replaced by the one, within the
 /// speed limit, that keeps b and ends nearest where (18) wanted it (x + `wanted`, before the speed limit): it goes
-/// round the group instead of through it. Candidates: 32 headings at 4 speeds, and standing still. Where none keeps
-/// b, the one that keeps the most.
+/// round the group instead of through it. Candidates: 32 headings at 4 speeds, and standing still, each cut at the
+/// geofence. Where none keeps b, the one that keeps the most.
 SteeredCommand steer_clear(const Vec3& x, const Vec3& commanded, const Vec3& wanted, double max_step, double b,
-                           const std::vector<TargetPlace>& places, double target_step);
+                           const std::vector<TargetPlace>& places, double target_step, const Geofence& fence);
 
 }  // namespace encircle

@@ -2,6 +2,7 @@
 // Preset trajectory Upsilon and the distributed anti-synchronisation controllers (18).
 #include "core/types.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -22,7 +23,25 @@ inline Vec3 preset_trajectory(double r, double rho, std::int64_t k, const Vec3& 
 struct Commands {
   std::array<Vec3, 2> u;
   std::array<bool, 2> saturated{false, false};
+  std::array<bool, 2> fenced{false, false};  ///< cut at the geofence (fence_in)
 };
+
+/// Beyond the paper: the box in the plane the agents never leave (gains.geofence_*).
+struct Geofence {
+  double x_min, x_max, y_min, y_max;
+};
+
+/// Cuts `u` so that x + u lies in the fence's box: the agent stops at the fence rather than cross it, and one
+/// outside it (a take-off beyond it) is brought back in, no faster than max_step. Returns whether it cut.
+inline bool fence_in(const Vec3& x, Vec3& u, const Geofence& box, double max_step) {
+  Vec3 next = x + u;
+  if (next.x() >= box.x_min && next.x() <= box.x_max && next.y() >= box.y_min && next.y() <= box.y_max) return false;
+  next.x() = std::clamp(next.x(), box.x_min, box.x_max);
+  next.y() = std::clamp(next.y(), box.y_min, box.y_max);
+  u = next - x;
+  if (const double n = u.norm(); n > max_step) u *= max_step / n;
+  return true;
+}
 
 /// u_1 = beta (x_1 - C_hat + Upsilon) + h_hat, u_2 = beta (x_2 - C_hat - Upsilon) + h_hat (18), each clipped to
 /// |u_i| <= max_step (Assumption 1) along its own direction.

@@ -176,12 +176,15 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     }
     return u;
   };
+  const Geofence fence{gains_.geofence_x_min, gains_.geofence_x_max, gains_.geofence_y_min, gains_.geofence_y_max};
   const auto commands_at = [&](double r, double max_step) {
     const Vec3 upsilon = upsilon_at(r, f.k);
     // The feedforward controller steers to where the agents' points will be at k + 1 (controller.h).
     const Vec3 advance =
         gains_.controller == ControllerKind::feedforward ? Vec3(upsilon_at(r, f.k + 1) - upsilon) : Vec3::Zero();
-    return dasc(f.agents, center, upsilon, advance, h, gains_.beta, max_step);  // (18)
+    Commands c = dasc(f.agents, center, upsilon, advance, h, gains_.beta, max_step);  // (18)
+    for (std::size_t i = 0; i < 2; ++i) c.fenced[i] = fence_in(f.agents[i], c.u[i], fence, max_step);
+    return c;
   };
   // Decision (clearance by construction, docs/decisions.md): r(k) is raised until the agents' next positions, as
   // commanded, keep b from every place a target can be at k + 1; where no circle does, the agent steers clear. A
@@ -216,10 +219,12 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       if (next_clearance(x + cmd.u[i], places, target_step) >= gains_.b) continue;
       // Where (18) wanted the agent, before the speed limit.
       const Vec3 wanted = commands_at(radius, std::numeric_limits<double>::infinity()).u[i];
-      const SteeredCommand steered = steer_clear(x, cmd.u[i], wanted, gains_.max_step, gains_.b, places, target_step);
+      const SteeredCommand steered =
+          steer_clear(x, cmd.u[i], wanted, gains_.max_step, gains_.b, places, target_step, fence);
       if (steered.changed) {
         cmd.u[i] = steered.u;
         cmd.saturated[i] = false;
+        cmd.fenced[i] = steered.fenced;
         out.flags |= kSteeredClear;
       }
       if (steered.clearance < gains_.b) out.flags |= kClearanceNotAssured;
@@ -229,6 +234,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   out.commands = cmd.u;
   if (cmd.saturated[0]) out.flags |= kAgent1Saturated;
   if (cmd.saturated[1]) out.flags |= kAgent2Saturated;
+  if (cmd.fenced[0] || cmd.fenced[1]) out.flags |= kGeofenced;
   if (measured) out.flags |= kMeasurementUsed;
 
   out.center_estimate = center;

@@ -1,7 +1,10 @@
 #include "core/gains.h"
 
+#include "core/types.h"
+
 #include <cmath>
 #include <sstream>
+#include <tuple>
 
 namespace encircle {
 
@@ -62,6 +65,10 @@ const std::vector<GainField>& gain_fields() {
       {"radius_hold_steps", &Gains::radius_hold_steps, "steps the margin must hold before r falls"},
       {"radius_lead", &Gains::radius_lead, "r covers the farthest target this many steps ahead [steps]"},
       {"radius_max", &Gains::radius_max, "workspace bound on the radius, flagged when it binds [m]; 0 = none"},
+      {"geofence_x_min", &Gains::geofence_x_min, "geofence: the agents never fly below this x [m]"},
+      {"geofence_x_max", &Gains::geofence_x_max, "geofence: the agents never fly beyond this x [m]"},
+      {"geofence_y_min", &Gains::geofence_y_min, "geofence: the agents never fly below this y [m]"},
+      {"geofence_y_max", &Gains::geofence_y_max, "geofence: the agents never fly beyond this y [m]"},
       {"conservative_mirror", &Gains::conservative_mirror, "take the larger mirror reading of d_j"},
       {"target_max_step", &Gains::target_max_step, "the targets' speed limit per step, for the clearance guard [m]; 0 = their largest recent step"},
       {"frozen_range_steps", &Gains::frozen_range_steps, "steps a bit-identical range marks a frozen sensor; 0 = off"},
@@ -167,6 +174,14 @@ std::vector<GainProblem> validate(const Gains& g) {
     error("radius_lead", "radius_lead = " + number(g.radius_lead) + " is outside [0, 100] steps");
   if (!(g.radius_max == 0.0 || (g.radius_max >= g.b && g.radius_max <= 1e6)))
     error("radius_max", "radius_max = " + number(g.radius_max) + " is neither 0 (no bound) nor in [b, 1e6] m");
+  for (const auto& [axis, low, high] : {std::tuple{"x", g.geofence_x_min, g.geofence_x_max},
+                                         std::tuple{"y", g.geofence_y_min, g.geofence_y_max}}) {
+    const std::string lo = std::string("geofence_") + axis + "_min", hi = std::string("geofence_") + axis + "_max";
+    within(lo.c_str(), low, -kMaxMetres, kMaxMetres, " m");
+    within(hi.c_str(), high, -kMaxMetres, kMaxMetres, " m");
+    if (!(low < high))
+      error(hi.c_str(), hi + " = " + number(high) + " is not above " + lo + " = " + number(low) + ": the geofence holds no room");
+  }
   if (!(g.target_max_step >= 0.0 && g.target_max_step <= 100.0))
     error("target_max_step", "target_max_step = " + number(g.target_max_step) + " is outside [0, 100] m");
   if (g.frozen_range_steps < 0 || g.frozen_range_steps > 1000000)

@@ -61,6 +61,8 @@ struct Gains {
   int radius_hold_steps = 20;       ///< ... for this many consecutive steps
   double radius_lead = 2.0;         ///< r covers max d_j this many steps ahead at its present growth [steps]
   double radius_max = 0.0;          ///< workspace bound on r(k) [m]: a room, a camera's range; 0 = none (the paper)
+  // Beyond the paper: a geofence, the box in the plane the agents' commands never leave (a room, a field) [m]
+  double geofence_x_min = -1e6, geofence_x_max = 1e6, geofence_y_min = -1e6, geofence_y_max = 1e6;
   bool conservative_mirror = true;  ///< take the larger of the two acos readings of d_j
   double target_max_step = 0.0;     ///< the targets' speed limit per step [m], for the clearance guard; 0 = the largest step seen lately
   // Beyond the paper: range screening (range_screen.h)

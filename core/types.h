@@ -77,6 +77,7 @@ enum StepFlag : std::uint32_t {
                                     ///< can be, a target has no place (neither ranged nor located), or nothing yet
                                     ///< bounds the targets' step: the loop does not claim b
   kSteeredClear = 1u << 14,       ///< no circle kept b: an agent's command was turned round the targets (clearance_guard.h)
+  kGeofenced = 1u << 15,          ///< an agent's command was cut at the geofence (gains.geofence_*)
 };
 
 /// Everything the loop computed at step k, and the errors of ALGORITHM.md §3.

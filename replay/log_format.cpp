@@ -28,7 +28,7 @@ const std::pair<std::uint32_t, const char*> kFlagNames[] = {
     {kRangeFrozen, "range_frozen"},           {kRangeJump, "range_jump"},
     {kRadiusBound, "radius_bound"},           {kPartialRanges, "partial_ranges"},
     {kRadiusGuarded, "radius_guarded"},       {kClearanceNotAssured, "clearance_not_assured"},
-    {kSteeredClear, "steered_clear"},
+    {kSteeredClear, "steered_clear"},         {kGeofenced, "geofenced"},
 };
 
 // Reading helpers: each names the JSON path of what it reads.

@@ -221,3 +221,49 @@ TEST(Safety, BothAgentsStartingOnOneSideGoRoundTheGroupNotThroughIt) {
 
 }  // namespace
 }  // namespace encircle
+
+namespace encircle {
+namespace {
+
+TEST(Safety, TheAgentsNeverLeaveTheGeofenceAndTheLoopSaysWhenItBinds) {
+  // A group walking out of a 10 m x 12 m room: the circle would carry the agents through the wall at x = 5; the
+  // commands stop at it, flagged, and any step closer than b that the wall forces is flagged the step before.
+  const std::string targets = R"([
+      {"start": [0, 0, 0.5], "motion": {"type": "velocity", "velocity": [0.3, 0, 0]}},
+      {"start": [0.5, 0.5, 0.5], "motion": {"type": "velocity", "velocity": [0.3, 0, 0]}}])";
+  const auto run = [&](const std::string& gains, double& x_max, int& fenced) {
+    x_max = -INFINITY;
+    fenced = 0;
+    bool flagged_before = false;
+    test::run_closed_loop(test::paper_scenario_with(targets, gains), 250, [&](const Frame& f, const StepResult& r) {
+      for (const Vec3& x : f.agents_true) x_max = std::max(x_max, x.x());
+      for (const Vec3& x : f.agents_true) EXPECT_TRUE(x.y() >= -5 - 1e-9 && x.y() <= 7 + 1e-9) << "step " << r.k;
+      if (r.has(kClearanceUnderB)) EXPECT_TRUE(flagged_before) << "step " << r.k << " under b, not flagged";
+      flagged_before = r.has(kClearanceNotAssured);
+      fenced += r.has(kGeofenced);
+    });
+  };
+  double free_x = 0, fenced_x = 0;
+  int free_flags = 0, fence_flags = 0;
+  run(R"({"target_max_step": 0.05})", free_x, free_flags);
+  run(R"({"target_max_step": 0.05, "geofence_x_min": -5, "geofence_x_max": 5, "geofence_y_min": -5,
+          "geofence_y_max": 7})", fenced_x, fence_flags);
+  std::printf("farthest x: %.2f m free, %.2f m fenced (%d steps cut at the fence)\n", free_x, fenced_x, fence_flags);
+  EXPECT_GT(free_x, 6.0);
+  EXPECT_LE(fenced_x, 5.0 + 1e-9);
+  EXPECT_EQ(free_flags, 0);
+  EXPECT_GT(fence_flags, 0);
+}
+
+TEST(Safety, AGeofenceThatHoldsNoRoomIsRefusedByName) {
+  Gains g;
+  g.geofence_x_min = 3;
+  g.geofence_x_max = 3;
+  const auto problems = validate(g);
+  ASSERT_TRUE(has_errors(problems));
+  EXPECT_EQ(problems[0].field, "geofence_x_max");
+  EXPECT_NE(problems[0].message.find("geofence_x_min = 3"), std::string::npos) << problems[0].message;
+}
+
+}  // namespace
+}  // namespace encircle
