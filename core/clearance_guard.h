@@ -9,6 +9,7 @@
 #include "core/types.h"
 
 #include <array>
+#include <cmath>
 #include <vector>
 
 namespace encircle {
@@ -25,6 +26,9 @@ struct GuardedRadius {
 
 /// The least r = r0 + n q (n >= 0, r <= r_limit) whose next positions keep `b`; r0 when none does (a larger
 /// circle that does not assure b is no better a circle). `next_positions(r)` is x_i + u_i(r) after the speed limit.
+/// At most kGuardLevels radii are tried (a multiple of q apart when the span holds more): a step's cost is bounded
+/// whatever the gains.
+constexpr int kGuardLevels = 64;
 template <class NextPositions>
 GuardedRadius guard_radius(const NextPositions& next_positions, double r0, double q, double r_limit, double b,
                            const std::vector<TargetPlace>& places, double target_step) {
@@ -34,8 +38,10 @@ GuardedRadius guard_radius(const NextPositions& next_positions, double r0, doubl
   };
   const double at_r0 = clearance_at(r0);
   if (at_r0 >= b || !(q > 0)) return {r0, at_r0, at_r0 >= b};
-  for (int n = 1; r0 + n * q <= r_limit + 1e-9; ++n)
-    if (const double c = clearance_at(r0 + n * q); c >= b) return {r0 + n * q, c, true};
+  const double levels = std::floor((r_limit - r0) / q + 1e-9);
+  const double stride = levels > kGuardLevels ? q * std::ceil(levels / kGuardLevels) : q;
+  for (int n = 1; n <= kGuardLevels && r0 + n * stride <= r_limit + 1e-9; ++n)
+    if (const double c = clearance_at(r0 + n * stride); c >= b) return {r0 + n * stride, c, true};
   return {r0, at_r0, false};
 }
 

@@ -58,6 +58,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (options & 4) g.vertical_excitation = 0.1;
   g.conservative_mirror = !(options & 8);
   if (options & 64) g.controller = ControllerKind::feedforward;
+  if (options & 128) {
+    // The clearance guard told a speed limit, inside a 6 m box.
+    g.target_max_step = 0.2;
+    g.geofence_x_min = g.geofence_y_min = -3;
+    g.geofence_x_max = g.geofence_y_max = 3;
+  }
   EncirclementLoop loop(g, {Vec3(0, 0, 0.5), std::vector<double>(m, 1.0 / m)});
   Frame f;
   f.ranges.resize(2 * m);
@@ -80,6 +86,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     require(r.upsilon.allFinite(), "finite Upsilon", k);
     require(r.commands[0].allFinite() && r.commands[1].allFinite(), "finite commands", k);
     require(r.covariance.allFinite(), "finite covariance", k);
+    for (int i = 0; i < 2 && !r.has(kInputRejected); ++i) {
+      require(r.commands[i].norm() <= g.max_step * (1.0 + 1e-9), "speed limit", k);
+      const Vec3 next = f.agents[i] + r.commands[i];
+      const bool inside = std::abs(f.agents[i].x()) <= 3 && std::abs(f.agents[i].y()) <= 3;
+      if ((options & 128) && inside)
+        require(std::abs(next.x()) <= 3 + 1e-6 && std::abs(next.y()) <= 3 + 1e-6, "geofence", k);
+    }
     // Every entry of a covariance whose eigenvalues are at most covariance_max is at most covariance_max.
     require(r.covariance.cwiseAbs().maxCoeff() <= g.covariance_max * (1.0 + 1e-9), "covariance bound", k);
   }
