@@ -9,8 +9,12 @@ namespace encircle {
 double next_clearance(const Vec3& next, const std::vector<TargetPlace>& places, double target_step) {
   double least = std::numeric_limits<double>::infinity();
   const Eigen::Vector2d at(next.x(), next.y());
-  for (const TargetPlace& p : places)
+  for (const TargetPlace& p : places) {
+    // A target placed nowhere (the agents coincide in the plane: its ranges give a circle, not two points) can
+    // not be kept clear of.
+    if (p.count == 0) return -std::numeric_limits<double>::infinity();
     for (int i = 0; i < p.count; ++i) least = std::min(least, (at - p.at[static_cast<std::size_t>(i)]).norm() - p.margin);
+  }
   return least - target_step;
 }
 

@@ -15,7 +15,7 @@
 namespace encircle {
 
 /// The least planar distance from `next` (an agent at k + 1) to the places, less each place's margin and the
-/// distance `target_step` every target may still move; +inf without places.
+/// distance `target_step` every target may still move; +inf without places, -inf with a target placed nowhere.
 double next_clearance(const Vec3& next, const std::vector<TargetPlace>& places, double target_step);
 
 struct GuardedRadius {
