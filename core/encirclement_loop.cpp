@@ -196,6 +196,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       static_cast<double>(1 + age) *
       (gains_.target_max_step > 0.0 ? gains_.target_max_step : radius_.recent_target_step());
   const std::vector<TargetPlace>& places = radius_.places();
+  double assured_at = -1.0;  // a radius at which the guard found both agents' next positions clear
   if (requirement_known) {
     const auto next_positions = [&](double r) {
       const Commands c = commands_at(r, gains_.max_step);
@@ -210,10 +211,12 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       if (gains_.radius_max > 0.0) radius = std::min(radius, gains_.radius_max);
       out.flags |= kRadiusGuarded;
     }
+    if (guarded.assured) assured_at = guarded.radius;
   }
   out.upsilon = upsilon_at(radius, f.k);
   Commands cmd = commands_at(radius, gains_.max_step);
-  if (requirement_known) {
+  // The guard has already checked these very commands when r is the radius it assured: not again on the hot path.
+  if (requirement_known && radius != assured_at) {
     for (int i = 0; i < 2; ++i) {
       const Vec3& x = f.agents[static_cast<std::size_t>(i)];
       if (next_clearance(x + cmd.u[i], places, target_step) >= gains_.b) continue;
