@@ -307,16 +307,22 @@ test('a log uploaded from the browser appears among the sources', async () => {
   fs.rmSync(file);
 });
 
-test('a logged flight replays, and a seek makes the plots jump to that step', async () => {
-  await page.selectOption('#source', 'log:replay:flight.jsonl');
-  await until('replay mode', () => page.evaluate(() => {
+// Picks a log of the logs folder as a replay and waits for its bar; `frames` is the log's length.
+async function openReplay(name, frames) {
+  await page.selectOption('#source', `log:replay:${name}`);
+  await until('replay mode', () => page.evaluate((n) => {
     const s = window.encircle.latest();
-    return s.replay && s.replay.mode === 'replay' && s.replay.frames === 400;
-  }));
+    return s.replay && s.replay.mode === 'replay' && s.replay.frames === n;
+  }, frames));
   // The bar is drawn on the next animation frame after the state: wait for it (under ASan a frame can lag).
   await until('replay bar shown', () => page.isVisible('#replay-bar'));
+}
+const seekTo = (k) => page.locator('#scrub').evaluate((el, v) => { el.value = String(v); el.dispatchEvent(new Event('change', { bubbles: true })); }, k);
+
+test('a logged flight replays, and a seek makes the plots jump to that step', async () => {
+  await openReplay('flight.jsonl', 400);
   await page.click('#pause');
-  await page.locator('#scrub').evaluate((el) => { el.value = '250'; el.dispatchEvent(new Event('change', { bubbles: true })); });
+  await seekTo(250);
   await until('k = 250', () => page.evaluate(() => window.encircle.latest().k === 250));
   // The plots hold the whole log, before and after the seek; the cursor is at the step on screen.
   await until('the whole log plotted', () => page.evaluate(() => {
@@ -333,28 +339,21 @@ test('a logged flight replays, and a seek makes the plots jump to that step', as
 });
 
 test('the readout says when the loop steers round the targets, and when it does not claim b', async () => {
-  await page.selectOption('#source', 'log:replay:crossing.jsonl');
-  await until('replay mode', () => page.evaluate(() => {
-    const s = window.encircle.latest();
-    return s.replay && s.replay.mode === 'replay' && s.replay.frames === 60;
-  }));
-  await until('replay bar shown', () => page.isVisible('#replay-bar'));
+  await openReplay('crossing.jsonl', 60);
   if (await page.evaluate(() => window.encircle.latest().playing)) await page.click('#pause');
-  const seek = (k) => page.locator('#scrub').evaluate((el, v) => { el.value = String(v); el.dispatchEvent(new Event('change', { bubbles: true })); }, k);
   // Step 0 of this run: agent 1's way through the group is turned round it.
-  await seek(0);
+  await seekTo(0);
   await until('k = 0', () => page.evaluate(() => window.encircle.latest().k === 0));
   await until('steering shown', () => page.isVisible('#readout [data-flag="steered_clear"]'));
   assert.match(await page.textContent('#readout [data-flag="steered_clear"]'), /steering round the targets/);
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-steered-clear.png') });
-  await seek(40);
+  await seekTo(40);
   await until('k = 40', () => page.evaluate(() => window.encircle.latest().k === 40));
   await until('steering no longer shown at k = 40', async () => !(await page.isVisible('#readout [data-flag="steered_clear"]')));
   // The paper scenario's first step, untold the targets' speed: nothing bounds their step yet, and b is not claimed.
-  await page.selectOption('#source', 'log:replay:flight.jsonl');
-  await until('flight', () => page.evaluate(() => { const s = window.encircle.latest(); return s.replay && s.replay.frames === 400; }));
+  await openReplay('flight.jsonl', 400);
   if (await page.evaluate(() => window.encircle.latest().playing)) await page.click('#pause');
-  await seek(0);
+  await seekTo(0);
   await until('k = 0', () => page.evaluate(() => window.encircle.latest().k === 0));
   await until('not assured shown', () => page.isVisible('#readout [data-flag="clearance_not_assured"]'));
   await until('the whole log plotted', () => page.evaluate(() => window.encircle.plotData('plot-as')[0].length === 400));
