@@ -267,3 +267,20 @@ TEST(Safety, AGeofenceThatHoldsNoRoomIsRefusedByName) {
 
 }  // namespace
 }  // namespace encircle
+
+namespace encircle {
+namespace {
+
+TEST(Safety, AgentsOneAboveTheOtherPlaceNoTargetAndClaimNothing) {
+  // With both agents over one point of the plane a target's ranges give a circle round it, not two images: the
+  // guard cannot keep it clear, and says so, rather than skip it.
+  Scenario s = test::scenario_from(R"({"agents": [[0, 3, 0.5], [0, 3, 2.5]], "center_estimate": [0, 0, 0.5],
+      "targets": [{"start": [0, 0, 0.5]}], "gains": {"target_max_step": 0.05}})");
+  Simulator sim(s);
+  EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+  const StepResult& r = loop.step(sim.frame());
+  EXPECT_TRUE(r.has(kClearanceNotAssured));
+}
+
+}  // namespace
+}  // namespace encircle
