@@ -122,6 +122,8 @@ void print_run_help(std::FILE* to) {
                "  --estimator NAME  centre estimator:\n"
                "                      paper   the paper's FWNN displacement predictor + RLS (12)-(15)\n"
                "                      kalman  constant-velocity Kalman filter on [C, h], same measurement (9)\n"
+               "                      imm     interacting multiple models (constant velocity and acceleration),\n"
+               "                              for manoeuvring groups, same measurement (9)\n"
                "                    (default: the scenario's gains.estimator, else paper)\n"
                "  --controller NAME agents' controller:\n"
                "                      paper        the DASC (18) as published\n"
@@ -183,11 +185,13 @@ int run_command(const std::vector<std::string>& args) {
     return 1;
   }
   if (!opt->estimator.empty() && !parse_choice(opt->estimator, gains.estimator)) {
-    std::fprintf(stderr, "encircle run: unknown estimator '%s' (known: paper, kalman)\n", opt->estimator.c_str());
+    std::fprintf(stderr, "encircle run: unknown estimator '%s' (known: %s)\n", opt->estimator.c_str(),
+                 choice_list(EstimatorKind{}).c_str());
     return 2;
   }
   if (!opt->controller.empty() && !parse_choice(opt->controller, gains.controller)) {
-    std::fprintf(stderr, "encircle run: unknown controller '%s' (known: paper, feedforward)\n", opt->controller.c_str());
+    std::fprintf(stderr, "encircle run: unknown controller '%s' (known: %s)\n", opt->controller.c_str(),
+                 choice_list(ControllerKind{}).c_str());
     return 2;
   }
   header.gains = gains;

@@ -117,7 +117,7 @@ struct SuiteOptions {
   int threads = 0;
   std::int64_t settle = 50;
   int shard = 0, shards = 0;
-  std::vector<EstimatorKind> estimators{EstimatorKind::paper, EstimatorKind::kalman};
+  std::vector<EstimatorKind> estimators{EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm};
   std::vector<ControllerKind> controllers{ControllerKind::paper, ControllerKind::feedforward};
 };
 
@@ -167,7 +167,7 @@ std::optional<SuiteOptions> parse(const std::vector<std::string>& args) {
                                     : parse_choice_list(v, o.controllers, unknown, true);
       if (!known) {
         std::fprintf(stderr, "encircle suite: unknown %s '%s' (known: %s)\n", estimators ? "estimator" : "controller",
-                     unknown.c_str(), estimators ? "paper, kalman" : "paper, feedforward");
+                     unknown.c_str(), (estimators ? choice_list(EstimatorKind{}) : choice_list(ControllerKind{})).c_str());
         return std::nullopt;
       }
       if (estimators ? o.estimators.empty() : o.controllers.empty()) {
@@ -205,7 +205,7 @@ void print_suite_help(std::FILE* to) {
                "noise.seed + 0..N-1) and writes the comparison table FILE (markdown) and FILE's .csv beside it.\n"
                "  --scenarios DIR    default scenarios/suite\n"
                "  --seeds N          default 20\n"
-               "  --estimators LIST  comma-separated, default paper,kalman\n"
+               "  --estimators LIST  comma-separated, default paper,kalman,imm\n"
                "  --controllers LIST comma-separated, default paper,feedforward\n"
                "  --threads N        parallel runs, default: every core\n"
                "  --settle K         errors count from step K on (default 50)\n"

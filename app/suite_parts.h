@@ -42,7 +42,7 @@ struct RunRow {
 struct SuiteSpec {
   int seeds = 20;
   std::int64_t settle = 50;
-  std::vector<EstimatorKind> estimators{EstimatorKind::paper, EstimatorKind::kalman};
+  std::vector<EstimatorKind> estimators{EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm};
   std::vector<ControllerKind> controllers{ControllerKind::paper, ControllerKind::feedforward};
   struct Entry {
     std::string name, description, hash;

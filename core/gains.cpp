@@ -30,7 +30,7 @@ const std::vector<std::string>& choice_names(DisplacementOutputMode) {
   return names;
 }
 const std::vector<std::string>& choice_names(EstimatorKind) {
-  static const std::vector<std::string> names = {"paper", "kalman"};
+  static const std::vector<std::string> names = {"paper", "kalman", "imm"};
   return names;
 }
 const std::vector<std::string>& choice_names(ControllerKind) {
@@ -40,7 +40,7 @@ const std::vector<std::string>& choice_names(ControllerKind) {
 
 const std::vector<GainField>& gain_fields() {
   static const std::vector<GainField> fields = {
-      {"estimator", &Gains::estimator, "centre estimator: \"paper\" (FWNN + RLS) or \"kalman\" (constant velocity)"},
+      {"estimator", &Gains::estimator, "centre estimator: \"paper\" (FWNN + RLS), \"kalman\" (constant velocity) or \"imm\" (manoeuvring groups)"},
       {"controller", &Gains::controller, "\"paper\" (18) or \"feedforward\" (18) plus the advance of Upsilon to k + 1"},
       {"beta", &Gains::beta, "DASC gain (18)"},
       {"rho", &Gains::rho, "circumnavigation frequency, 0 < rho < 1"},
@@ -79,6 +79,8 @@ const std::vector<GainField>& gain_fields() {
       {"kalman_velocity_noise", &Gains::kalman_velocity_noise, "Kalman: change of h per step [m/step]"},
       {"kalman_measurement_noise", &Gains::kalman_measurement_noise, "Kalman: std of psi [m^2]"},
       {"kalman_initial_center_std", &Gains::kalman_initial_center_std, "Kalman: prior std of C_hat(0)'s error [m]"},
+      {"imm_acceleration_noise", &Gains::imm_acceleration_noise, "IMM: change of the acceleration per step [m/step^2]"},
+      {"imm_switch_probability", &Gains::imm_switch_probability, "IMM: chance per step of changing model"},
   };
   return fields;
 }
@@ -170,6 +172,10 @@ std::vector<GainProblem> validate(const Gains& g) {
     error("kalman_initial_center_std", "kalman_initial_center_std = " + number(g.kalman_initial_center_std) +
                                            " is outside (0, 10000] m");
   else within("kalman_initial_center_std", g.kalman_initial_center_std, 1e-6, 1e4, " m");
+  if (!(g.imm_acceleration_noise > 0.0)) error("imm_acceleration_noise", "imm_acceleration_noise must be > 0 m per step^2");
+  else within("imm_acceleration_noise", g.imm_acceleration_noise, 1e-9, 100.0, " m per step^2");
+  if (!(g.imm_switch_probability >= 1e-6 && g.imm_switch_probability <= 0.5))
+    error("imm_switch_probability", "imm_switch_probability = " + number(g.imm_switch_probability) + " is outside [1e-6, 0.5]");
   if (!(g.radius_lead >= 0.0 && g.radius_lead <= 100.0))
     error("radius_lead", "radius_lead = " + number(g.radius_lead) + " is outside [0, 100] steps");
   if (!(g.radius_max == 0.0 || (g.radius_max >= g.b && g.radius_max <= 1e6)))

@@ -8,7 +8,7 @@
 namespace encircle {
 
 enum class DisplacementOutputMode { raw, compensated };
-enum class EstimatorKind { paper, kalman };
+enum class EstimatorKind { paper, kalman, imm };
 enum class ControllerKind { paper, feedforward };
 
 // Names of the choices, as written in files and on the wire.
@@ -17,6 +17,13 @@ const std::vector<std::string>& choice_names(EstimatorKind);
 const std::vector<std::string>& choice_names(ControllerKind);
 template <class E>
 const std::string& choice_name(E value) { return choice_names(value)[static_cast<std::size_t>(value)]; }
+/// Every name of a choice, ", "-separated, for a message that lists what is known.
+template <class E>
+std::string choice_list(E) {
+  std::string out;
+  for (const auto& n : choice_names(E{})) out += (out.empty() ? "" : ", ") + n;
+  return out;
+}
 template <class E>
 bool parse_choice(std::string_view name, E& out) {
   const auto& names = choice_names(E{});
@@ -76,6 +83,10 @@ struct Gains {
   double kalman_velocity_noise = 0.002;    ///< std of the change of h per step [m per step]
   double kalman_measurement_noise = 0.05;  ///< std of psi [m^2]
   double kalman_initial_center_std = 3.0;  ///< prior std of C_hat(0)'s error [m]
+  // IMM estimator (imm_estimator.h): the Kalman filter's constant-velocity model and noises, beside a
+  // constant-acceleration one
+  double imm_acceleration_noise = 0.0005;  ///< std of the change of a (h's change) per step [m per step^2]
+  double imm_switch_probability = 0.05;    ///< chance per step that the group changes model
 
   bool operator==(const Gains&) const = default;
 };

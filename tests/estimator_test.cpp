@@ -1,8 +1,10 @@
-// Beyond the paper: the Kalman estimator on [C, h] against the paper's, and switching between them mid-run.
+// Beyond the paper: the Kalman and IMM estimators against the paper's, and switching between them mid-run.
+#include "core/imm_estimator.h"
 #include "core/kalman_estimator.h"
 #include "simulation_support.h"
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
 
 namespace encircle {
 namespace {
@@ -41,13 +43,15 @@ TEST(KalmanEstimator, StaticTargetsConvergeAndTheCovarianceStaysBounded) {
 }
 
 TEST(KalmanEstimator, SwitchingEstimatorsMidRunDoesNotJump) {
+  for (EstimatorKind to : {EstimatorKind::kalman, EstimatorKind::imm}) {
+  SCOPED_TRACE(choice_name(to));
   Scenario s = load_scenario(test::source_dir() + "/scenarios/paper-drift.json");
   Simulator sim(s);
   EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
   StepResult before;
   for (int k = 0; k < 150; ++k) sim.apply((before = loop.step(sim.frame())).commands);
   Gains g = s.gains;
-  g.estimator = EstimatorKind::kalman;
+  g.estimator = to;
   loop.set_gains(g);
   const StepResult after = loop.step(sim.frame());
   // The new estimator starts from the old estimate: one step of motion apart, not a restart from C_hat(0).
@@ -60,6 +64,79 @@ TEST(KalmanEstimator, SwitchingEstimatorsMidRunDoesNotJump) {
     sim.apply(r.commands);
   }
   EXPECT_LT(worst, 0.05);
+  }
+}
+
+TEST(ImmEstimator, FollowsManoeuvringGroupsCloserThanTheKalmanFilter) {
+  // Issue 17: a swaying group and a real pedestrian group, where the constant-velocity filter lags each turn.
+  // Measured (20 seeds, docs/decisions.md): sinusoid 0.058 -> 0.043 m, students003 0.187 -> 0.154 m, both with the
+  // paper's controller; the paper's estimator 0.116 and 0.479 m. Asserted with a margin.
+  for (const char* name : {"sinusoid", "pedestrians-students003"}) {
+    const Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/" + name + ".json");
+    const double kalman = mean_as_error(s, EstimatorKind::kalman), imm = mean_as_error(s, EstimatorKind::imm);
+    const double paper = mean_as_error(s, EstimatorKind::paper);
+    std::printf("%-24s mean AS after step 50: paper %.4f m, kalman %.4f m, imm %.4f m\n", name, paper, kalman, imm);
+    EXPECT_LT(imm, 0.9 * kalman) << name;
+    EXPECT_LT(imm, paper / 2.5) << name;
+  }
+}
+
+TEST(ImmEstimator, AHeightTheAgentsNeverMeasureStaysBitForBit) {
+  // With both agents at one height p12 has no z and psi says nothing of C_z: the estimate's height must stay what
+  // it started at, exactly. It did not while the IMM mixed its models as a weighted sum (weights summing to 1 only
+  // to rounding): the height moved by 1e-16, the agents followed it apart, p12 gained a z, and psi's noise walked
+  // C_hat 0.8 m out of the plane on this scenario.
+  Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/noise-0.02.json");
+  s.gains.estimator = EstimatorKind::imm;
+  const double start_z = s.center_estimate.z();
+  double worst = 0.0;
+  test::run_closed_loop(s, s.steps, [&](const Frame&, const StepResult& r) {
+    worst = std::max(worst, std::abs(r.center_estimate.z() - start_z));
+  });
+  EXPECT_EQ(worst, 0.0);
+}
+
+TEST(ImmEstimator, TheAccelerationModelTakesOverInATurnAndGarbageLeavesAProbability) {
+  Gains g;
+  g.estimator = EstimatorKind::imm;
+  ImmEstimator imm(g, Vec3(0, 0, 0.5), Vec3::Zero());
+  KalmanEstimator kalman(g, Vec3(0, 0, 0.5), Vec3::Zero());
+  Vec3 c(0, 0, 0.5), v(0.05, 0, 0);
+  double straight = 0.0, turning = 0.0, imm_error = 0.0, kalman_error = 0.0;
+  for (int k = 0; k < 600; ++k) {
+    if (k >= 300) v = Eigen::AngleAxisd(0.05, Vec3::UnitZ()) * v;  // a walker at 0.5 m/s turning round, 0.5 rad/s
+    c += v;
+    const double th = 0.13 * k;
+    const Vec3 p12(4 * std::cos(th), 4 * std::sin(th), 0);
+    const Vec3 from_imm = imm.step(p12, p12.dot(c), true).center, from_kalman = kalman.step(p12, p12.dot(c), true).center;
+    const double mu = imm.mode_probabilities()[ImmEstimator::kConstantAcceleration];
+    if (k >= 200 && k < 300) straight += mu / 100;
+    if (k >= 400 && k < 500) {
+      turning += mu / 100;
+      imm_error += (from_imm - c).norm() / 100;
+      kalman_error += (from_kalman - c).norm() / 100;
+    }
+  }
+  // Measured: 0.382 straight (both models predict a straight walk exactly: the stationary mix of the two), 0.656
+  // turning; centre error in the turn 0.096 m (imm) against 0.142 m (kalman).
+  std::printf("constant-acceleration model's mean probability: straight %.3f, turning %.3f; error in the turn: imm "
+              "%.4f m, kalman %.4f m\n", straight, turning, imm_error, kalman_error);
+  EXPECT_GT(turning, straight + 0.15);
+  EXPECT_LT(imm_error, 0.8 * kalman_error);
+  // Non-finite or absurd input: the step is a prediction, the probabilities stay a distribution, nothing is NaN.
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  for (const auto& [p12, psi] : {std::pair{Vec3(nan, 0, 0), 1.0}, std::pair{Vec3(4, 0, 0), inf},
+                                 std::pair{Vec3(4, 0, 0), 1e300}, std::pair{Vec3(1e300, 1e300, 0), 1.0},
+                                 std::pair{Vec3(4, 0, 0), -1e300}}) {
+    const EstimatorStep r = imm.step(p12, psi, true);
+    ASSERT_TRUE(r.center.allFinite() && r.displacement.allFinite() && r.covariance.allFinite());
+    double sum = 0.0;
+    for (double mu : imm.mode_probabilities()) {
+      EXPECT_GE(mu, 0.0);
+      sum += mu;
+    }
+    EXPECT_NEAR(sum, 1.0, 1e-12);
+  }
 }
 
 TEST(VerticalExcitation, MakesTheCentresHeightObservable) {
@@ -69,7 +146,7 @@ TEST(VerticalExcitation, MakesTheCentresHeightObservable) {
   const RunStatistics flat = test::run_closed_loop(s, s.steps);
   EXPECT_NEAR(flat.center_error_mean(), 0.2 / 3.0, 1e-3);  // s_3 is 0.2 m higher: C_z is off by 0.2 / 3 for ever
   const Scenario excited = load_scenario(test::source_dir() + "/scenarios/paper-3d-excited.json");
-  for (EstimatorKind kind : {EstimatorKind::paper, EstimatorKind::kalman}) {
+  for (EstimatorKind kind : {EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm}) {
     Scenario e = excited;
     e.steps = 400;
     e.gains.estimator = kind;

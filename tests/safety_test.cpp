@@ -115,7 +115,7 @@ Motion random_motion(std::uint64_t seed, std::int64_t steps, double max_speed) {
 }
 
 TEST(Safety, NoStepCloserThanBOnTenThousandRandomMotionsUnlessFlagged) {
-  // Ten thousand motions, each run with both estimators and both controllers (40 000 runs); the sanitizer builds
+  // Ten thousand motions, each run with the three estimators and both controllers (60 000 runs); the sanitizer builds
   // run a sample (they are 10-30 times slower, and prove memory, not the rule).
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
   int motions = 400;
@@ -128,7 +128,7 @@ TEST(Safety, NoStepCloserThanBOnTenThousandRandomMotionsUnlessFlagged) {
   Tally all;
   for (int seed = 1; seed <= motions; ++seed) {
     const Motion motion = random_motion(static_cast<std::uint64_t>(seed), steps, 0.15);
-    for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman})
+    for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm})
       for (ControllerKind c : {ControllerKind::paper, ControllerKind::feedforward}) {
         Scenario s = motion.scenario;
         s.gains.estimator = e;

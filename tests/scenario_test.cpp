@@ -129,7 +129,7 @@ TEST(Scenario, TrajectoryFileTargetsFollowTheRecordedPoses) {
 TEST(Scenario, HybridRunEncirclesARealDroneFlight) {
   // Issue 4: a target flying EuRoC V1_02 (planar), agents simulated in closed loop.
   const Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/drone-v102.json");
-  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman}) {
+  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm}) {
     Scenario run = s;
     run.gains.estimator = e;
     const RunStatistics st = test::run_closed_loop(run, run.steps);
@@ -154,7 +154,7 @@ TEST(Scenario, TheFeedforwardControllerPutsTheAgentsOnTheirPoints) {
     if (entry.path().extension() != ".json" || name.rfind("camera-", 0) == 0) continue;  // rendering: camera_loop_test
     ++scenarios;
     const Scenario s = load_scenario(entry.path().string());
-    for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman}) {
+    for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm}) {
       RunStatistics by[2];
       for (ControllerKind c : {ControllerKind::paper, ControllerKind::feedforward}) {
         Scenario run = s;
@@ -200,7 +200,7 @@ TEST(Scenario, NoStartExcursionTheRadiusStaysNearTheSettledOneFromStep3) {
   double worst_seen = 0.0;
   for (const std::string& path : paths) {
     const Scenario s = load_scenario(path);
-    for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman})
+    for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm})
       for (ControllerKind c : {ControllerKind::paper, ControllerKind::feedforward}) {
         Scenario run = s;
         run.gains.estimator = e;
@@ -255,7 +255,7 @@ TEST(Scenario, EachMistakeGetsItsOwnMessageWithThePath) {
       {with("\"targets\": [", "\"gains\": {\"rho\": 1.5}, \"targets\": ["), "s.json: gains.rho: rho = 1.5 is outside (0, 1)"},
       {with("\"targets\": [", "\"noise\": {\"dropout\": 2}, \"targets\": ["), "s.json: noise.dropout: 2 is outside [0, 1]"},
       {with("\"targets\": [", "\"gains\": {\"estimator\": \"magic\"}, \"targets\": ["),
-       "s.json: gains.estimator: expected one of \"paper\", \"kalman\", got \"magic\""},
+       "s.json: gains.estimator: expected one of \"paper\", \"kalman\", \"imm\", got \"magic\""},
       {with("\"targets\": [", "\"targets\": [], \"x\": ["), "s.json: x: unknown key"},
   };
   for (const auto& c : cases) {
@@ -338,7 +338,8 @@ TEST(Gains, EveryNumberHasAHardRangeSoNoValueOverflowsOrVanishes) {
     EXPECT_TRUE(refused(f.name, -1e308)) << f.name;
   }
   for (const char* positive : {"b", "max_step", "covariance_min", "nu_bar", "spread", "wavelet_scale", "radius_step",
-                               "kalman_velocity_noise", "kalman_measurement_noise", "kalman_initial_center_std",
+                               "kalman_velocity_noise", "kalman_measurement_noise", "kalman_initial_center_std", "imm_acceleration_noise",
+                               "imm_switch_probability",
                                "forgetting", "information"})
     EXPECT_TRUE(refused(positive, 1e-320)) << positive << ": a denormal is no physical value";
 }

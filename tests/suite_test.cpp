@@ -47,7 +47,9 @@ fs::path small_suite(const std::string& name) {
 
 TEST(Suite, SafetyHoldsOnEverySuiteScenarioAtOneSeedAndTheTableIsWellFormed) {
   const fs::path out = test::temp_dir("suite_full");
-  const Result r = run("suite --scenarios " + test::source_dir() + "/scenarios/suite --seeds 1 --out " +
+  // Two estimators here: the camera scenarios render every step, and a third estimator would add half again to the
+  // longest test of the suite (the IMM's safety on the same scenarios: scenario_test and safety_test).
+  const Result r = run("suite --scenarios " + test::source_dir() + "/scenarios/suite --seeds 1 --estimators paper,kalman --out " +
                        (out / "results.md").string());
   ASSERT_EQ(r.code, 0) << r.err;
   std::size_t scenarios = 0;
@@ -110,7 +112,8 @@ TEST(Suite, ShardsMergeIntoTheTableOfTheWholeRun) {
   const Result merged = run("suite merge" + parts + " --out " + (dir / "merged.md").string());
   ASSERT_EQ(merged.code, 0) << merged.err;
   const auto a = read_csv(dir / "whole.csv"), b = read_csv(dir / "merged.csv");
-  ASSERT_EQ(a.size(), 12u);  // 3 scenarios x 2 estimators x 2 controllers
+  ASSERT_EQ(a.size(), 18u);  // 3 scenarios x 3 estimators (the default: paper, kalman, imm) x 2 controllers
+  EXPECT_NE(read_text(dir / "whole.md").find("## imm against paper"), std::string::npos);
   ASSERT_EQ(a.size(), b.size());
   for (std::size_t i = 0; i < a.size(); ++i)
     for (const auto& [column, value] : a[i])

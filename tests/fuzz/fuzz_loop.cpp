@@ -78,7 +78,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       f.range_valid[i] = in.byte() & 1;
     }
     if (options & 32) f.range_age = static_cast<int>(in.byte() % 20) - 2;  // late ranges, and ages out of range
-    if ((options & 16) && k == 5) loop.set_gains([&] { Gains h = g; h.estimator = EstimatorKind::kalman; return h; }());
+    // A switch of estimator mid-run: paper to kalman, or kalman to imm.
+    if ((options & 16) && k == 5)
+      loop.set_gains([&] { Gains h = g; h.estimator = options & 1 ? EstimatorKind::imm : EstimatorKind::kalman; return h; }());
     const StepResult r = loop.step(f);
     require(r.center_estimate.allFinite(), "finite C_hat", k);
     require(r.displacement_prediction.allFinite(), "finite h_hat", k);

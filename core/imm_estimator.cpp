@@ -1,0 +1,201 @@
+#include "core/imm_estimator.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace encircle {
+namespace {
+
+using Mat3s = Eigen::Matrix3d;  // one axis of [C, h, a]
+using Vec9 = ImmEstimator::Vec9;
+using Mat9 = ImmEstimator::Mat9;
+
+// The 9x9 matrix acting as `per_axis` on each of x, y, z: state order [C(3), h(3), a(3)].
+Mat9 on_every_axis(const Mat3s& per_axis) {
+  Mat9 m;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) m.block<3, 3>(3 * r, 3 * c) = per_axis(r, c) * Mat3::Identity();
+  return m;
+}
+
+// A model's probability never falls below this: a model that a run of steps ruled out must still be able to
+// take over when the group starts (or stops) manoeuvring, and exp() of a large innovation would reach 0.
+constexpr double kLeastModeProbability = 1e-6;
+
+// No estimate of a centre, displacement or acceleration is further than this from the origin [m]: a correction that
+// would put one there came from garbage, and the spreads of the models' estimates (squared in the mixing) must not
+// overflow.
+constexpr double kLargestEstimate = 1e7;
+
+// Variances beyond covariance_max are scaled back by a diagonal congruence (kalman_estimator.cpp says why).
+void bound(Mat9& p, Vec9& x, double covariance_max) {
+  p = (0.5 * (p + p.transpose())).eval();
+  for (int i = 0; i < 9; ++i) {
+    if (!std::isfinite(p(i, i)) || !p.row(i).allFinite()) {
+      p.row(i).setZero();
+      p.col(i).setZero();
+      p(i, i) = covariance_max;
+    } else if (p(i, i) > covariance_max) {
+      const double s = std::sqrt(covariance_max / p(i, i));
+      p.row(i) *= s;
+      p.col(i) *= s;
+    }
+  }
+  if (!x.allFinite()) x.setZero();
+}
+
+}  // namespace
+
+ImmEstimator::ImmEstimator(const Gains& g, const Vec3& center, const Vec3& displacement) : g_(g) {
+  set_models();
+  Vec9 x0;
+  x0 << center, displacement, Vec3::Zero();
+  Mat9 p0 = Mat9::Zero();
+  // The same prior as the Kalman filter's on [C, h]; a starts at 0 with ten steps' worth of its noise.
+  const double v = g.kalman_velocity_noise * 10.0, a = g.imm_acceleration_noise * 10.0;
+  p0.topLeftCorner<3, 3>() = Mat3::Identity() * (g.kalman_initial_center_std * g.kalman_initial_center_std);
+  p0.block<3, 3>(3, 3) = Mat3::Identity() * v * v;
+  p0.block<3, 3>(6, 6) = Mat3::Identity() * a * a;
+  for (int j = 0; j < kModels; ++j) {
+    x_[j] = x0;
+    p_[j] = p0;
+  }
+  p_[kConstantVelocity].block<3, 3>(6, 6).setZero();  // its a is 0, known
+  p_[kConstantAcceleration](8, 8) = 0.0;               // and a_z for both (set_models says why)
+  mu_.fill(1.0 / static_cast<double>(kModels));
+}
+
+void ImmEstimator::set_gains(const Gains& g) {
+  g_ = g;
+  set_models();
+}
+
+void ImmEstimator::set_models() {
+  const double qc = g_.kalman_position_noise * g_.kalman_position_noise;
+  const double qh = g_.kalman_velocity_noise * g_.kalman_velocity_noise;
+  const double qa = g_.imm_acceleration_noise * g_.imm_acceleration_noise;
+  // Constant velocity, as kalman_estimator.h: C(k) = C(k-1) + h(k-1), h(k) = h(k-1) + noise; a is held at 0.
+  Mat3s f;
+  f << 1, 1, 0,  //
+      0, 1, 0,   //
+      0, 0, 0;
+  f_[kConstantVelocity] = on_every_axis(f);
+  q_[kConstantVelocity] = on_every_axis(Eigen::Vector3d(qc, qh, 0.0).asDiagonal());
+  // Constant acceleration, a's change white per step (the discrete Wiener-process acceleration model, one step as
+  // the time unit): C(k) = C + h + a/2, h(k) = h + a, a(k) = a + w, with w entering as [1/2, 1, 1] w.
+  f << 1, 1, 0.5,  //
+      0, 1, 1,     //
+      0, 0, 1;
+  f_[kConstantAcceleration] = on_every_axis(f);
+  const Eigen::Vector3d gamma(0.5, 1.0, 1.0);
+  q_[kConstantAcceleration] = on_every_axis(gamma * gamma.transpose() * qa + Eigen::Vector3d(qc, 0.0, 0.0).asDiagonal().toDenseMatrix());
+  // The acceleration is the ground plane's alone: with the agents at one height p12 has (nearly) no z, a_z would be
+  // unobservable, its variance would grow as k^3, and the slightest height difference of the agents would then read
+  // it from psi's noise and walk C_hat's height away (measured: 0.07 m in 600 steps on a planar drift).
+  f_[kConstantAcceleration](8, 8) = 0.0;
+  f_[kConstantAcceleration](2, 8) = f_[kConstantAcceleration](5, 8) = 0.0;
+  q_[kConstantAcceleration].row(8).setZero();
+  q_[kConstantAcceleration].col(8).setZero();
+  for (int j = 0; j < kModels; ++j) {
+    nonzeros_[j].clear();
+    for (int r = 0; r < 9; ++r)
+      for (int c = 0; c < 9; ++c)
+        if (f_[j](r, c) != 0.0) nonzeros_[j].push_back({r, c, f_[j](r, c)});
+  }
+}
+
+EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured) {
+  const double stay = 1.0 - g_.imm_switch_probability, leave = g_.imm_switch_probability;
+  std::array<double, kModels> predicted_mu = mu_;
+  if (started_) {
+    // Mixing: each model starts from the estimates of both, weighted by the chance it came from each.
+    std::array<Vec9, kModels> x0;
+    std::array<Mat9, kModels> p0;
+    for (int j = 0; j < kModels; ++j) {
+      double c = 0.0;
+      std::array<double, kModels> w{};
+      for (int i = 0; i < kModels; ++i) c += (w[i] = (i == j ? stay : leave) * mu_[i]);
+      predicted_mu[j] = c;
+      // As x_j plus weighted differences, not as a weighted sum: where the models agree (the height, which the
+      // agents at one height never measure), the mixed estimate is theirs bit for bit. A weighted sum whose
+      // weights round to 1 + 1e-16 would move it, the agents would follow it apart in height, and p12 would gain a
+      // z that reads psi's noise into the height (measured: 0.8 m of height error on noise-0.02).
+      x0[j] = x_[j];
+      for (int i = 0; i < kModels; ++i) x0[j] += (w[i] / c) * (x_[i] - x_[j]);
+      p0[j].setZero();
+      for (int i = 0; i < kModels; ++i) {
+        const Vec9 d = x_[i] - x0[j];
+        p0[j] += (w[i] / c) * (p_[i] + d * d.transpose());
+      }
+    }
+    for (int j = 0; j < kModels; ++j) {
+      x_[j] = f_[j] * x0[j];
+      // F P F^T over F's nonzeros alone (at most 16 of 81): the step's largest cost, a fifth of the dense product.
+      Mat9 fp = Mat9::Zero();
+      for (const auto& [row, col, value] : nonzeros_[j]) fp.row(row) += value * p0[j].row(col);
+      Mat9& out = p_[j];
+      out = q_[j];
+      for (const auto& [row, col, value] : nonzeros_[j]) out.col(row) += value * fp.col(col);
+    }
+  }
+  started_ = true;
+
+  std::array<double, kModels> log_likelihood{};
+  bool corrected = false;
+  if (measured && p12.allFinite() && std::isfinite(psi)) {
+    // Correct each model on psi = H x with H = [p12^T, 0, 0] (9). All or
+    // none: a psi that some model cannot take (an overflow, an estimate thrown beyond any workspace) is a step
+    // without a measurement for both, so the models never part on garbage.
+    const double r = g_.kalman_measurement_noise * g_.kalman_measurement_noise;
+    Vec9 h;
+    h << p12, Vec3::Zero(), Vec3::Zero();
+    std::array<Vec9, kModels> x;
+    std::array<Mat9, kModels> p;
+    corrected = true;
+    for (int j = 0; j < kModels && corrected; ++j) {
+      const Vec9 ph = p_[j] * h;
+      const double s = h.dot(ph) + r;
+      const double innovation = psi - h.dot(x_[j]);
+      log_likelihood[j] = -0.5 * (innovation * innovation / s + std::log(s));
+      x[j] = x_[j] + (innovation / s) * ph;
+      // The Joseph form (I - k h^T) P (I - k h^T)^T + r k k^T with the optimal k = P h / s is P - P h h^T P / s:
+      // the same matrix, as a rank-one update (bound() keeps it symmetric).
+      p[j] = p_[j] - ph * (ph.transpose() / s);
+      corrected = s > 0 && std::isfinite(log_likelihood[j]) && x[j].allFinite() && p[j].allFinite() &&
+                  x[j].cwiseAbs().maxCoeff() <= kLargestEstimate;
+    }
+    if (corrected) {
+      x_ = x;
+      p_ = p;
+    }
+  }
+  // Mode probabilities: mu_j proportional to c_j times the likelihood of psi under model j (the largest factored
+  // out, so that neither underflows); without a measurement, the transition alone.
+  double total = 0.0;
+  const double most = *std::max_element(log_likelihood.begin(), log_likelihood.end());
+  for (int j = 0; j < kModels; ++j) total += (mu_[j] = predicted_mu[j] * (corrected ? std::exp(log_likelihood[j] - most) : 1.0));
+  for (int j = 0; j < kModels; ++j) mu_[j] = std::max(mu_[j] / total, kLeastModeProbability);
+  total = 0.0;
+  for (double m : mu_) total += m;
+  for (double& m : mu_) m /= total;
+  for (int j = 0; j < kModels; ++j) bound(p_[j], x_[j], g_.covariance_max);
+
+  // The combined estimate and its covariance (the spread of the models' estimates included).
+  Vec9 x = x_[kConstantVelocity];  // and the same care as in the mixing
+  for (int j = 1; j < kModels; ++j) x += mu_[j] * (x_[j] - x_[kConstantVelocity]);
+  Mat3 p = Mat3::Zero();  // of C alone: what the loop reads
+  for (int j = 0; j < kModels; ++j) {
+    const Vec3 d = x_[j].head<3>() - x.head<3>();
+    p += mu_[j] * (p_[j].topLeftCorner<3, 3>() + d * d.transpose());
+  }
+  EstimatorStep out;
+  out.center = x.head<3>();
+  // h_hat(k), the predicted C(k+1) - C(k) the controller feeds forward: the displacement plus half the change of
+  // it under the acceleration model, as its transition moves C.
+  out.displacement = x.segment<3>(3) + 0.5 * x.tail<3>();
+  out.covariance = p;
+  out.trained = measured;
+  return out;
+}
+
+}  // namespace encircle
