@@ -1,5 +1,6 @@
 // One closed-loop step (estimator + radius + controller + simulated world) at several target counts, beside
 // the simulated world alone as the baseline measured in the same run. Allocations are counted per step.
+#include "core/center_estimator.h"
 #include "core/encirclement_loop.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
@@ -92,6 +93,26 @@ void BM_LoopOnly(benchmark::State& state) {  // the estimate-control step alone,
   state.SetItemsProcessed(state.iterations());
 }
 BENCHMARK(BM_LoopOnly)->Arg(3)->Arg(10)->Arg(100)->Arg(1000);
+
+// One estimator step alone, each estimator on the same measurements (a centre moving on a circle, p12 turning as
+// the agents' line does): the Kalman filter is the baseline of the IMM, measured in the same run.
+void BM_EstimatorStep(benchmark::State& state) {
+  Gains g;
+  g.estimator = static_cast<EstimatorKind>(state.range(0));
+  state.SetLabel(choice_name(g.estimator));
+  const auto estimator = make_estimator(g, Vec3(0, 0, 0.5), Vec3::Zero());
+  std::int64_t k = 0;
+  const std::size_t before = g_allocations.load();
+  for (auto _ : state) {
+    const double th = 0.13 * static_cast<double>(k), phase = 0.01 * static_cast<double>(k++);
+    const Vec3 p12(4 * std::cos(th), 4 * std::sin(th), 0), c(2 + std::cos(phase), std::sin(phase), 0.5);
+    benchmark::DoNotOptimize(estimator->step(p12, p12.dot(c), true).center.data());
+  }
+  state.counters["allocs_per_step"] =
+      benchmark::Counter(double(g_allocations.load() - before) / double(state.iterations()));
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_EstimatorStep)->DenseRange(0, static_cast<int>(choice_names(EstimatorKind{}).size()) - 1);
 
 }  // namespace
 }  // namespace encircle

@@ -230,7 +230,7 @@ TEST(RangeScreen, CatchesFrozenAndJumpingRangesAndNeverLocksOut) {
 
 TEST(Faults, InjectedFaultsAreCaughtFlaggedAndPredictedThrough) {
   const Scenario base = load_scenario(test::source_dir() + "/scenarios/faults.json");
-  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman}) {
+  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm}) {
     Scenario s = base;
     s.gains.estimator = e;
     std::vector<std::int64_t> frozen, jumps;
@@ -259,7 +259,9 @@ TEST(Faults, InjectedFaultsAreCaughtFlaggedAndPredictedThrough) {
                 "error %.3f m, max over steps 350-399 %.3f m\n",
                 choice_name(e).c_str(), frozen.size(), (long long)jumps.front(), (long long)predicted,
                 st.as_error_mean(), after_jump);
-    EXPECT_LT(after_jump, e == EstimatorKind::kalman ? 0.1 : 0.5);  // recovered after the jump
+    // Recovered after the jump (measured max over steps 350-399: paper 0.179, kalman 0.077, imm 0.124 m: its
+    // acceleration model reads the jump as a manoeuvre for a while).
+    EXPECT_LT(after_jump, e == EstimatorKind::paper ? 0.5 : e == EstimatorKind::kalman ? 0.1 : 0.2);
   }
 }
 
@@ -269,7 +271,7 @@ TEST(Faults, TheScreenRejectsOutliersThatWouldOtherwiseLeadTheEstimateAstray) {
   s.noise.outlier_probability = 0.02;
   s.noise.outlier_sigma = 2.0;
   s.noise.seed = 3;
-  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman}) {
+  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm}) {
     Scenario on = s, off = s;
     on.gains.estimator = off.gains.estimator = e;
     off.gains.frozen_range_steps = 0;
