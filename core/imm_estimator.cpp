@@ -89,9 +89,10 @@ void ImmEstimator::set_models() {
   f_[kConstantAcceleration] = on_every_axis(f);
   const Eigen::Vector3d gamma(0.5, 1.0, 1.0);
   q_[kConstantAcceleration] = on_every_axis(gamma * gamma.transpose() * qa + Eigen::Vector3d(qc, 0.0, 0.0).asDiagonal().toDenseMatrix());
-  // The acceleration is the ground plane's alone: with the agents at one height p12 has (nearly) no z, a_z would be
-  // unobservable, its variance would grow as k^3, and the slightest height difference of the agents would then read
-  // it from psi's noise and walk C_hat's height away (measured: 0.07 m in 600 steps on a planar drift).
+  // The acceleration is the ground plane's alone. With the agents at one height a_z is unobservable and its
+  // variance would grow as k^3 to covariance_max; the few centimetres by which real agents' heights differ would
+  // then read psi's noise into the height. With vertical excitation, where z is measured, the planar model is
+  // the better one too (3d-excited: mean AS 8.8e-5 m against 1.2e-4 m with a_z).
   f_[kConstantAcceleration](8, 8) = 0.0;
   f_[kConstantAcceleration](2, 8) = f_[kConstantAcceleration](5, 8) = 0.0;
   q_[kConstantAcceleration].row(8).setZero();
@@ -130,7 +131,7 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured) {
     }
     for (int j = 0; j < kModels; ++j) {
       x_[j] = f_[j] * x0[j];
-      // F P F^T over F's nonzeros alone (at most 16 of 81): the step's largest cost, a fifth of the dense product.
+      // F P F^T over F's nonzeros alone (9 or 15 of 81): the step's largest cost, a fifth of the dense product.
       Mat9 fp = Mat9::Zero();
       for (const auto& [row, col, value] : nonzeros_[j]) fp.row(row) += value * p0[j].row(col);
       Mat9& out = p_[j];

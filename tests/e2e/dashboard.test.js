@@ -197,6 +197,19 @@ test('the controller is switched live from the panel, and the agents close on th
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-controller-feedforward.png') });
   await page.selectOption('[aria-label="controller"]', 'paper');
   await until('server controller paper', () => page.evaluate(() => window.encircle.latest().gains.controller === 'paper'));
+  // The estimator choice offers every estimator the server has, the IMM among them, and switches live.
+  const estimators = await page.$$eval('[aria-label="estimator"] option', (os) => os.map((o) => o.value));
+  assert.deepStrictEqual(estimators, ['paper', 'kalman', 'imm']);
+  await page.selectOption('[aria-label="estimator"]', 'imm');
+  await until('server estimator imm', () => page.evaluate(() => window.encircle.latest().gains.estimator === 'imm'));
+  const kAtSwitch = await page.evaluate(() => window.encircle.latest().k);
+  await until('steps go on under the IMM', () => page.evaluate((k) => window.encircle.latest().k > k + 20, kAtSwitch));
+  const asError = await page.evaluate(() => window.encircle.latest().as_error_norm);
+  assert.ok(Number.isFinite(asError) && asError < 0.5, `the IMM keeps the encirclement (|e| = ${asError} m)`);
+  await page.locator('#gains-main').scrollIntoViewIfNeeded();
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-estimator-imm.png') });
+  await page.selectOption('[aria-label="estimator"]', 'paper');
+  await until('server estimator paper', () => page.evaluate(() => window.encircle.latest().gains.estimator === 'paper'));
   assert.deepStrictEqual(pageErrors, []);
 });
 
