@@ -118,7 +118,7 @@ TEST(Safety, NoStepCloserThanBOnTenThousandRandomMotionsUnlessFlagged) {
   // Ten thousand motions, each run with the three estimators and both controllers (60 000 runs); the sanitizer builds
   // run a sample (they are 10-30 times slower, and prove memory, not the rule).
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-  int motions = 400;
+  int motions = 200;  // x 3 estimators x 2 controllers: 404 s under ASan at 400 (CI 2026-12-21)
 #else
   int motions = 10'000;
 #endif
