@@ -1,4 +1,5 @@
 #include "core/imm_estimator.h"
+#include "core/kalman_estimator.h"
 
 #include <algorithm>
 #include <cmath>
@@ -26,23 +27,6 @@ constexpr double kLeastModeProbability = 1e-6;
 // would put one there came from garbage, and the spreads of the models' estimates (squared in the mixing) must not
 // overflow.
 constexpr double kLargestEstimate = 1e7;
-
-// Variances beyond covariance_max are scaled back by a diagonal congruence (kalman_estimator.cpp says why).
-void bound(Mat9& p, Vec9& x, double covariance_max) {
-  p = (0.5 * (p + p.transpose())).eval();
-  for (int i = 0; i < 9; ++i) {
-    if (!std::isfinite(p(i, i)) || !p.row(i).allFinite()) {
-      p.row(i).setZero();
-      p.col(i).setZero();
-      p(i, i) = covariance_max;
-    } else if (p(i, i) > covariance_max) {
-      const double s = std::sqrt(covariance_max / p(i, i));
-      p.row(i) *= s;
-      p.col(i) *= s;
-    }
-  }
-  if (!x.allFinite()) x.setZero();
-}
 
 }  // namespace
 
@@ -160,7 +144,7 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured) {
       log_likelihood[j] = -0.5 * (innovation * innovation / s + std::log(s));
       x[j] = x_[j] + (innovation / s) * ph;
       // The Joseph form (I - k h^T) P (I - k h^T)^T + r k k^T with the optimal k = P h / s is P - P h h^T P / s:
-      // the same matrix, as a rank-one update (bound() keeps it symmetric).
+      // the same matrix, as a rank-one update (bound_state keeps it symmetric).
       p[j] = p_[j] - ph * (ph.transpose() / s);
       corrected = s > 0 && std::isfinite(log_likelihood[j]) && x[j].allFinite() && p[j].allFinite() &&
                   x[j].cwiseAbs().maxCoeff() <= kLargestEstimate;
@@ -179,7 +163,7 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured) {
   total = 0.0;
   for (double m : mu_) total += m;
   for (double& m : mu_) m /= total;
-  for (int j = 0; j < kModels; ++j) bound(p_[j], x_[j], g_.covariance_max);
+  for (int j = 0; j < kModels; ++j) bound_state(p_[j], x_[j], g_.covariance_max);
 
   // The combined estimate and its covariance (the spread of the models' estimates included).
   Vec9 x = x_[kConstantVelocity];  // and the same care as in the mixing

@@ -46,31 +46,13 @@ EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, 
       }
     }
   }
-  bound();
+  bound_state(p_, x_, g_.covariance_max);
   EstimatorStep out;
   out.center = x_.head<3>();
   out.displacement = x_.tail<3>();
   out.covariance = p_.topLeftCorner<3, 3>();
   out.trained = measured;
   return out;
-}
-
-void KalmanEstimator::bound() {
-  // A direction the measurements never see (z with the agents at one height) grows by q per step; cap each
-  // variance at covariance_max by a diagonal congruence, which keeps P positive semidefinite.
-  p_ = (0.5 * (p_ + p_.transpose())).eval();
-  for (int i = 0; i < 6; ++i) {
-    if (!std::isfinite(p_(i, i)) || !p_.row(i).allFinite()) {
-      p_.row(i).setZero();
-      p_.col(i).setZero();
-      p_(i, i) = g_.covariance_max;
-    } else if (p_(i, i) > g_.covariance_max) {
-      const double s = std::sqrt(g_.covariance_max / p_(i, i));
-      p_.row(i) *= s;
-      p_.col(i) *= s;
-    }
-  }
-  if (!x_.allFinite()) x_.setZero();
 }
 
 }  // namespace encircle

@@ -6,7 +6,29 @@
 
 #include <Eigen/Core>
 
+#include <cmath>
+
 namespace encircle {
+
+/// Keeps a filter's state usable: P symmetric, each variance at most covariance_max (scaled back by a diagonal
+/// congruence, which keeps P positive semidefinite; a direction the measurements never see, z with the agents at
+/// one height, grows by its noise every step), a non-finite row of P reset to covariance_max, a non-finite x to 0.
+template <int N>
+void bound_state(Eigen::Matrix<double, N, N>& p, Eigen::Matrix<double, N, 1>& x, double covariance_max) {
+  p = (0.5 * (p + p.transpose())).eval();
+  for (int i = 0; i < N; ++i) {
+    if (!std::isfinite(p(i, i)) || !p.row(i).allFinite()) {
+      p.row(i).setZero();
+      p.col(i).setZero();
+      p(i, i) = covariance_max;
+    } else if (p(i, i) > covariance_max) {
+      const double s = std::sqrt(covariance_max / p(i, i));
+      p.row(i) *= s;
+      p.col(i) *= s;
+    }
+  }
+  if (!x.allFinite()) x.setZero();
+}
 
 class KalmanEstimator final : public CenterEstimator {
  public:
@@ -21,8 +43,6 @@ class KalmanEstimator final : public CenterEstimator {
   const Mat6& covariance() const { return p_; }
 
  private:
-  void bound();
-
   Gains g_;
   Vec6 x_;   ///< [C_hat, h_hat]
   Mat6 p_;
