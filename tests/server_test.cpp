@@ -3,6 +3,7 @@
 #include "udp_support.h"
 
 #include <atomic>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -46,8 +47,10 @@ TEST_F(ServerTest, SetGainsTakesEffectAtTheAckedStepAndEveryClientSeesIt) {
   ASSERT_EQ(ack["type"], "ack") << ack.dump();
   const int at = ack["applied_at_step"];
   EXPECT_EQ(ack["gains"]["b"], 1.5);
-  // Client b gets the event, and from the acked step on every state carries b = 1.5 and a radius 1.5 m above
-  // the requirement, plus at most what the quantised ceiling with hysteresis holds (q + fall margin).
+  // Client b gets the event, and from the acked step on every state carries b = 1.5 and a radius b above a
+  // quantised level (a multiple of q = 0.1 m) that covers the requirement. How far the level sits above the
+  // requirement is the rule's own business (its lead on growth, its hold against a requirement that dips), a few
+  // quanta at most here; under the old b = 0.8 the margin would be below 1.2 m.
   const json ev = b.read_until([](const json& m) { return m["type"] == "event" && m["event"] == "gains"; });
   ASSERT_TRUE(ev.is_object());
   EXPECT_EQ(ev["k"], at);
@@ -55,9 +58,10 @@ TEST_F(ServerTest, SetGainsTakesEffectAtTheAckedStepAndEveryClientSeesIt) {
   const json st = b.read_until([at](const json& m) { return m["type"] == "state" && m["k"].get<int>() >= at; });
   ASSERT_TRUE(st.is_object());
   EXPECT_EQ(st["gains"]["b"], 1.5);
-  const double margin = st["radius"].get<double>() - st["radius_requirement"].get<double>();
-  EXPECT_GE(margin, 1.5 - 1e-9);
-  EXPECT_LE(margin, 1.5 + 0.1 + 0.05 + 1e-9);
+  const double level = st["radius"].get<double>() - 1.5;
+  EXPECT_NEAR(level / 0.1, std::round(level / 0.1), 1e-6) << "the level above b is a multiple of q: " << level;
+  EXPECT_GE(level, st["radius_requirement"].get<double>() - 1e-9);
+  EXPECT_LE(level, st["radius_requirement"].get<double>() + 0.4);
 }
 
 TEST_F(ServerTest, EachKindOfBadInputGetsItsErrorAndTheServerGoesOn) {

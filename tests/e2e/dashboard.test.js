@@ -202,8 +202,13 @@ test('the controller is switched live from the panel, and the agents close on th
   assert.deepStrictEqual(estimators, ['paper', 'kalman', 'imm']);
   await page.selectOption('[aria-label="estimator"]', 'imm');
   await until('server estimator imm', () => page.evaluate(() => window.encircle.latest().gains.estimator === 'imm'));
-  const kAtSwitch = await page.evaluate(() => window.encircle.latest().k);
-  await until('steps go on under the IMM', () => page.evaluate((k) => window.encircle.latest().k > k + 20, kAtSwitch));
+  // The scenario is 300 steps and the server repeats it: 20 steps on may be in the next run, whose first steps
+  // are the start transient. So: 20 steps on in this run, or past step 50 of a later one.
+  const atSwitch = await page.evaluate(() => ({ k: window.encircle.latest().k, run: window.encircle.latest().run }));
+  await until('steps go on under the IMM', () => page.evaluate((at) => {
+    const m = window.encircle.latest();
+    return m.run === at.run ? m.k > at.k + 20 : m.k > 50;
+  }, atSwitch));
   const asError = await page.evaluate(() => window.encircle.latest().as_error_norm);
   assert.ok(Number.isFinite(asError) && asError < 0.5, `the IMM keeps the encirclement (|e| = ${asError} m)`);
   await page.locator('#gains-main').scrollIntoViewIfNeeded();
