@@ -24,10 +24,15 @@ encircle_test(loop_test LIBS encircle_sensors SOURCES loop_test.cpp)
 encircle_test(scenario_test LIBS encircle_sensors SOURCES scenario_test.cpp)
 encircle_test(safety_test LIBS encircle_sensors SOURCES safety_test.cpp)
 encircle_test(cli_test LIBS nlohmann_json::nlohmann_json SOURCES cli_test.cpp)
-encircle_test(server_test LIBS encircle_server SOURCES server_test.cpp)
-encircle_test(security_test LIBS encircle_server SOURCES security_test.cpp)
-encircle_test(history_test LIBS encircle_server SOURCES history_test.cpp)
-encircle_test(foxglove_test LIBS encircle_server SOURCES foxglove_test.cpp)
+# The server tests' WebSocket client and HTTP helpers, built once rather than in each of the four.
+add_library(server_test_support STATIC server_support.cpp)
+target_link_libraries(server_test_support PUBLIC encircle_server GTest::gtest)
+target_compile_definitions(server_test_support PRIVATE ENCIRCLE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                       ENCIRCLE_BINARY="$<TARGET_FILE:encircle>")
+encircle_test(server_test LIBS server_test_support SOURCES server_test.cpp)
+encircle_test(security_test LIBS server_test_support SOURCES security_test.cpp)
+encircle_test(history_test LIBS server_test_support SOURCES history_test.cpp)
+encircle_test(foxglove_test LIBS server_test_support SOURCES foxglove_test.cpp)
 
 # Browser end to end (needs Debian's chromium and web/node_modules, both installed by scripts/dev).
 find_program(NODE node)
