@@ -21,8 +21,13 @@ struct EstimatorStep {
 class CenterEstimator {
  public:
   virtual ~CenterEstimator() = default;
-  /// One step. `measured` false: no psi this step (a range was missing); predict only.
-  virtual EstimatorStep step(const Vec3& p12, double psi, bool measured) = 0;
+  /// psi_variance for "the gains' own": kalman_measurement_noise squared.
+  static constexpr double kGainsPsiVariance = std::numeric_limits<double>::quiet_NaN();
+  /// One step. `measured` false: no psi this step (a range was missing); predict only. `psi_variance` [m^4]: how
+  /// uncertain this psi is where the ranges say so (a camera's range error grows with the range); the filters
+  /// weigh psi by it, the paper's RLS has no noise model and ignores it.
+  virtual EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) = 0;
+  EstimatorStep step(const Vec3& p12, double psi, bool measured) { return step(p12, psi, measured, kGainsPsiVariance); }
   virtual void set_gains(const Gains& g) = 0;
 };
 

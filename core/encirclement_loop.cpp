@@ -74,44 +74,55 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // The tracks start on the first step that lacks a range, from C_hat(k-1): a run whose ranges never miss pays
   // nothing for them (they cost as much as the loop's step itself).
   if (!every_target && !tracks_) tracks_.emplace(gains_, m, last_.center_estimate);
-  if (tracks_) {
+  // Ranges from images (a camera's error grows with the range) weigh psi by that; others by the gains' noise.
+  const bool ranged_from_images = !f.detections.empty();
+  if (tracks_ || ranged_from_images) {
     for (std::size_t j = 0; j < m; ++j)
       if (ranged_[j]) psi_var_[j] = TargetTracks::psi_variance(gains_, f.range(0, j), f.range(1, j));
-    tracks_->step(p12, psi_j_, psi_var_, ranged_);
   }
+  if (tracks_) tracks_->step(p12, psi_j_, psi_var_, ranged_);
   // Decision (partial ranges, docs/decisions.md): a step with only some targets ranged by both agents measures the
   // centre once the tracks have located every target (their shape is known), or before the radius has any
   // requirement (the blind start: a guess of C_hat is all there is, and a camera pointed at it may never see every
   // target at once).
   const bool shape_known = tracks_ && tracks_->all_located();
   bool measured = every_target || (ranged > 0 && (shape_known || !radius_.started()));
-  double psi = 0.0;
+  double psi = 0.0, psi_variance = 0.0;  // of psi (9) as a weighted sum of independent psi_j
   if (every_target) {
-    for (std::size_t j = 0; j < m; ++j) psi += gamma_[j] * psi_j_[j];  // (9)
+    for (std::size_t j = 0; j < m; ++j) {
+      psi += gamma_[j] * psi_j_[j];  // (9)
+      psi_variance += gamma_[j] * gamma_[j] * psi_var_[j];
+    }
   } else if (measured) {
     if (shape_known) {
       // (9) with each unranged target's psi_j from its track, p12^T s_hat_j; the targets ranged give their own, as
       // on a step with every range. The error is the unranged tracks' alone, weighted by gamma_j, and the
       // measurement does not jump as targets come and go: the RLS with forgetting 0.1 reads an error that flips
       // sign between steps of nearly parallel p12 as a large one across p12 (docs/decisions.md).
-      for (std::size_t j = 0; j < m; ++j)
+      for (std::size_t j = 0; j < m; ++j) {
         psi += gamma_[j] * (ranged_[j] ? psi_j_[j] : p12.dot(tracks_->position(j)));
+        const double track_spread = p12.norm() * tracks_->planar_std(j);  // of p12^T s_hat_j
+        psi_variance += gamma_[j] * gamma_[j] * (ranged_[j] ? psi_var_[j] : track_spread * track_spread);
+      }
     } else {
       // The blind start: the centre of the targets ranged, the best there is until the tracks know the shape.
       double weight = 0.0;
       for (std::size_t j = 0; j < m; ++j) {
         if (!ranged_[j]) continue;
         psi += gamma_[j] * psi_j_[j];
+        psi_variance += gamma_[j] * gamma_[j] * psi_var_[j];
         weight += gamma_[j];
       }
       psi /= weight;
+      psi_variance /= weight * weight;
     }
     measured = std::isfinite(psi);  // gamma_j of the targets ranged all 0: nothing measured after all
     if (measured) out.flags |= kPartialRanges;
   }
   out.psi = measured ? psi : std::numeric_limits<double>::quiet_NaN();
 
-  const EstimatorStep est = estimator_->step(p12, psi, measured);  // (12)-(15), or the Kalman filter
+  const EstimatorStep est = estimator_->step(p12, psi, measured,  // (12)-(15), or the Kalman filter
+                                             ranged_from_images ? psi_variance : CenterEstimator::kGainsPsiVariance);
   const Vec3& h = est.displacement;
   // Fed the geometry of `age` steps ago, the estimator tracks C(k - age): the centre now is that plus age
   // displacements (the prediction of (13), carried forward).

@@ -22,7 +22,8 @@ class ImmEstimator final : public CenterEstimator {
   enum Model : int { kConstantVelocity = 0, kConstantAcceleration = 1, kModels = 2 };
 
   ImmEstimator(const Gains& g, const Vec3& center, const Vec3& displacement);
-  EstimatorStep step(const Vec3& p12, double psi, bool measured) override;
+  using CenterEstimator::step;
+  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) override;
   void set_gains(const Gains& g) override;
 
   /// mu_j(k): how likely each model is after this step's correction; they sum to 1.

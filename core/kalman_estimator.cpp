@@ -12,11 +12,8 @@ KalmanEstimator::KalmanEstimator(const Gains& g, const Vec3& center, const Vec3&
   p_.bottomRightCorner<3, 3>() = Mat3::Identity() * v * v;
 }
 
-EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured) {
-  return step(p12, psi, measured, g_.kalman_measurement_noise * g_.kalman_measurement_noise);
-}
-
 EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance) {
+  if (!(psi_variance > 0.0)) psi_variance = g_.kalman_measurement_noise * g_.kalman_measurement_noise;
   if (started_) {
     // Predict: C(k) = C(k-1) + h(k-1), h(k) = h(k-1) + noise.
     x_.head<3>() += x_.tail<3>();

@@ -33,9 +33,8 @@ void bound_state(Eigen::Matrix<double, N, N>& p, Eigen::Matrix<double, N, 1>& x,
 class KalmanEstimator final : public CenterEstimator {
  public:
   KalmanEstimator(const Gains& g, const Vec3& center, const Vec3& displacement);
-  EstimatorStep step(const Vec3& p12, double psi, bool measured) override;
-  /// The same with the variance of this psi [m^4] in place of gains.kalman_measurement_noise squared.
-  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance);
+  using CenterEstimator::step;
+  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) override;
   void set_gains(const Gains& g) override { g_ = g; }
 
   using Vec6 = Eigen::Matrix<double, 6, 1>;

@@ -10,7 +10,8 @@ namespace encircle {
 class PaperEstimator final : public CenterEstimator {
  public:
   PaperEstimator(const Gains& g, const Vec3& center, const Vec3& displacement);
-  EstimatorStep step(const Vec3& p12, double psi, bool measured) override;
+  using CenterEstimator::step;
+  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) override;
   void set_gains(const Gains& g) override;
 
   const Fwnn& fwnn() const { return fwnn_; }

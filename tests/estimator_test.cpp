@@ -67,6 +67,37 @@ TEST(KalmanEstimator, SwitchingEstimatorsMidRunDoesNotJump) {
   }
 }
 
+TEST(KalmanEstimator, AFarCameraRangesErrorAtTheStartIsNotTakenForMotion) {
+  // camera-paper seed 10 (docs/sources.md): at step 0 agent 2, 6-7 m from the group, ranged the far target 12 %
+  // long; psi was 5 m^2 off against the 0.05 m^2 the filters expect, the next step's swing back was read as a
+  // centre velocity of 0.3 m a step, and with the targets then seen by one agent at a time the filters coasted
+  // on it out of the group. Ranges from images now weigh psi by the range (their error grows with it).
+  for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
+    for (bool from_images : {false, true}) {
+      Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+      s.gains.estimator = kind;
+      Simulator sim(s);
+      EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+      double fastest = 0.0;
+      for (int k = 0; k < 5; ++k) {
+        Frame f = sim.frame();
+        const std::size_t m = f.target_count();
+        if (k == 0) f.ranges[m + 2] *= 1.12;
+        if (from_images) f.detections.assign(2 * m, RangeDetection{1, 1, 0.3f});
+        const StepResult r = loop.step(f);
+        fastest = std::max(fastest, r.displacement_prediction.norm());
+        sim.apply(r.commands);
+      }
+      std::printf("%-6s %-12s fastest centre velocity in steps 0-4: %.3f m/step\n", std::string(choice_name(kind)).c_str(),
+                  from_images ? "from images" : "other", fastest);
+      // The targets move at most 0.01 m a step. Measured: 0.27-0.28 m/step with the gains' fixed noise, 0.03 from
+      // images.
+      if (from_images) EXPECT_LT(fastest, 0.05) << choice_name(kind);
+      else EXPECT_GT(fastest, 0.1) << choice_name(kind) << ": the case the test is for no longer arises";
+    }
+  }
+}
+
 TEST(ImmEstimator, FollowsManoeuvringGroupsCloserThanTheKalmanFilter) {
   // Issue 17: a swaying group and a real pedestrian group, where the constant-velocity filter lags each turn.
   // Measured (20 seeds, docs/decisions.md): sinusoid 0.058 -> 0.043 m, students003 0.187 -> 0.154 m, both with the

@@ -405,18 +405,22 @@ TEST(LiveCameraRig, AStreamCutMidRunIsFlaggedAndResumes) {
     return ranged > 3;
   });
   EXPECT_GT(ranged, 3);
-  // The cut: flagged on the first step after frame_timeout.
+  // The cut, of both streams: each flagged on the first step after its frame_timeout (which of the two comes
+  // first is the readers' timing).
   const auto cut = std::chrono::steady_clock::now();
   std::string warning;
+  const auto both_flagged = [&] {
+    return warning.find("agent 1's camera") != std::string::npos && warning.find("agent 2's camera") != std::string::npos;
+  };
   while (std::chrono::steady_clock::now() - cut < std::chrono::seconds(3)) {
     source.frame();
     warning = source.status()["cameras"].value("warning", "");
-    if (!warning.empty()) break;
+    if (both_flagged()) break;
     source.apply({Vec3::Zero(), Vec3::Zero()});
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   EXPECT_LT(std::chrono::steady_clock::now() - cut, std::chrono::seconds(1)) << warning;
-  EXPECT_NE(warning.find("agent 1's camera"), std::string::npos) << warning;
+  EXPECT_TRUE(both_flagged()) << warning;
   std::this_thread::sleep_for(std::chrono::seconds(3));  // long enough for the reader to give the stream up
   // It resumes: ranges again, the break counted.
   ranged = 0;
