@@ -29,6 +29,12 @@ class CenterEstimator {
   virtual EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) = 0;
   EstimatorStep step(const Vec3& p12, double psi, bool measured) { return step(p12, psi, measured, kGainsPsiVariance); }
   virtual void set_gains(const Gains& g) = 0;
+
+ protected:
+  /// The variance a filter corrects with: psi_variance where given (> 0), else kalman_measurement_noise squared.
+  static double psi_variance_or_gains(const Gains& g, double psi_variance) {
+    return psi_variance > 0.0 ? psi_variance : g.kalman_measurement_noise * g.kalman_measurement_noise;
+  }
 };
 
 /// The estimator named by g.estimator, starting from C_hat = center and h_hat = displacement.

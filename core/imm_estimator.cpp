@@ -131,7 +131,7 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
     // Correct each model on psi = H x with H = [p12^T, 0, 0] (9). All or
     // none: a psi that some model cannot take (an overflow, an estimate thrown beyond any workspace) is a step
     // without a measurement for both, so the models never part on garbage.
-    const double r = psi_variance > 0.0 ? psi_variance : g_.kalman_measurement_noise * g_.kalman_measurement_noise;
+    const double r = psi_variance_or_gains(g_, psi_variance);
     Vec9 h;
     h << p12, Vec3::Zero(), Vec3::Zero();
     std::array<Vec9, kModels> x;

@@ -13,7 +13,7 @@ KalmanEstimator::KalmanEstimator(const Gains& g, const Vec3& center, const Vec3&
 }
 
 EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance) {
-  if (!(psi_variance > 0.0)) psi_variance = g_.kalman_measurement_noise * g_.kalman_measurement_noise;
+  psi_variance = psi_variance_or_gains(g_, psi_variance);
   if (started_) {
     // Predict: C(k) = C(k-1) + h(k-1), h(k) = h(k-1) + noise.
     x_.head<3>() += x_.tail<3>();
