@@ -4,6 +4,7 @@
 #include "core/gains.h"
 #include "core/types.h"
 
+#include <cmath>
 #include <limits>
 #include <memory>
 
@@ -18,6 +19,18 @@ struct EstimatorStep {
   bool step_condition_violated = false;  ///< the FWNN's per-step condition of (28) failed
 };
 
+/// A second scalar measurement of the centre beside psi, value = direction^T C with its variance [m^2] (beyond the
+/// paper: the centre across the agents' line from the targets' mirror images, target_images.h). No variance: none.
+struct CentreProjection {
+  Vec3 direction = Vec3::Zero();
+  double value = 0.0;
+  double variance = std::numeric_limits<double>::quiet_NaN();
+  bool usable() const {
+    return variance > 0.0 && std::isfinite(variance) && std::isfinite(value) && direction.allFinite() &&
+           direction.squaredNorm() > 0.0;
+  }
+};
+
 class CenterEstimator {
  public:
   virtual ~CenterEstimator() = default;
@@ -25,8 +38,13 @@ class CenterEstimator {
   static constexpr double kGainsPsiVariance = std::numeric_limits<double>::quiet_NaN();
   /// One step. `measured` false: no psi this step (a range was missing); predict only. `psi_variance` [m^4]: how
   /// uncertain this psi is where the ranges say so (a camera's range error grows with the range); the filters
-  /// weigh psi by it, the paper's RLS has no noise model and ignores it.
-  virtual EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) = 0;
+  /// weigh psi by it, the paper's RLS has no noise model and ignores it. `across`: a second measurement on a step
+  /// that is measured; the filters take it after psi, the paper's RLS ignores it.
+  virtual EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance,
+                             const CentreProjection& across) = 0;
+  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) {
+    return step(p12, psi, measured, psi_variance, CentreProjection{});
+  }
   EstimatorStep step(const Vec3& p12, double psi, bool measured) { return step(p12, psi, measured, kGainsPsiVariance); }
   virtual void set_gains(const Gains& g) = 0;
 

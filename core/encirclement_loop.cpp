@@ -15,7 +15,9 @@ EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
     : gains_(gains), gamma_(setup.target_weights),
       estimator_(make_estimator(gains, setup.center_estimate, Vec3::Zero())), radius_(gains), screen_(gains),
       ranged_(setup.target_weights.size(), 0),
-      psi_j_(setup.target_weights.size(), 0.0), psi_var_(setup.target_weights.size(), 0.0) {
+      psi_j_(setup.target_weights.size(), 0.0), psi_var_(setup.target_weights.size(), 0.0),
+      images_(setup.target_weights.size()), l1_(setup.target_weights.size(), 0.0),
+      l2_(setup.target_weights.size(), 0.0), range_var_(setup.target_weights.size(), 0.0) {
   last_.center_estimate = setup.center_estimate;
 }
 
@@ -121,8 +123,47 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   }
   out.psi = measured ? psi : std::numeric_limits<double>::quiet_NaN();
 
+  // Beyond the paper (docs/decisions.md, "the centre across the agents' line"): the targets' mirror images,
+  // resolved by continuity, measure n^T C as well, combined over the targets as psi is above. A range's variance
+  // is psi_j's over l1^2 + l2^2 (psi_j moves by l1 dl1 - l2 dl2).
+  const double gains_psi_variance = gains_.kalman_measurement_noise * gains_.kalman_measurement_noise;
+  for (std::size_t j = 0; j < m; ++j) {
+    if (!ranged_[j]) continue;
+    l1_[j] = f.range(0, j);
+    l2_[j] = f.range(1, j);
+    const double sum = l1_[j] * l1_[j] + l2_[j] * l2_[j];
+    range_var_[j] = (ranged_from_images ? psi_var_[j] : gains_psi_variance) / std::max(sum, 1e-12);
+  }
+  const TargetImages::Across& images =
+      images_.step(x_then[0], x_then[1], last_.center_estimate.z(), l1_, l2_, ranged_, range_var_);
+  CentreProjection across;
+  if (measured && images.direction.squaredNorm() > 0.0) {
+    double value = 0.0, variance = 0.0, weight = 0.0;
+    bool complete = true;
+    for (std::size_t j = 0; j < m; ++j) {
+      if (ranged_[j] && images.valid[j]) {
+        value += gamma_[j] * images.value[j];
+        variance += gamma_[j] * gamma_[j] * images.variance[j];
+        weight += gamma_[j];
+      } else if (!every_target && shape_known) {
+        value += gamma_[j] * images.direction.dot(tracks_->position(j));
+        variance += gamma_[j] * gamma_[j] * tracks_->planar_std(j) * tracks_->planar_std(j);
+        weight += gamma_[j];
+      } else if (every_target || shape_known) {
+        complete = false;
+      }
+    }
+    if (complete && weight > 0.0) {
+      // weight is 1 but for the blind start's targets ranged, renormalised as psi is.
+      across.direction = images.direction;
+      across.value = value / weight;
+      across.variance = variance / (weight * weight);
+    }
+  }
+
   const EstimatorStep est = estimator_->step(p12, psi, measured,  // (12)-(15), or the Kalman filter
-                                             ranged_from_images ? psi_variance : CenterEstimator::kGainsPsiVariance);
+                                             ranged_from_images ? psi_variance : CenterEstimator::kGainsPsiVariance,
+                                             across);
   const Vec3& h = est.displacement;
   // Fed the geometry of `age` steps ago, the estimator tracks C(k - age): the centre now is that plus age
   // displacements (the prediction of (13), carried forward).

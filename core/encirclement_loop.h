@@ -4,6 +4,7 @@
 #include "core/gains.h"
 #include "core/radius.h"
 #include "core/range_screen.h"
+#include "core/target_images.h"
 #include "core/target_tracks.h"
 #include "core/types.h"
 
@@ -58,6 +59,8 @@ class EncirclementLoop {
   std::vector<std::uint8_t> ranged_;  ///< targets ranged by both agents this step
   std::vector<double> psi_j_;         ///< their psi_j (8)
   std::vector<double> psi_var_;       ///< and its variance (TargetTracks::psi_variance)
+  TargetImages images_;               ///< where each target is across the agents' line
+  std::vector<double> l1_, l2_, range_var_;  ///< this step's ranges to each target, and each one's variance
   RequirementSample sample_;          ///< this step's radius requirement, as read by radius_
   double blind_radius_ = 0.0;         ///< r before the first radius requirement (0: not yet needed)
   /// The agents' positions of the last kMaxRangeAge + 1 steps, at [k % size] with their k: ranges that are

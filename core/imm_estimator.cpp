@@ -89,7 +89,8 @@ void ImmEstimator::set_models() {
   }
 }
 
-EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance) {
+EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance,
+                                 const CentreProjection& across) {
   const double stay = 1.0 - g_.imm_switch_probability, leave = g_.imm_switch_probability;
   std::array<double, kModels> predicted_mu = mu_;
   if (started_) {
@@ -128,26 +129,33 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
   std::array<double, kModels> log_likelihood{};
   bool corrected = false;
   if (measured && p12.allFinite() && std::isfinite(psi)) {
-    // Correct each model on psi = H x with H = [p12^T, 0, 0] (9). All or
+    // Correct each model on psi = H x with H = [p12^T, 0, 0] (9), then on `across` where there is one. All or
     // none: a psi that some model cannot take (an overflow, an estimate thrown beyond any workspace) is a step
     // without a measurement for both, so the models never part on garbage.
-    const double r = psi_variance_or_gains(g_, psi_variance);
-    Vec9 h;
-    h << p12, Vec3::Zero(), Vec3::Zero();
-    std::array<Vec9, kModels> x;
-    std::array<Mat9, kModels> p;
+    std::array<Vec3, 2> direction{p12, across.direction};
+    std::array<double, 2> value{psi, across.value};
+    std::array<double, 2> variance{psi_variance_or_gains(g_, psi_variance), across.variance};
+    const int count = across.usable() ? 2 : 1;
+    std::array<Vec9, kModels> x = x_;
+    std::array<Mat9, kModels> p = p_;
     corrected = true;
     for (int j = 0; j < kModels && corrected; ++j) {
-      const Vec9 ph = p_[j] * h;
-      const double s = h.dot(ph) + r;
-      const double innovation = psi - h.dot(x_[j]);
-      log_likelihood[j] = -0.5 * (innovation * innovation / s + std::log(s));
-      x[j] = x_[j] + (innovation / s) * ph;
-      // The Joseph form (I - k h^T) P (I - k h^T)^T + r k k^T with the optimal k = P h / s is P - P h h^T P / s:
-      // the same matrix, as a rank-one update (bound_state keeps it symmetric).
-      p[j] = p_[j] - ph * (ph.transpose() / s);
-      corrected = s > 0 && std::isfinite(log_likelihood[j]) && x[j].allFinite() && p[j].allFinite() &&
-                  x[j].cwiseAbs().maxCoeff() <= kLargestEstimate;
+      for (int i = 0; i < count && corrected; ++i) {
+        Vec9 h;
+        h << direction[static_cast<std::size_t>(i)], Vec3::Zero(), Vec3::Zero();
+        const Vec9 ph = p[j] * h;
+        const double s = h.dot(ph) + variance[static_cast<std::size_t>(i)];
+        const double innovation = value[static_cast<std::size_t>(i)] - h.dot(x[j]);
+        // The measurements' noises are independent: the likelihood of both is the product of each one's given
+        // the one before.
+        log_likelihood[j] += -0.5 * (innovation * innovation / s + std::log(s));
+        x[j] += (innovation / s) * ph;
+        // The Joseph form (I - k h^T) P (I - k h^T)^T + r k k^T with the optimal k = P h / s is P - P h h^T P / s:
+        // the same matrix, as a rank-one update (bound_state keeps it symmetric).
+        p[j] -= ph * (ph.transpose() / s);
+        corrected = s > 0 && std::isfinite(log_likelihood[j]) && x[j].allFinite() && p[j].allFinite() &&
+                    x[j].cwiseAbs().maxCoeff() <= kLargestEstimate;
+      }
     }
     if (corrected) {
       x_ = x;

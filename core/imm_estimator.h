@@ -23,7 +23,8 @@ class ImmEstimator final : public CenterEstimator {
 
   ImmEstimator(const Gains& g, const Vec3& center, const Vec3& displacement);
   using CenterEstimator::step;
-  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) override;
+  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance,
+                     const CentreProjection& across) override;
   void set_gains(const Gains& g) override;
 
   /// mu_j(k): how likely each model is after this step's correction; they sum to 1.

@@ -12,7 +12,8 @@ KalmanEstimator::KalmanEstimator(const Gains& g, const Vec3& center, const Vec3&
   p_.bottomRightCorner<3, 3>() = Mat3::Identity() * v * v;
 }
 
-EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance) {
+EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance,
+                                    const CentreProjection& across) {
   psi_variance = psi_variance_or_gains(g_, psi_variance);
   if (started_) {
     // Predict: C(k) = C(k-1) + h(k-1), h(k) = h(k-1) + noise.
@@ -26,22 +27,24 @@ EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, 
     p_.bottomRightCorner<3, 3>() = phh + qh * Mat3::Identity();
   }
   started_ = true;
-  if (measured && p12.allFinite() && std::isfinite(psi)) {
-    // Correct on psi = H x with H = [p12^T, 0] (9); Joseph form keeps P symmetric positive semidefinite.
+  // Correct on one scalar measurement value = direction^T C, H = [direction^T, 0]; the Joseph form keeps P
+  // symmetric positive semidefinite.
+  const auto correct = [&](const Vec3& direction, double value, double r) {
     Vec6 h;
-    h << p12, Vec3::Zero();
+    h << direction, Vec3::Zero();
     const Vec6 ph = p_ * h;
-    const double r = psi_variance;
     const double s = h.dot(ph) + r;
-    if (s > 0 && std::isfinite(s)) {
-      const Vec6 k = ph / s;
-      const Vec6 updated = x_ + k * (psi - h.dot(x_));
-      if (updated.allFinite()) {
-        x_ = updated;
-        const Mat6 a = Mat6::Identity() - k * h.transpose();
-        p_ = (a * p_ * a.transpose() + r * k * k.transpose()).eval();
-      }
-    }
+    if (!(s > 0 && std::isfinite(s))) return;
+    const Vec6 k = ph / s;
+    const Vec6 updated = x_ + k * (value - h.dot(x_));
+    if (!updated.allFinite()) return;
+    x_ = updated;
+    const Mat6 a = Mat6::Identity() - k * h.transpose();
+    p_ = (a * p_ * a.transpose() + r * k * k.transpose()).eval();
+  };
+  if (measured && p12.allFinite() && std::isfinite(psi)) {
+    correct(p12, psi, psi_variance);  // psi = p12^T C (9)
+    if (across.usable()) correct(across.direction, across.value, across.variance);
   }
   bound_state(p_, x_, g_.covariance_max);
   EstimatorStep out;

@@ -34,7 +34,8 @@ class KalmanEstimator final : public CenterEstimator {
  public:
   KalmanEstimator(const Gains& g, const Vec3& center, const Vec3& displacement);
   using CenterEstimator::step;
-  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) override;
+  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance,
+                     const CentreProjection& across) override;
   void set_gains(const Gains& g) override { g_ = g; }
 
   using Vec6 = Eigen::Matrix<double, 6, 1>;

@@ -15,7 +15,7 @@ void PaperEstimator::set_gains(const Gains& g) {
   rls_.set_gains(g);
 }
 
-EstimatorStep PaperEstimator::step(const Vec3& p12, double psi, bool measured, double) {
+EstimatorStep PaperEstimator::step(const Vec3& p12, double psi, bool measured, double, const CentreProjection&) {
   EstimatorStep out;
   const Vec3 center_prediction = started_ ? Vec3(center_prev_ + h_prev_) : center_prev_;  // C_pred, §2.5
 

@@ -11,7 +11,8 @@ class PaperEstimator final : public CenterEstimator {
  public:
   PaperEstimator(const Gains& g, const Vec3& center, const Vec3& displacement);
   using CenterEstimator::step;
-  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance) override;
+  EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance,
+                     const CentreProjection& across) override;
   void set_gains(const Gains& g) override;
 
   const Fwnn& fwnn() const { return fwnn_; }

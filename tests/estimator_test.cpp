@@ -1,6 +1,7 @@
 // Beyond the paper: the Kalman and IMM estimators against the paper's, and switching between them mid-run.
 #include "core/imm_estimator.h"
 #include "core/kalman_estimator.h"
+#include "core/target_images.h"
 #include "simulation_support.h"
 
 #include <Eigen/Eigenvalues>
@@ -99,17 +100,75 @@ TEST(KalmanEstimator, AFarCameraRangesErrorAtTheStartIsNotTakenForMotion) {
 }
 
 TEST(ImmEstimator, FollowsManoeuvringGroupsCloserThanTheKalmanFilter) {
-  // Issue 17: a swaying group and a real pedestrian group, where the constant-velocity filter lags each turn.
-  // Measured (20 seeds, docs/decisions.md): sinusoid 0.058 -> 0.043 m, students003 0.187 -> 0.154 m, both with the
-  // paper's controller; the paper's estimator 0.116 and 0.479 m. Asserted with a margin.
-  for (const char* name : {"sinusoid", "pedestrians-students003"}) {
+  // Issue 17: a swaying group, a real pedestrian group and a drone's flight, where a filter on psi alone lags each
+  // turn. Its target: the IMM at most a third of the paper's mean AS error. Measured with the centre across the
+  // agents' line (20 seeds, docs/decisions.md, paper controller): sinusoid 0.025 m (paper 0.116), students003
+  // 0.158 m (0.479), drone-v102 0.052 m (0.312); the Kalman filter 0.037, 0.188 and 0.083 m.
+  for (const char* name : {"sinusoid", "pedestrians-students003", "drone-v102"}) {
     const Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/" + name + ".json");
     const double kalman = mean_as_error(s, EstimatorKind::kalman), imm = mean_as_error(s, EstimatorKind::imm);
     const double paper = mean_as_error(s, EstimatorKind::paper);
     std::printf("%-24s mean AS after step 50: paper %.4f m, kalman %.4f m, imm %.4f m\n", name, paper, kalman, imm);
     EXPECT_LT(imm, 0.9 * kalman) << name;
-    EXPECT_LT(imm, paper / 2.5) << name;
+    EXPECT_LT(imm, paper / 3.0) << name;
   }
+}
+
+// Agents opposite each other about `c`, 2 m out, their line turned by the paper's rho pi a step (0.13 rad).
+std::array<Vec3, 2> agents_about(const Vec3& c, int k) {
+  const double th = 0.13 * k;
+  const Vec3 u(2.0 * std::cos(th), 2.0 * std::sin(th), 0.0);
+  return {c - u, c + u};
+}
+
+TEST(TargetImages, ExactRangesPutEachTargetAtItsOwnImage) {
+  // Three targets walking (one straight across the agents' line, one turning, one still) and exact ranges: a
+  // value given for a target is its own n^T s_j, to rounding, when its image is resolved, and within the interval
+  // it claims otherwise; and most steps resolve every target.
+  TargetImages images(3);
+  const Vec3 c(1.0, 2.0, 0.5);
+  std::size_t given = 0, exact = 0, steps_all_given = 0;
+  for (int k = 0; k < 300; ++k) {
+    const double t = 0.02 * k;
+    const std::array<Vec3, 3> s{Vec3(c.x() - 1.0 + 0.01 * k, c.y() + 0.3, 0.5),
+                                Vec3(c.x() + std::cos(t), c.y() + std::sin(t), 0.5), Vec3(c.x(), c.y() - 0.8, 0.5)};
+    const std::array<Vec3, 2> x = agents_about(c, k);
+    std::vector<double> l1(3), l2(3), var(3, 1e-4);
+    for (std::size_t j = 0; j < 3; ++j) {
+      l1[j] = (x[0] - s[j]).norm();
+      l2[j] = (x[1] - s[j]).norm();
+    }
+    const TargetImages::Across& a = images.step(x[0], x[1], 0.5, l1, l2, {1, 1, 1}, var);
+    ASSERT_NEAR(a.direction.norm(), 1.0, 1e-12);
+    ASSERT_NEAR(a.direction.dot(x[0] - x[1]), 0.0, 1e-9);
+    std::size_t this_step = 0;
+    for (std::size_t j = 0; j < 3; ++j) {
+      if (!a.valid[j]) continue;
+      ++given;
+      ++this_step;
+      const double error = std::abs(a.value[j] - a.direction.dot(s[j]));
+      if (error < 1e-9) ++exact;
+      else EXPECT_LE(error, std::sqrt(a.variance[j])) << "k = " << k << ", target " << j;
+    }
+    if (k >= 3 && this_step == 3) ++steps_all_given;
+  }
+  std::printf("values given %zu, exact %zu; steps with every target %zu of 297\n", given, exact, steps_all_given);
+  EXPECT_GT(exact, given * 9 / 10);
+  EXPECT_GT(steps_all_given, 297u * 9 / 10);
+}
+
+TEST(TargetImages, NoLineOrNoHeightGivesNothingAndForgetsTheImages) {
+  TargetImages images(1);
+  const std::vector<double> l1{1.0}, l2{1.5}, var{1e-4};
+  const TargetImages::Across& a = images.step(Vec3(0, 0, 1), Vec3(0, 0, 0), 0.5, l1, l2, {1}, var);
+  EXPECT_EQ(a.direction.norm(), 0.0);
+  EXPECT_FALSE(a.valid[0]);
+  const TargetImages::Across& b = images.step(Vec3(0, 0, 0.5), Vec3(2, 0, 0.5), std::nan(""), l1, l2, {1}, var);
+  EXPECT_FALSE(b.valid[0]);
+  // Ranges that no point has (the circles do not meet): the one image on the line, never a NaN.
+  const TargetImages::Across& c = images.step(Vec3(0, 0, 0.5), Vec3(2, 0, 0.5), 0.5, {0.1}, {0.1}, {1}, var);
+  EXPECT_TRUE(std::isfinite(c.value[0]) && std::isfinite(c.variance[0]));
+  EXPECT_FALSE(images.resolved(0));
 }
 
 TEST(ImmEstimator, AHeightTheAgentsNeverMeasureStaysBitForBit) {
