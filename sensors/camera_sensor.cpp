@@ -34,7 +34,7 @@ CameraSensor::CameraSensor(const CameraSensorSpec& spec, std::size_t targets, do
   for (std::size_t j = 0; j < targets; ++j)
     for (int f = 0; f < render::MarkerCubes::kFaces; ++f) ids[j].push_back(static_cast<int>(j) * render::MarkerCubes::kFaces + f);
   carriers_.emplace(ids, spec.carrier_size, cv::aruco::getPredefinedDictionary(dictionary)->bytesList.rows, spec.dictionary);
-  ranger_.emplace(dictionary, spec.marker_size, CameraIntrinsics{renderer_.camera_matrix().clone(), cv::Mat::zeros(1, 5, CV_64F)});
+  ranger_.emplace(dictionary, spec.marker_size, CameraIntrinsics{renderer_.camera_matrix().clone(), cv::Mat::zeros(1, 5, CV_64F), cv::Size(spec.width, spec.height)});
   ranges_now_.assign(2 * targets, std::numeric_limits<double>::quiet_NaN());
   detections_now_.assign(2 * targets, RangeDetection{});
   for (auto& r : remembered_) r.resize(targets);
