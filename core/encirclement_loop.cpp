@@ -149,12 +149,12 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
         value += gamma_[j] * images.direction.dot(tracks_->position(j));
         variance += gamma_[j] * gamma_[j] * tracks_->planar_std(j) * tracks_->planar_std(j);
         weight += gamma_[j];
-      } else if (every_target || shape_known) {
-        complete = false;
+      } else if (ranged_[j]) {
+        complete = false;  // psi holds this target and nothing places it across the line
       }
     }
     if (complete && weight > 0.0) {
-      // weight is 1 but for the blind start's targets ranged, renormalised as psi is.
+      // weight is 1 but at the blind start: the targets ranged, renormalised as psi is.
       across.direction = images.direction;
       across.value = value / weight;
       across.variance = variance / (weight * weight);
