@@ -2,6 +2,7 @@
 // the simulated world alone as the baseline measured in the same run. Allocations are counted per step.
 #include "core/center_estimator.h"
 #include "core/encirclement_loop.h"
+#include "core/target_images.h"
 #include "sensors/scenario.h"
 #include "sensors/simulator.h"
 
@@ -113,6 +114,30 @@ void BM_EstimatorStep(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
 }
 BENCHMARK(BM_EstimatorStep)->DenseRange(0, static_cast<int>(choice_names(EstimatorKind{}).size()) - 1);
+
+// The centre across the agents' line alone (core/target_images.h): every target's two images, resolved, on the
+// same layout as BM_LoopStep, with the agents opposite about the centre and their line turning 0.13 rad a step.
+// BM_LoopStep/M, which includes it, is its baseline in the same run.
+void BM_TargetImagesStep(benchmark::State& state) {
+  const Scenario s = scenario_with(static_cast<int>(state.range(0)));
+  const std::size_t m = s.targets.size();
+  TargetImages images(m);
+  std::vector<double> l1(m), l2(m), variance(m, 1e-4);
+  const std::vector<std::uint8_t> ranged(m, 1);
+  std::int64_t k = 0;
+  for (auto _ : state) {
+    const double th = 0.13 * static_cast<double>(k++);
+    const Vec3 c(2, 0, 0.5), u(2.5 * std::cos(th), 2.5 * std::sin(th), 0);
+    const Vec3 x1 = c - u, x2 = c + u;
+    for (std::size_t j = 0; j < m; ++j) {
+      l1[j] = (x1 - s.targets[j].start).norm();
+      l2[j] = (x2 - s.targets[j].start).norm();
+    }
+    benchmark::DoNotOptimize(images.step(x1, x2, 0.5, l1, l2, ranged, variance).value.data());
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_TargetImagesStep)->Arg(3)->Arg(10)->Arg(100)->Arg(1000);
 
 }  // namespace
 }  // namespace encircle
