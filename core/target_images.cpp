@@ -36,7 +36,7 @@ const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, d
       // Not ranged: its images are not known this step; the place it was resolved to is carried on, and the
       // next step that ranges it is tested against that.
       before_valid_[j] = 0;
-      ++coast_[j];
+      coast_[j] = std::min(coast_[j] + 1, kMaxCoastSteps + 1);  // beyond the limit the count is not needed
       continue;
     }
     // The ground-plane ranges at the targets' height, and the target's place along the line from agent 2 and
@@ -85,7 +85,7 @@ const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, d
       coast_[j] = 0;
       resolved_[j] = 1;
     } else {
-      ++coast_[j];
+      coast_[j] = std::min(coast_[j] + 1, kMaxCoastSteps + 1);
       // Not told apart (the target near the line, its images near each other): it is within off of their
       // midpoint, on one side or the other. Where it is carried on from its last resolution, that place held to
       // the interval, with the interval's spread; else nothing is known across the line.

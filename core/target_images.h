@@ -45,7 +45,7 @@ class TargetImages {
   std::vector<std::uint8_t> before_valid_;
   std::vector<Vec2> at_;                     ///< each target's image when it was last resolved
   std::vector<Vec2> velocity_;               ///< its step between resolutions, smoothed
-  std::vector<int> coast_;                   ///< steps since
+  std::vector<int> coast_;                   ///< steps since (at most kMaxCoastSteps + 1)
   std::vector<std::uint8_t> resolved_;
   double residual_ = 0.0;                    ///< mean square distance of the images taken from their prediction
   static constexpr double kResidualWeight = 0.05;
