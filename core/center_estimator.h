@@ -47,6 +47,8 @@ class CenterEstimator {
   }
   EstimatorStep step(const Vec3& p12, double psi, bool measured) { return step(p12, psi, measured, kGainsPsiVariance); }
   virtual void set_gains(const Gains& g) = 0;
+  /// Whether step() takes `across`: the loop forms it only for an estimator that does.
+  virtual bool takes_across() const { return false; }
 
  protected:
   /// The variance a filter corrects with: psi_variance where given (> 0), else kalman_measurement_noise squared.

@@ -22,10 +22,13 @@ EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
 }
 
 void EncirclementLoop::set_gains(const Gains& gains) {
-  if (gains.estimator != gains_.estimator)
+  if (gains.estimator != gains_.estimator) {
     estimator_ = make_estimator(gains, last_.center_estimate, last_.displacement_prediction);
-  else
+    // The images are not followed for an estimator that does not take them: one that does starts them afresh.
+    if (!estimator_->takes_across()) images_ = TargetImages(gamma_.size());
+  } else {
     estimator_->set_gains(gains);
+  }
   gains_ = gains;
   radius_.set_gains(gains);
   screen_.set_gains(gains);
@@ -126,27 +129,30 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // Beyond the paper (docs/decisions.md, "the centre across the agents' line"): the targets' mirror images,
   // resolved by continuity, measure n^T C as well, combined over the targets as psi is above. A range's variance
   // is psi_j's over l1^2 + l2^2 (psi_j moves by l1 dl1 - l2 dl2).
-  const double gains_psi_variance = gains_.kalman_measurement_noise * gains_.kalman_measurement_noise;
-  for (std::size_t j = 0; j < m; ++j) {
-    if (!ranged_[j]) continue;
-    l1_[j] = f.range(0, j);
-    l2_[j] = f.range(1, j);
-    const double sum = l1_[j] * l1_[j] + l2_[j] * l2_[j];
-    range_var_[j] = (ranged_from_images ? psi_var_[j] : gains_psi_variance) / std::max(sum, 1e-12);
-  }
-  const TargetImages::Across& images =
-      images_.step(x_then[0], x_then[1], last_.center_estimate.z(), l1_, l2_, ranged_, range_var_);
+  // Formed only for an estimator that takes it (the paper's RLS does not): a fifth of the loop's step.
   CentreProjection across;
-  if (measured && images.direction.squaredNorm() > 0.0) {
+  const TargetImages::Across* images = nullptr;
+  if (estimator_->takes_across()) {
+    const double gains_psi_variance = gains_.kalman_measurement_noise * gains_.kalman_measurement_noise;
+    for (std::size_t j = 0; j < m; ++j) {
+      if (!ranged_[j]) continue;
+      l1_[j] = f.range(0, j);
+      l2_[j] = f.range(1, j);
+      const double sum = l1_[j] * l1_[j] + l2_[j] * l2_[j];
+      range_var_[j] = (ranged_from_images ? psi_var_[j] : gains_psi_variance) / std::max(sum, 1e-12);
+    }
+    images = &images_.step(x_then[0], x_then[1], last_.center_estimate.z(), l1_, l2_, ranged_, range_var_);
+  }
+  if (images && measured && images->direction.squaredNorm() > 0.0) {
     double value = 0.0, variance = 0.0, weight = 0.0;
     bool complete = true;
     for (std::size_t j = 0; j < m; ++j) {
-      if (ranged_[j] && images.valid[j]) {
-        value += gamma_[j] * images.value[j];
-        variance += gamma_[j] * gamma_[j] * images.variance[j];
+      if (ranged_[j] && images->valid[j]) {
+        value += gamma_[j] * images->value[j];
+        variance += gamma_[j] * gamma_[j] * images->variance[j];
         weight += gamma_[j];
       } else if (!every_target && shape_known) {
-        value += gamma_[j] * images.direction.dot(tracks_->position(j));
+        value += gamma_[j] * images->direction.dot(tracks_->position(j));
         variance += gamma_[j] * gamma_[j] * tracks_->planar_std(j) * tracks_->planar_std(j);
         weight += gamma_[j];
       } else if (ranged_[j]) {
@@ -155,7 +161,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     }
     if (complete && weight > 0.0) {
       // weight is 1 but at the blind start: the targets ranged, renormalised as psi is.
-      across.direction = images.direction;
+      across.direction = images->direction;
       across.value = value / weight;
       across.variance = variance / (weight * weight);
     }

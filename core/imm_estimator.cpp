@@ -132,20 +132,18 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
     // Correct each model on psi = H x with H = [p12^T, 0, 0] (9), then on `across` where there is one. All or
     // none: a psi that some model cannot take (an overflow, an estimate thrown beyond any workspace) is a step
     // without a measurement for both, so the models never part on garbage.
-    std::array<Vec3, 2> direction{p12, across.direction};
-    std::array<double, 2> value{psi, across.value};
-    std::array<double, 2> variance{psi_variance_or_gains(g_, psi_variance), across.variance};
-    const int count = across.usable() ? 2 : 1;
+    const std::array<CentreProjection, 2> z{CentreProjection{p12, psi, psi_variance_or_gains(g_, psi_variance)}, across};
+    const std::size_t count = across.usable() ? 2 : 1;
     std::array<Vec9, kModels> x = x_;
     std::array<Mat9, kModels> p = p_;
     corrected = true;
     for (int j = 0; j < kModels && corrected; ++j) {
-      for (int i = 0; i < count && corrected; ++i) {
+      for (std::size_t i = 0; i < count && corrected; ++i) {
         Vec9 h;
-        h << direction[static_cast<std::size_t>(i)], Vec3::Zero(), Vec3::Zero();
+        h << z[i].direction, Vec3::Zero(), Vec3::Zero();
         const Vec9 ph = p[j] * h;
-        const double s = h.dot(ph) + variance[static_cast<std::size_t>(i)];
-        const double innovation = value[static_cast<std::size_t>(i)] - h.dot(x[j]);
+        const double s = h.dot(ph) + z[i].variance;
+        const double innovation = z[i].value - h.dot(x[j]);
         // The measurements' noises are independent: the likelihood of both is the product of each one's given
         // the one before.
         log_likelihood[j] += -0.5 * (innovation * innovation / s + std::log(s));

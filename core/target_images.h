@@ -22,8 +22,9 @@ class TargetImages {
   static constexpr int kMaxCoastSteps = 10;
 
   /// The unit vector across the agents' line in the plane, and each target's n^T s_j with its variance [m^2]
-  /// (a target resolved to one image: its ranges' noise; not resolved: the midpoint of its images, the half
-  /// distance between them counted as its spread). valid[j] false: no value for target j this step.
+  /// (a target resolved to one image: its ranges' noise; not told apart this step but resolved lately: its
+  /// carried-on place held to the interval between its images, the interval's half-width counted as its spread).
+  /// valid[j] false: no value for target j this step (never resolved, or not ranged).
   struct Across {
     Vec3 direction = Vec3::Zero();
     std::vector<double> value, variance;
