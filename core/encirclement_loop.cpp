@@ -17,7 +17,8 @@ EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
       ranged_(setup.target_weights.size(), 0),
       psi_j_(setup.target_weights.size(), 0.0), psi_var_(setup.target_weights.size(), 0.0),
       images_(setup.target_weights.size()), l1_(setup.target_weights.size(), 0.0),
-      l2_(setup.target_weights.size(), 0.0), range_var_(setup.target_weights.size(), 0.0) {
+      l2_(setup.target_weights.size(), 0.0), range_var_(setup.target_weights.size(), 0.0),
+      reference_(setup.target_weights.size()), reference_k_(setup.target_weights.size(), -1) {
   last_.center_estimate = setup.center_estimate;
 }
 
@@ -33,6 +34,71 @@ void EncirclementLoop::set_gains(const Gains& gains) {
   radius_.set_gains(gains);
   screen_.set_gains(gains);
   if (tracks_) tracks_->set_gains(gains);
+}
+
+bool EncirclementLoop::known_step(std::int64_t k, int age) const {
+  return age >= 0 && age <= kMaxRangeAge && age <= k &&
+         past_[static_cast<std::size_t>(k - age) % past_.size()].k == k - age;
+}
+
+int EncirclementLoop::pair_uncertain_age(const Frame& f, int stated) {
+  // Decision (uncertain latency, docs/decisions.md): a live camera's range_age is a guess from its latency in
+  // seconds, and a loaded machine reads images a step or two later than that says. Paired with the wrong step the
+  // ranges put each target off by as far as the agents moved in between: at the start, where the agents cross
+  // meters a step, that has sent C_hat meters away. The targets move little in a step, so of the steps the ranges
+  // may be of, the one whose positions put the targets' mirror images nearest where the last steps put them is
+  // taken; where the agents barely moved, every candidate agrees and the choice does not matter.
+  const std::size_t m = gamma_.size();
+  const double height = last_.center_estimate.z();
+  int compared = 0;
+  const auto mismatch = [&](int age) {
+    const std::array<Vec3, 2>& x = past_[static_cast<std::size_t>(f.k - age) % past_.size()].x;
+    double sum = 0.0;
+    compared = 0;
+    for (std::size_t j = 0; j < m; ++j) {
+      const std::int64_t since = f.k - reference_k_[j];
+      if (!f.range_ok(0, j) || !f.range_ok(1, j) || reference_k_[j] < 0 || since < 0 || since > kReferenceSteps) continue;
+      const auto images = mirror_images(x[0], x[1], height, f.range(0, j), f.range(1, j));
+      if (!images) return std::numeric_limits<double>::infinity();
+      double nearest = std::numeric_limits<double>::infinity();
+      for (const auto& p : *images)
+        for (const auto& q : reference_[j]) nearest = std::min(nearest, (p - q).norm());
+      sum += nearest;
+      ++compared;
+    }
+    return sum;
+  };
+  // Each candidate's mismatch; the stated age is kept unless another is clearly better: half its mismatch, and
+  // kDecisiveShift per target less (the ranges' noise moves the images by centimetres, more near the agents' line;
+  // a wrong step by the agents' travel).
+  int best = stated, compared_best = 0;
+  double best_mismatch = mismatch(stated), runner_up = std::numeric_limits<double>::infinity();
+  compared_best = compared;
+  const int spread = std::min(f.range_age_spread, kMaxRangeAge);
+  for (int age = stated - spread; age <= stated + spread; ++age) {
+    if (age == stated || !known_step(f.k, age)) continue;
+    const double d = mismatch(age);
+    if (d < 0.5 * best_mismatch && best_mismatch - d > kDecisiveShift * compared) {
+      runner_up = std::min(runner_up, best_mismatch);
+      best = age, best_mismatch = d, compared_best = compared;
+    } else {
+      runner_up = std::min(runner_up, d);
+    }
+  }
+  // The references: each target's images as paired now, where the choice was clear (else a wrong pairing, kept as
+  // the reference, would agree with the next wrong one while the agents fly steadily), or the old one is stale.
+  const bool decisive = compared_best > 0 && runner_up > 2.0 * best_mismatch + kDecisiveShift * compared_best;
+  const std::array<Vec3, 2>& x = past_[static_cast<std::size_t>(f.k - best) % past_.size()].x;
+  for (std::size_t j = 0; j < m; ++j) {
+    const std::int64_t since = f.k - reference_k_[j];
+    const bool stale = reference_k_[j] < 0 || since < 0 || since > kReferenceSteps;
+    if (!f.range_ok(0, j) || !f.range_ok(1, j) || !(decisive || stale)) continue;
+    if (const auto images = mirror_images(x[0], x[1], height, f.range(0, j), f.range(1, j))) {
+      reference_[j] = *images;
+      reference_k_[j] = f.k;
+    }
+  }
+  return best;
 }
 
 const StepResult& EncirclementLoop::step(const Frame& f) {
@@ -60,10 +126,14 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // positions they contradict the displacements, and one step of it at the speed limit sends C_hat away.
   // Ranges older than the positions kept, or than the run, are not used.
   const bool age_ok = f.range_age == 0 || (f.range_age > 0 && f.range_age <= kMaxRangeAge && f.range_age <= f.k);
-  const PastAgents& then = past_[static_cast<std::size_t>(f.k - (age_ok ? f.range_age : 0)) % past_.size()];
-  const bool then_known = age_ok && then.k == f.k - f.range_age;
-  const int age = then_known ? f.range_age : 0;
-  const std::array<Vec3, 2>& x_then = then_known ? then.x : f.agents;
+  int paired_age = age_ok && known_step(f.k, f.range_age) ? f.range_age : -1;
+  if (paired_age >= 0 && f.range_age_spread > 0) {
+    paired_age = pair_uncertain_age(f, paired_age);
+    if (paired_age != f.range_age) out.flags |= kRangeAgeCorrected;
+  }
+  const bool then_known = paired_age >= 0;
+  const int age = then_known ? paired_age : 0;
+  const std::array<Vec3, 2>& x_then = then_known ? past_[static_cast<std::size_t>(f.k - age) % past_.size()].x : f.agents;
   const Vec3 p12 = x_then[0] - x_then[1];  // §2.1, of the ranges' step
 
   out.flags |= screen_.screen(f, usable_);

@@ -70,6 +70,15 @@ class EncirclementLoop {
     std::array<Vec3, 2> x{Vec3::Zero(), Vec3::Zero()};
   };
   std::array<PastAgents, kMaxRangeAge + 1> past_;
+  bool known_step(std::int64_t k, int age) const;  ///< whether the positions of step k - age are kept
+  /// The age, within f.range_age_spread of `stated`, that the ranges are paired with (the .cpp says how).
+  int pair_uncertain_age(const Frame& f, int stated);
+  /// Each target's mirror images as last paired from ranges of an uncertain age, and the step they were paired on;
+  /// older than kReferenceSteps they are not compared with (the target may have walked).
+  std::vector<std::array<Eigen::Vector2d, 2>> reference_;
+  std::vector<std::int64_t> reference_k_;
+  static constexpr std::int64_t kReferenceSteps = 10;
+  static constexpr double kDecisiveShift = 0.25;  ///< [m] per target, for another step than the stated one
   StepResult last_;
 };
 

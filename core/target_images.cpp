@@ -5,6 +5,22 @@
 
 namespace encircle {
 
+std::optional<std::array<Eigen::Vector2d, 2>> mirror_images(const Vec3& x1, const Vec3& x2, double target_height,
+                                                            double l1, double l2) {
+  using Vec2 = Eigen::Vector2d;
+  const Vec2 a1(x1.x(), x1.y()), a2(x2.x(), x2.y());
+  const double ell = (a1 - a2).norm();
+  if (!(ell > 1e-6) || !std::isfinite(target_height)) return std::nullopt;
+  const Vec2 along = (a1 - a2) / ell, across(-along.y(), along.x());
+  const double dz1 = x1.z() - target_height, dz2 = x2.z() - target_height;
+  // The ground-plane ranges at the targets' height, and the target's place along the line from agent 2 and off it.
+  const double lt1 = std::sqrt(std::max(0.0, l1 * l1 - dz1 * dz1));
+  const double lt2 = std::sqrt(std::max(0.0, l2 * l2 - dz2 * dz2));
+  const double t = (lt2 * lt2 - lt1 * lt1 + ell * ell) / (2.0 * ell);
+  const double off = std::sqrt(std::max(0.0, lt2 * lt2 - t * t));
+  return std::array<Vec2, 2>{a2 + t * along + off * across, a2 + t * along - off * across};
+}
+
 TargetImages::TargetImages(std::size_t targets)
     : before_(targets), before_valid_(targets, 0), at_(targets, Vec2::Zero()), velocity_(targets, Vec2::Zero()),
       coast_(targets, 0), resolved_(targets, 0) {

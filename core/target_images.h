@@ -8,9 +8,16 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 namespace encircle {
+
+/// Where a target ranged l1 from x1 and l2 from x2 can be in the plane, taken at `target_height`: the two
+/// intersections of the ranges' circles there (one when they touch), mirror images across the agents' line; with the
+/// agents one above the other (no line) nothing. Circles that miss each other give their nearest points.
+std::optional<std::array<Eigen::Vector2d, 2>> mirror_images(const Vec3& x1, const Vec3& x2, double target_height,
+                                                            double l1, double l2);
 
 class TargetImages {
  public:

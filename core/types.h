@@ -42,6 +42,10 @@ struct Frame {
   /// The ranges were measured this many steps before k (0..kMaxRangeAge): a camera's latency. The loop pairs them
   /// with the agents' positions of that step (docs/decisions.md, "Latency").
   int range_age = 0;
+  /// range_age is known to within this many steps either way (0: exactly; at most kMaxRangeAge). A live camera's
+  /// age is a guess from its latency in seconds, which a loaded machine lengthens; of the steps the ranges may be
+  /// of, the loop pairs them with the one that fits the targets' last places best (docs/decisions.md, "Latency").
+  int range_age_spread = 0;
 
   bool has_truth = false;
   std::array<Vec3, 2> agents_true{Vec3::Zero(), Vec3::Zero()};    ///< true x_i(k)
@@ -78,6 +82,8 @@ enum StepFlag : std::uint32_t {
                                     ///< bounds the targets' step: the loop does not claim b
   kSteeredClear = 1u << 14,       ///< no circle kept b: an agent's command was turned round the targets (clearance_guard.h)
   kGeofenced = 1u << 15,          ///< an agent's command was cut at the geofence (gains.geofence_*)
+  kRangeAgeCorrected = 1u << 16,  ///< the ranges were paired with another step than range_age says, within
+                                  ///< Frame::range_age_spread (EncirclementLoop)
 };
 
 /// Everything the loop computed at step k, and the errors of ALGORITHM.md §3.

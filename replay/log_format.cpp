@@ -29,6 +29,7 @@ const std::pair<std::uint32_t, const char*> kFlagNames[] = {
     {kRadiusBound, "radius_bound"},           {kPartialRanges, "partial_ranges"},
     {kRadiusGuarded, "radius_guarded"},       {kClearanceNotAssured, "clearance_not_assured"},
     {kSteeredClear, "steered_clear"},         {kGeofenced, "geofenced"},
+    {kRangeAgeCorrected, "range_age_corrected"},
 };
 
 // Reading helpers: each names the JSON path of what it reads.
@@ -185,6 +186,7 @@ Line frame(const Frame& f, const StepResult& r, const std::vector<std::string>& 
     j["camera"] = {{"seen", std::move(seen)}, {"markers", std::move(faces)}, {"reprojection_px", std::move(error)}};
   }
   if (f.range_age != 0) j["range_age"] = f.range_age;
+  if (f.range_age_spread != 0) j["range_age_spread"] = f.range_age_spread;
   return j;
 }
 
@@ -309,6 +311,14 @@ void parse_frame(const json& j, std::size_t targets, Record& out) {
     if (!age.is_number_integer() || age.get<std::int64_t>() < 0 || age.get<std::int64_t>() > kMaxRangeAge)
       throw Error(sub(p, "range_age"), "expected the ranges' age in steps, 0.." + std::to_string(kMaxRangeAge));
     f.range_age = age.get<int>();
+  }
+  f.range_age_spread = 0;
+  if (j.contains("range_age_spread")) {
+    const json& spread = j["range_age_spread"];
+    if (!spread.is_number_integer() || spread.get<std::int64_t>() < 0 || spread.get<std::int64_t>() > kMaxRangeAge)
+      throw Error(sub(p, "range_age_spread"),
+                  "expected how many steps either way range_age may be off, 0.." + std::to_string(kMaxRangeAge));
+    f.range_age_spread = spread.get<int>();
   }
   f.detections.clear();
   if (j.contains("camera")) {

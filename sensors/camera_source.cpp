@@ -407,8 +407,10 @@ void CameraSource::capture() {
   const auto timeout = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(rig_.camera.frame_timeout));
   std::int64_t shown_step = frame_.k;
+  bool live = false;
   for (Eye& eye : eyes_) {
     if (!eye.reader) continue;
+    live = true;
     std::int64_t newest = -1;
     std::lock_guard lock(eye.reader->mutex);
     for (const auto& [image, read_at] : eye.reader->recent)
@@ -416,6 +418,10 @@ void CameraSource::capture() {
     if (newest >= 0) shown_step = std::min(shown_step, newest);
   }
   frame_.range_age = static_cast<int>(frame_.k - shown_step);
+  // The step a live image shows is guessed from the rig's latency in seconds: good to a step either way (measured
+  // with the stand-in's stream: idle, 87 % of the images matched to their own step; with the machine's cores busy,
+  // 40 % one step late).
+  frame_.range_age_spread = live ? 1 : 0;
   std::fill(frame_.ranges.begin(), frame_.ranges.end(), std::numeric_limits<double>::quiet_NaN());
   std::fill(frame_.range_valid.begin(), frame_.range_valid.end(), 0);
   std::fill(frame_.detections.begin(), frame_.detections.end(), RangeDetection{});

@@ -329,36 +329,49 @@ namespace encircle {
 namespace {
 
 /// The simulator's frames with ranges `delay` steps old, as a camera's are, marked `age` old (the truth of the
-/// delay, or 0 to hide it from the loop).
+/// delay, or 0 to hide it from the loop), give or take `spread`; with a spread, as from a live rig, step 0's
+/// ranges on time until the late ones arrive.
 class LateRanges final : public LoopPort {
  public:
-  LateRanges(const Scenario& s, int delay, int age) : sim_(s), delay_(delay), age_(age) {}
+  LateRanges(const Scenario& s, int delay, int age, int spread = 0)
+      : sim_(s), delay_(delay), age_(age), spread_(spread) {}
   const Frame& frame() const override {
     out_ = sim_.frame();
     past_.push_back({out_.ranges, out_.range_valid});
     if (past_.size() > static_cast<std::size_t>(delay_) + 1) past_.pop_front();
+    out_.range_age = age_;
+    out_.range_age_spread = spread_;
     if (past_.size() <= static_cast<std::size_t>(delay_)) {
-      std::fill(out_.range_valid.begin(), out_.range_valid.end(), 0);  // not arrived yet
+      if (spread_ > 0) {
+        // A live rig's start: the world waited at step 0, so its images have arrived, and the source says so.
+        out_.ranges = past_.front().first;
+        out_.range_valid = past_.front().second;
+        out_.range_age = static_cast<int>(out_.k);
+      } else {
+        std::fill(out_.range_valid.begin(), out_.range_valid.end(), 0);  // not arrived yet
+      }
     } else {
       out_.ranges = past_.front().first;
       out_.range_valid = past_.front().second;
     }
-    out_.range_age = age_;
     return out_;
   }
   void apply(const std::array<Vec3, 2>& u) override { sim_.apply(u); }
 
  private:
   Simulator sim_;
-  int delay_, age_;
+  int delay_, age_, spread_;
   mutable Frame out_;
   mutable std::deque<std::pair<std::vector<double>, std::vector<std::uint8_t>>> past_;
 };
 
-RunStatistics run_late(const Scenario& s, int delay, int age) {
-  LateRanges port(s, delay, age);
+RunStatistics run_late(const Scenario& s, int delay, int age, int spread = 0, int* corrected = nullptr) {
+  LateRanges port(s, delay, age, spread);
   ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()});
-  for (std::int64_t k = 0; k < 300; ++k) closed.step(port, [](const Frame&, const StepResult&) {});
+  for (std::int64_t k = 0; k < 300; ++k)
+    closed.step(port, [&](const Frame&, const StepResult& r) {
+      if (corrected && r.has(kRangeAgeCorrected)) ++*corrected;
+    });
   return closed.statistics();
 }
 
@@ -373,6 +386,25 @@ TEST(Loop, LateRangesPairedWithThePositionsOfTheirStepKeepTheEncirclement) {
   // The reason for the rule (on camera ranges: metres). 0.053 m told against 0.135 m untold (0.238 m untold
   // before the radius rule read its samples at the present estimate: a smaller start circle).
   EXPECT_GT(untold.as_error_mean(), 2 * told.as_error_mean());
+}
+
+TEST(Loop, RangesOfAnUncertainStepArePairedWithTheStepThatFitsTheTargets) {
+  // docs/decisions.md, "Latency": a live camera's age is a guess from seconds, and a loaded machine reads the
+  // images a step later than the guess. Told 2 steps give or take one, ranges 3 steps old are paired with their
+  // own step where it matters most (the start, where the agents cross 2 m a step).
+  const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  int corrected = 0, corrected_when_right = 0;
+  const RunStatistics told = run_late(s, 3, 3), short_guess = run_late(s, 3, 2);
+  const RunStatistics spread = run_late(s, 3, 2, 1, &corrected), right_with_spread = run_late(s, 3, 3, 1, &corrected_when_right);
+  std::printf("ranges 3 steps late, told 2: mean AS error %.4f m; told 2 +- 1: %.4f m (%d steps paired with another "
+              "age); told 3: %.4f m, told 3 +- 1: %.4f m (%d steps moved)\n",
+              short_guess.as_error_mean(), spread.as_error_mean(), corrected, told.as_error_mean(),
+              right_with_spread.as_error_mean(), corrected_when_right);
+  EXPECT_GT(corrected, 0);
+  // 2026-12-22: 0.67 m against 11.8 m; not yet the 0.053 m of a right guess: in steady flight the agents step
+  // 0.3 m, near the decisiveness margin, and a step paired wrongly there stays so for a while.
+  EXPECT_LT(spread.as_error_mean(), 0.1 * short_guess.as_error_mean());
+  EXPECT_NEAR(right_with_spread.as_error_mean(), told.as_error_mean(), 0.01);  // a right guess is kept
 }
 
 TEST(Loop, RangesOlderThanTheRunAreNotUsed) {
