@@ -51,7 +51,7 @@ BENCHMARK(DecodeOnly)->Unit(benchmark::kMillisecond)->UseRealTime();
 void DecodeDetectAndRange(benchmark::State& state) {
   cv::setNumThreads(1);  // "on one core"
   cv::VideoCapture capture(video());
-  encircle::MarkerRanger ranger(cv::aruco::DICT_4X4_50, 0.3, {kCamera, cv::Mat::zeros(1, 5, CV_64F)});
+  encircle::MarkerRanger ranger(cv::aruco::DICT_4X4_50, 0.3, {kCamera, cv::Mat::zeros(1, 5, CV_64F), cv::Size()});
   cv::Mat image;
   std::size_t seen = 0;
   for (auto _ : state) {
@@ -156,7 +156,7 @@ void DetectOnlyOnTheLoopsViews(benchmark::State& state) {
   const auto& images = camera_loop::views();
   const encircle::CameraSensorSpec spec;
   encircle::MarkerRanger ranger(*encircle::aruco_dictionary(spec.dictionary), spec.marker_size,
-                                {encircle::render::pinhole(spec.width, spec.height, spec.fov_deg), cv::Mat::zeros(1, 5, CV_64F)});
+                                {encircle::render::pinhole(spec.width, spec.height, spec.fov_deg), cv::Mat::zeros(1, 5, CV_64F), cv::Size()});
   std::size_t i = 0, seen = 0;
   for (auto _ : state) {
     seen += ranger.measure(images[i]).size();

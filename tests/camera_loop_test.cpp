@@ -218,7 +218,9 @@ TEST(CameraRunCommand, LogsTheDetectionsAndSavesTheFramesForAPerson) {
   for (std::size_t idx = 0; idx < 6; ++idx) {
     const RangeDetection& d = record.frame.detections[idx];
     EXPECT_EQ(d.seen != 0, std::isfinite(record.frame.ranges[idx])) << idx;
-    if (d.seen) EXPECT_GT(d.faces, 0);
+    if (d.seen) {
+      EXPECT_GT(d.faces, 0);
+    }
   }
 
   // A folder with frames in it is not written over; a scenario without a camera has no frames to save.

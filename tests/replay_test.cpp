@@ -190,7 +190,9 @@ TEST(McapLog, ARecordingCutOffReadsEveryFlushAndADeletedOneStops) {
   test::run_closed_loop(s, 120, [&](const Frame& f, const StepResult& r) {
     ASSERT_TRUE(rec.frame(f, r, {}));
     ++written;
-    if (written == 100) ASSERT_TRUE(rec.check());  // the 200 ms flush: every frame so far is in a whole chunk
+    if (written == 100) {
+      ASSERT_TRUE(rec.check());  // the 200 ms flush: every frame so far is in a whole chunk
+    }
   });
   // Read while it is still being written (as a crash would leave it): every flushed frame (the 100 of the check,
   // and those of any 200 ms flush since on a slow machine), and a warning.

@@ -318,12 +318,13 @@ TEST(LiveCameraRig, TheStandInsH264StreamsCloseTheLoop) {
     if (line.is_object() && line.value("type", "") == "frame" && line.value("range_age", 0) > 0) ++aged;
   }
   EXPECT_GT(aged, 100);
-  // How well the loop closes over the streams is printed, not asserted: it is not reliable yet (issue 16). On
-  // 2026-12-21, on a two-core machine, 10 runs of this test (3 of them with the code of the session before) met
-  // the bar once asserted here (50 % of the sightings, 10 corrected steps) twice; the others saw 6-49 % and
-  // corrected on 5-53 steps, and the least clearance went down to 0.07 m: the cameras point at C_hat, which the blind start sets from the
-  // few targets both cameras saw, and a wrong C_hat keeps them looking away. Clearance was never asserted: an
-  // image read late is matched to the wrong step now and then (docs/sources.md).
+  // How well the loop closes over the streams is printed, not asserted (issue 16). The sightings asserted above
+  // failed 2 runs in 6 on 2026-12-21 (64 and 88: a loaded machine read the images a step later than the rig's
+  // latency says, and at the start, where the agents cross 2 m a step, the wrong pairing threw C_hat away). Since
+  // the loop pairs a live camera's ranges with the step that fits the targets (docs/decisions.md, "An age that is
+  // a guess"), 2026-12-22: idle 56-64 % of the sightings, with four busy loops on the two cores 53-62 % (473
+  // sightings or more, 7 runs). Clearance is not asserted: at the start a target seen by one agent only has no place, and the loop says
+  // so (clearance_not_assured) without yet acting on the one range it has.
   std::filesystem::remove_all(dir);
 }
 
@@ -530,7 +531,7 @@ TEST(MarkerRanger, ALensThatBendsTheEdgesIsUndoneBeforeTheLinesAreFitted) {
   std::vector<cv::Point2f> with_lens = detected, as_if_none = detected;
   ASSERT_TRUE(refine_corners_by_edges(image, with_lens, 6, k, lens));
   ASSERT_TRUE(refine_corners_by_edges(image, as_if_none, 6));
-  MarkerRanger ranger(cv::aruco::DICT_4X4_50, 0.2, {k, lens});
+  MarkerRanger ranger(cv::aruco::DICT_4X4_50, 0.2, {k, lens, cv::Size()});
   const auto sightings = ranger.measure(image);
   ASSERT_EQ(sightings.size(), 1u);
   const double range_error = std::fabs(sightings[0].range - m.position.norm()) / m.position.norm();
@@ -550,7 +551,7 @@ TEST(MarkerRanger, RangesFromRenderedImagesAreWithinOnePercentFromOneToFiveMetre
   auto subpix = cv::aruco::DetectorParameters::create();
   subpix->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
   for (const double side : {0.3, 0.2}) {
-    MarkerRanger ranger(cv::aruco::DICT_4X4_50, side, {k, no_distortion});
+    MarkerRanger ranger(cv::aruco::DICT_4X4_50, side, {k, no_distortion, cv::Size()});
     double worst = 0.0, sum = 0.0, aruco_worst = 0.0, aruco_sum = 0.0;
     int seen = 0, shown = 0;
     for (double d = 1.0; d <= 5.0 + 1e-9; d += 0.25) {

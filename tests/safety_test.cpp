@@ -238,7 +238,9 @@ TEST(Safety, TheAgentsNeverLeaveTheGeofenceAndTheLoopSaysWhenItBinds) {
     test::run_closed_loop(test::paper_scenario_with(targets, gains), 250, [&](const Frame& f, const StepResult& r) {
       for (const Vec3& x : f.agents_true) x_max = std::max(x_max, x.x());
       for (const Vec3& x : f.agents_true) EXPECT_TRUE(x.y() >= -5 - 1e-9 && x.y() <= 7 + 1e-9) << "step " << r.k;
-      if (r.has(kClearanceUnderB)) EXPECT_TRUE(flagged_before) << "step " << r.k << " under b, not flagged";
+      if (r.has(kClearanceUnderB)) {
+        EXPECT_TRUE(flagged_before) << "step " << r.k << " under b, not flagged";
+      }
       flagged_before = r.has(kClearanceNotAssured);
       fenced += r.has(kGeofenced);
     });

@@ -39,7 +39,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
             std::hypot(corners[c].x - guess[c].x, corners[c].y - guess[c].y) > 3.001)
           std::abort();
   }
-  static MarkerRanger ranger(cv::aruco::DICT_4X4_50, 0.2, {k, lens});
+  static MarkerRanger ranger(cv::aruco::DICT_4X4_50, 0.2, {k, lens, cv::Size()});
   ranger.measure(image);  // whatever it finds in noise, it must not crash
   return 0;
 }
