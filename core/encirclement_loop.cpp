@@ -50,18 +50,25 @@ int EncirclementLoop::pair_uncertain_age(const Frame& f, int stated) {
   // taken; where the agents barely moved, every candidate agrees and the choice does not matter.
   const std::size_t m = gamma_.size();
   const double height = last_.center_estimate.z();
+  const auto fresh = [&](std::size_t j) {
+    const std::int64_t since = f.k - reference_k_[j];
+    return reference_k_[j] >= 0 && since >= 0 && since <= kReferenceSteps;
+  };
+  const auto line_at = [&](int age) {
+    const std::array<Vec3, 2>& x = past_[static_cast<std::size_t>(f.k - age) % past_.size()].x;
+    return agents_line(x[0], x[1], height);
+  };
   int compared = 0;
   const auto mismatch = [&](int age) {
-    const std::array<Vec3, 2>& x = past_[static_cast<std::size_t>(f.k - age) % past_.size()].x;
-    double sum = 0.0;
     compared = 0;
+    const std::optional<AgentsLine> line = line_at(age);
+    double sum = 0.0;
     for (std::size_t j = 0; j < m; ++j) {
-      const std::int64_t since = f.k - reference_k_[j];
-      if (!f.range_ok(0, j) || !f.range_ok(1, j) || reference_k_[j] < 0 || since < 0 || since > kReferenceSteps) continue;
-      const auto images = mirror_images(x[0], x[1], height, f.range(0, j), f.range(1, j));
-      if (!images) return std::numeric_limits<double>::infinity();
+      if (!f.range_ok(0, j) || !f.range_ok(1, j) || !fresh(j)) continue;
+      if (!line) return std::numeric_limits<double>::infinity();  // a target to compare, and no images of it
+      const MirrorImages images = mirror_images(*line, f.range(0, j), f.range(1, j));
       double nearest = std::numeric_limits<double>::infinity();
-      for (const auto& p : *images)
+      for (const auto& p : images.at)
         for (const auto& q : reference_[j]) nearest = std::min(nearest, (p - q).norm());
       sum += nearest;
       ++compared;
@@ -71,9 +78,9 @@ int EncirclementLoop::pair_uncertain_age(const Frame& f, int stated) {
   // Each candidate's mismatch; the stated age is kept unless another is clearly better: half its mismatch, and
   // kDecisiveShift per target less (the ranges' noise moves the images by centimetres, more near the agents' line;
   // a wrong step by the agents' travel).
-  int best = stated, compared_best = 0;
+  int best = stated;
   double best_mismatch = mismatch(stated), runner_up = std::numeric_limits<double>::infinity();
-  compared_best = compared;
+  int compared_best = compared;
   const int spread = std::min(f.range_age_spread, kMaxRangeAge);
   for (int age = stated - spread; age <= stated + spread; ++age) {
     if (age == stated || !known_step(f.k, age)) continue;
@@ -88,15 +95,11 @@ int EncirclementLoop::pair_uncertain_age(const Frame& f, int stated) {
   // The references: each target's images as paired now, where the choice was clear (else a wrong pairing, kept as
   // the reference, would agree with the next wrong one while the agents fly steadily), or the old one is stale.
   const bool decisive = compared_best > 0 && runner_up > 2.0 * best_mismatch + kDecisiveShift * compared_best;
-  const std::array<Vec3, 2>& x = past_[static_cast<std::size_t>(f.k - best) % past_.size()].x;
-  for (std::size_t j = 0; j < m; ++j) {
-    const std::int64_t since = f.k - reference_k_[j];
-    const bool stale = reference_k_[j] < 0 || since < 0 || since > kReferenceSteps;
-    if (!f.range_ok(0, j) || !f.range_ok(1, j) || !(decisive || stale)) continue;
-    if (const auto images = mirror_images(x[0], x[1], height, f.range(0, j), f.range(1, j))) {
-      reference_[j] = *images;
-      reference_k_[j] = f.k;
-    }
+  const std::optional<AgentsLine> line = line_at(best);
+  for (std::size_t j = 0; line && j < m; ++j) {
+    if (!f.range_ok(0, j) || !f.range_ok(1, j) || !(decisive || !fresh(j))) continue;
+    reference_[j] = mirror_images(*line, f.range(0, j), f.range(1, j)).at;
+    reference_k_[j] = f.k;
   }
   return best;
 }

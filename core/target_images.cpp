@@ -5,20 +5,32 @@
 
 namespace encircle {
 
-std::optional<std::array<Eigen::Vector2d, 2>> mirror_images(const Vec3& x1, const Vec3& x2, double target_height,
-                                                            double l1, double l2) {
-  using Vec2 = Eigen::Vector2d;
-  const Vec2 a1(x1.x(), x1.y()), a2(x2.x(), x2.y());
-  const double ell = (a1 - a2).norm();
-  if (!(ell > 1e-6) || !std::isfinite(target_height)) return std::nullopt;
-  const Vec2 along = (a1 - a2) / ell, across(-along.y(), along.x());
-  const double dz1 = x1.z() - target_height, dz2 = x2.z() - target_height;
-  // The ground-plane ranges at the targets' height, and the target's place along the line from agent 2 and off it.
-  const double lt1 = std::sqrt(std::max(0.0, l1 * l1 - dz1 * dz1));
-  const double lt2 = std::sqrt(std::max(0.0, l2 * l2 - dz2 * dz2));
-  const double t = (lt2 * lt2 - lt1 * lt1 + ell * ell) / (2.0 * ell);
-  const double off = std::sqrt(std::max(0.0, lt2 * lt2 - t * t));
-  return std::array<Vec2, 2>{a2 + t * along + off * across, a2 + t * along - off * across};
+std::optional<AgentsLine> agents_line(const Vec3& x1, const Vec3& x2, double target_height) {
+  const Eigen::Vector2d a1(x1.x(), x1.y()), a2(x2.x(), x2.y());
+  const double length = (a1 - a2).norm();
+  if (!(length > 1e-6) || !std::isfinite(target_height)) return std::nullopt;
+  AgentsLine line;
+  line.from = a2;
+  line.along = (a1 - a2) / length;
+  line.across = Eigen::Vector2d(-line.along.y(), line.along.x());
+  line.length = length;
+  line.dz1 = x1.z() - target_height;
+  line.dz2 = x2.z() - target_height;
+  return line;
+}
+
+MirrorImages mirror_images(const AgentsLine& line, double l1, double l2) {
+  // The ground-plane ranges at the targets' height, and the target's place along the line from agent 2 and off it
+  // (the two circles' intersections).
+  MirrorImages m;
+  m.ground1 = std::sqrt(std::max(0.0, l1 * l1 - line.dz1 * line.dz1));
+  m.ground2 = std::sqrt(std::max(0.0, l2 * l2 - line.dz2 * line.dz2));
+  const double ell = line.length;
+  m.along = (m.ground2 * m.ground2 - m.ground1 * m.ground1 + ell * ell) / (2.0 * ell);
+  m.off = std::sqrt(std::max(0.0, m.ground2 * m.ground2 - m.along * m.along));
+  const Eigen::Vector2d foot = line.from + m.along * line.along;
+  m.at = {foot + m.off * line.across, foot - m.off * line.across};
+  return m;
 }
 
 TargetImages::TargetImages(std::size_t targets)
@@ -35,18 +47,18 @@ const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, d
                                                const std::vector<double>& range_variance) {
   const std::size_t m = before_.size();
   std::fill(out_.valid.begin(), out_.valid.end(), 0);
-  const Vec2 a1(x1.x(), x1.y()), a2(x2.x(), x2.y());
-  const double ell = (a1 - a2).norm();
-  if (!(ell > 1e-6) || !std::isfinite(target_height)) {
+  const std::optional<AgentsLine> line = agents_line(x1, x2, target_height);
+  if (!line) {
     // Agents one above the other: no line, no images. Nothing resolved carries over.
     std::fill(before_valid_.begin(), before_valid_.end(), 0);
     std::fill(resolved_.begin(), resolved_.end(), 0);
     out_.direction.setZero();
     return out_;
   }
-  const Vec2 along = (a1 - a2) / ell, across(-along.y(), along.x());
+  const double ell = line->length;
+  const Vec2& a2 = line->from;
+  const Vec2& across = line->across;
   out_.direction = Vec3(across.x(), across.y(), 0.0);
-  const double dz1 = x1.z() - target_height, dz2 = x2.z() - target_height;
   for (std::size_t j = 0; j < m; ++j) {
     if (!ranged[j]) {
       // Not ranged: its images are not known this step; the place it was resolved to is carried on, and the
@@ -55,13 +67,9 @@ const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, d
       coast_[j] = std::min(coast_[j] + 1, kMaxCoastSteps + 1);  // beyond the limit the count is not needed
       continue;
     }
-    // The ground-plane ranges at the targets' height, and the target's place along the line from agent 2 and
-    // off it (the two circles' intersections).
-    const double lt1 = std::sqrt(std::max(0.0, l1[j] * l1[j] - dz1 * dz1));
-    const double lt2 = std::sqrt(std::max(0.0, l2[j] * l2[j] - dz2 * dz2));
-    const double t = (lt2 * lt2 - lt1 * lt1 + ell * ell) / (2.0 * ell);
-    const double off = std::sqrt(std::max(0.0, lt2 * lt2 - t * t));
-    const std::array<Vec2, 2> image{a2 + t * along + off * across, a2 + t * along - off * across};
+    const MirrorImages images = mirror_images(*line, l1[j], l2[j]);
+    const double lt1 = images.ground1, lt2 = images.ground2, t = images.along, off = images.off;
+    const std::array<Vec2, 2>& image = images.at;
     // off^2 = lt2^2 - t^2 moves by 2 lt2 (1 - t/ell) dl2 + 2 (t/ell) lt1 dl1; off's variance from it, kept finite
     // at off = 0 (where off's spread is the square root of off^2's).
     const double w2 = lt2 * (1.0 - t / ell), w1 = t * lt1 / ell;

@@ -13,11 +13,26 @@
 
 namespace encircle {
 
-/// Where a target ranged l1 from x1 and l2 from x2 can be in the plane, taken at `target_height`: the two
-/// intersections of the ranges' circles there (one when they touch), mirror images across the agents' line; with the
-/// agents one above the other (no line) nothing. Circles that miss each other give their nearest points.
-std::optional<std::array<Eigen::Vector2d, 2>> mirror_images(const Vec3& x1, const Vec3& x2, double target_height,
-                                                            double l1, double l2);
+/// The agents' line in the plane, with the targets taken at one height: what each target's mirror images are
+/// measured from. None with the agents one above the other (no line) or no finite height.
+struct AgentsLine {
+  Eigen::Vector2d from;    ///< agent 2 in the plane
+  Eigen::Vector2d along;   ///< unit, agent 2 to agent 1
+  Eigen::Vector2d across;  ///< unit, along turned a quarter left
+  double length = 0.0;     ///< the agents' distance in the plane
+  double dz1 = 0.0, dz2 = 0.0;  ///< each agent's height above the targets'
+};
+std::optional<AgentsLine> agents_line(const Vec3& x1, const Vec3& x2, double target_height);
+
+/// Where a target ranged l1 from agent 1 and l2 from agent 2 can be in the plane: the two intersections of the
+/// ranges' circles at the targets' height (one when they touch; circles that miss give their nearest points),
+/// mirror images across the line; `along` from agent 2 and `off` the line, with the ground-plane ranges.
+struct MirrorImages {
+  std::array<Eigen::Vector2d, 2> at;  ///< at[0] on the `across` side, at[1] its mirror image
+  double along = 0.0, off = 0.0;
+  double ground1 = 0.0, ground2 = 0.0;
+};
+MirrorImages mirror_images(const AgentsLine& line, double l1, double l2);
 
 class TargetImages {
  public:
