@@ -1,4 +1,5 @@
 // Logs: written, read back bit for bit, indexed, replayed, and used again as recorded range input.
+#include "json/json_read.h"
 #include "replay/log_reader.h"
 #include "replay/log_writer.h"
 #include "replay/player_clock.h"
@@ -585,6 +586,36 @@ TEST(LogWriter, AWriteThatFailsStopsTheRecordingWithTheReason) {
   ::waitpid(child, &status, 0);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
   fs::remove(path);
+}
+
+}  // namespace
+}  // namespace encircle
+
+namespace encircle {
+namespace {
+
+TEST(Log, ARangesAgeAndItsSpreadReadBackAndABadSpreadIsNamed) {
+  // A live camera's frame says its ranges' age is good to a step either way (docs/log-format.md): the replayed
+  // loop must pair them as the recorded one did.
+  const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  Simulator sim(s);
+  Frame f = sim.frame();
+  f.range_age = 2;
+  f.range_age_spread = 1;
+  nlohmann::json line = log_format::frame(f, StepResult{}, {});
+  log_format::Record back;
+  log_format::parse_frame(line, f.target_count(), back);
+  EXPECT_EQ(back.frame.range_age, 2);
+  EXPECT_EQ(back.frame.range_age_spread, 1);
+  for (const nlohmann::json bad : {nlohmann::json(-1), nlohmann::json(16), nlohmann::json("1"), nlohmann::json(1.5)}) {
+    line["range_age_spread"] = bad;
+    try {
+      log_format::parse_frame(line, f.target_count(), back);
+      ADD_FAILURE() << "range_age_spread " << bad.dump() << " was read";
+    } catch (const json_read::Error& e) {
+      EXPECT_NE(std::string(e.what()).find("range_age_spread"), std::string::npos) << e.what();
+    }
+  }
 }
 
 }  // namespace
