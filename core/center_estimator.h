@@ -49,6 +49,9 @@ class CenterEstimator {
   virtual void set_gains(const Gains& g) = 0;
   /// Whether step() takes `across`: the loop forms it only for an estimator that does.
   virtual bool takes_across() const { return false; }
+  /// Whether step() weighs psi by psi_variance (the paper's RLS takes every psi alike): the loop gives such an
+  /// estimator measurements that are weak but honest about it.
+  virtual bool weighs_psi() const { return false; }
 
  protected:
   /// The variance a filter corrects with: psi_variance where given (> 0), else kalman_measurement_noise squared.

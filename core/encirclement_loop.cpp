@@ -104,6 +104,24 @@ int EncirclementLoop::pair_uncertain_age(const Frame& f, int stated) {
   return best;
 }
 
+void EncirclementLoop::known_places(const std::array<Vec3, 2>& x_then, const Frame& f, double target_height) {
+  const std::size_t m = gamma_.size();
+  blind_places_.clear();
+  const std::optional<AgentsLine> line = agents_line(x_then[0], x_then[1], target_height);
+  for (std::size_t j = 0; j < m; ++j) {
+    if (ranged_[j]) {
+      // Both images: nothing here has ruled one out. Agents one above the other place it nowhere.
+      if (line)
+        blind_places_.push_back({mirror_images(*line, f.range(0, j), f.range(1, j)).at, 2, 0.0});
+      else
+        blind_places_.push_back({{Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()}, 0, 0.0});
+    } else if (tracks_ && tracks_->located(j)) {
+      const Eigen::Vector2d at(tracks_->position(j).x(), tracks_->position(j).y());
+      blind_places_.push_back({{at, at}, 1, 2.0 * tracks_->planar_std(j)});
+    }
+  }
+}
+
 const StepResult& EncirclementLoop::step(const Frame& f) {
   // The result is written in place (the step's hot path copies no StepResult); every field is set below.
   StepResult& out = last_;
@@ -163,7 +181,12 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // centre once the tracks have located every target (their shape is known), or before the radius has any
   // requirement (the blind start: a guess of C_hat is all there is, and a camera pointed at it may never see every
   // target at once).
-  const bool shape_known = tracks_ && tracks_->all_located();
+  // A filter told psi's variance (ranges from images; other sources give it the gains' noise) also takes the tracks
+  // not located, each with its spread, once the radius has started: a step that only predicted coasted the IMM
+  // out of the group for tens of steps while both agents ranged two targets of three
+  // (camera-pedestrians-students003, docs/decisions.md "Partial ranges").
+  const bool spread_told = ranged_from_images && estimator_->weighs_psi();
+  const bool shape_known = tracks_ && (tracks_->all_located() || (radius_.started() && spread_told));
   bool measured = every_target || (ranged > 0 && (shape_known || !radius_.started()));
   double psi = 0.0, psi_variance = 0.0;  // of psi (9) as a weighted sum of independent psi_j
   if (every_target) {
@@ -326,7 +349,11 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   const double target_step =
       static_cast<double>(1 + age) *
       (gains_.target_max_step > 0.0 ? gains_.target_max_step : radius_.recent_target_step());
-  const std::vector<TargetPlace>& places = radius_.places();
+  // Without a requirement the radius rule has no places; the guard still keeps b from every target that has one
+  // (docs/decisions.md, "Clearance from what is known"): a blind start flies the agents across a group they see
+  // in part.
+  if (!requirement_known) known_places(x_then, f, center.z());
+  const std::vector<TargetPlace>& places = requirement_known ? radius_.places() : blind_places_;
   double assured_at = -1.0;  // a radius at which the guard found both agents' next positions clear
   if (requirement_known) {
     const auto next_positions = [&](double r) {
@@ -347,7 +374,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   out.upsilon = upsilon_at(radius, f.k);
   Commands cmd = commands_at(radius, gains_.max_step);
   // The guard has already checked these very commands when r is the radius it assured: not again on the hot path.
-  if (requirement_known && radius != assured_at) {
+  if (!requirement_known || radius != assured_at) {
     for (int i = 0; i < 2; ++i) {
       const Vec3& x = f.agents[static_cast<std::size_t>(i)];
       if (next_clearance(x + cmd.u[i], places, target_step) >= gains_.b) continue;

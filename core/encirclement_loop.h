@@ -63,6 +63,10 @@ class EncirclementLoop {
   std::vector<double> l1_, l2_, range_var_;  ///< this step's ranges to each target, and each one's variance
   RequirementSample sample_;          ///< this step's radius requirement, as read by radius_
   double blind_radius_ = 0.0;         ///< r before the first radius requirement (0: not yet needed)
+  /// Where the targets can be on a step without a radius requirement, for the clearance guard: the mirror images
+  /// of each target both agents ranged, the tracks located. The targets without either are not kept clear of.
+  void known_places(const std::array<Vec3, 2>& x_then, const Frame& f, double target_height);
+  std::vector<TargetPlace> blind_places_;
   /// The agents' positions of the last kMaxRangeAge + 1 steps, at [k % size] with their k: ranges that are
   /// range_age steps old are paired with the positions of their own step.
   struct PastAgents {

@@ -26,6 +26,7 @@ class ImmEstimator final : public CenterEstimator {
   EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance,
                      const CentreProjection& across) override;
   bool takes_across() const override { return true; }
+  bool weighs_psi() const override { return true; }
   void set_gains(const Gains& g) override;
 
   /// mu_j(k): how likely each model is after this step's correction; they sum to 1.

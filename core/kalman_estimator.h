@@ -37,6 +37,7 @@ class KalmanEstimator final : public CenterEstimator {
   EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance,
                      const CentreProjection& across) override;
   bool takes_across() const override { return true; }
+  bool weighs_psi() const override { return true; }
   void set_gains(const Gains& g) override { g_ = g; }
 
   using Vec6 = Eigen::Matrix<double, 6, 1>;

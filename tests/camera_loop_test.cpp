@@ -113,9 +113,11 @@ struct CameraRun {
   std::int64_t steps_closer_than_b = 0;
 };
 
-CameraRun run_camera_scenario(const std::string& file, EstimatorKind estimator = EstimatorKind::paper) {
+CameraRun run_camera_scenario(const std::string& file, EstimatorKind estimator = EstimatorKind::paper,
+                              ControllerKind controller = ControllerKind::paper) {
   Scenario s = load_scenario(test::source_dir() + "/" + file);
   s.gains.estimator = estimator;
+  s.gains.controller = controller;
   CameraRun out;
   out.stats = test::run_closed_loop(s, s.steps, [&](const Frame& f, const StepResult& r) {
     out.ranges.add(f);
@@ -150,23 +152,33 @@ TEST(CameraLoop, ARealPedestrianGroupIsEncircledOnRenderedImages) {
   // stretches: the loop measures the centre on those steps from the targets' tracks (docs/decisions.md, "Partial
   // ranges"; before them 11 runs of 20 never had all six ranges in one step and lost the group). The bound is the
   // issue's: the paper's estimator on exact ranges of the same walk (0.479 m) plus 0.1 m.
-  const CameraRun run = run_camera_scenario("scenarios/suite/camera-pedestrians-students003.json", EstimatorKind::kalman);
+  // With the IMM and the feedforward controller this seed was lost at the blind start (mean AS 45 m, 6 measured
+  // steps): once the radius had started the steps with two targets of three only predicted, and the acceleration
+  // model coasted out of the group; filters now take the tracks not located, with their spread.
   Scenario exact = load_scenario(test::source_dir() + "/scenarios/suite/camera-pedestrians-students003.json");
   exact.camera.reset();
   const RunStatistics paper_exact = test::run_closed_loop(exact, exact.steps);
-  std::printf("camera-pedestrians-students003, kalman: range error median %.2f %%, missing %.1f %%, mean AS %.3f m "
-              "(paper estimator on exact ranges %.3f m), settled clearance %.3f m\n",
-              100 * run.ranges.relative_error_quantile(0.5), 100 * run.ranges.missing_share(), run.stats.as_error_mean(),
-              paper_exact.as_error_mean(), run.stats.clearance_min_settled);
-  EXPECT_LT(run.ranges.relative_error_quantile(0.5), 0.01);
-  EXPECT_LT(run.ranges.relative_error_quantile(0.95), 0.05);
-  EXPECT_LE(run.ranges.missing_share(), 0.20);
-  EXPECT_GT(run.ranges.missing_share(), 0.0);  // occlusion is real: some ranges are missing, none made up
-  EXPECT_LT(run.stats.as_error_mean(), paper_exact.as_error_mean() + 0.1);
-  // After settling no step is closer than b. At step 3 agent 2, starting on the group's far side, crosses it on
-  // its way round (0.52 m): the start transient, which no rule here yet keeps clear (issue 17).
-  EXPECT_GT(run.stats.clearance_min_settled, exact.gains.b);
-  EXPECT_LE(run.steps_closer_than_b, 1);
+  for (const auto& [estimator, controller] : {std::pair{EstimatorKind::kalman, ControllerKind::paper},
+                                              std::pair{EstimatorKind::imm, ControllerKind::feedforward}}) {
+    const CameraRun run =
+        run_camera_scenario("scenarios/suite/camera-pedestrians-students003.json", estimator, controller);
+    std::printf("camera-pedestrians-students003, %s, %s controller: range error median %.2f %%, missing %.1f %%, mean AS "
+                "%.3f m (paper estimator on exact ranges %.3f m), least clearance %.3f m\n",
+                choice_name(estimator).c_str(), choice_name(controller).c_str(),
+                100 * run.ranges.relative_error_quantile(0.5), 100 * run.ranges.missing_share(), run.stats.as_error_mean(),
+                paper_exact.as_error_mean(), run.stats.clearance_min);
+    EXPECT_LT(run.ranges.relative_error_quantile(0.5), 0.01);
+    EXPECT_LT(run.ranges.relative_error_quantile(0.95), 0.05);
+    EXPECT_LE(run.ranges.missing_share(), 0.20);
+    EXPECT_GT(run.ranges.missing_share(), 0.0);  // occlusion is real: some ranges are missing, none made up
+    EXPECT_LT(run.stats.as_error_mean(), paper_exact.as_error_mean() + 0.1);
+    // No step closer than b. At step 3 agent 2, starting on the group's far side, crossed it on its way round
+    // (0.53 m) while the third target had no place and nothing was guarded; the guard now keeps b from the targets
+    // placed (docs/decisions.md, "Clearance from what is known"). In other seeds it still passes within 0.4-0.7 m
+    // of the target no agent has ranged yet.
+    EXPECT_EQ(run.steps_closer_than_b, 0);
+    EXPECT_GT(run.stats.clearance_min, exact.gains.b);
+  }
 }
 
 TEST(CameraScenario, BadSensorKeysAreNamed) {

@@ -286,3 +286,60 @@ TEST(Safety, AgentsOneAboveTheOtherPlaceNoTargetAndClaimNothing) {
 
 }  // namespace
 }  // namespace encircle
+
+namespace encircle {
+namespace {
+
+/// The simulator's frames with one target's ranges missing for both agents over the first `steps` steps: a camera
+/// that has not found it yet.
+class OneTargetUnseenAtFirst final : public LoopPort {
+ public:
+  OneTargetUnseenAtFirst(const Scenario& s, std::size_t target, std::int64_t steps) : sim_(s), target_(target), steps_(steps) {}
+  const Frame& frame() const override {
+    out_ = sim_.frame();
+    const std::size_t m = out_.target_count();
+    if (out_.k < steps_) out_.range_valid[target_] = out_.range_valid[m + target_] = 0;
+    return out_;
+  }
+  void apply(const std::array<Vec3, 2>& u) override { sim_.apply(u); }
+
+ private:
+  Simulator sim_;
+  std::size_t target_;
+  std::int64_t steps_;
+  mutable Frame out_;
+};
+
+TEST(Safety, ABlindStartKeepsClearOfTheTargetsItHasPlaced) {
+  // The paper's start beside a group of three, the third target unseen for 30 steps: no radius requirement (a
+  // target has no place), and before this rule nothing was guarded, so (18) flew the agents through the two
+  // ranged (0.200 m from one). The guard keeps b from their mirror images all the same (1.130 m), and says it
+  // assures nothing while the third has no place.
+  Scenario s = test::paper_scenario_with(R"([
+      {"start": [0, 0.8, 0.5], "motion": {"type": "static"}},
+      {"start": [0.3, 1.4, 0.5], "motion": {"type": "static"}},
+      {"start": [-2.4, -1.3, 0.5], "motion": {"type": "static"}}])", R"({"target_max_step": 0.05})");
+  OneTargetUnseenAtFirst port(s, 2, 30);
+  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()});
+  double least_placed = INFINITY;
+  int blind = 0, steered = 0;
+  for (std::int64_t k = 0; k < 200; ++k)
+    closed.step(port, [&](const Frame& f, const StepResult& r) {
+      for (std::size_t j = 0; j < 2; ++j)
+        for (const Vec3& x : f.agents_true) least_placed = std::min(least_placed, (x - f.targets_true[j]).norm());
+      if (r.k < 30) {
+        blind += r.has(kRadiusHeld);
+        steered += r.has(kSteeredClear);
+        EXPECT_TRUE(r.has(kClearanceNotAssured)) << "step " << r.k;  // the third target has no place
+      }
+    });
+  std::printf("blind for %d steps, %d steered; least distance to the two targets ranged %.3f m; mean AS %.3f m\n", blind,
+              steered, least_placed, closed.statistics().as_error_mean());
+  EXPECT_EQ(blind, 30);
+  EXPECT_GT(steered, 0);
+  EXPECT_GE(least_placed, s.gains.b);
+  EXPECT_LT(closed.statistics().as_error_mean(), 0.1);
+}
+
+}  // namespace
+}  // namespace encircle
