@@ -186,8 +186,9 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // out of the group for tens of steps while both agents ranged two targets of three
   // (camera-pedestrians-students003, docs/decisions.md "Partial ranges").
   const bool spread_told = ranged_from_images && estimator_->weighs_psi();
-  const bool shape_known = tracks_ && (tracks_->all_located() || (radius_.started() && spread_told));
-  bool measured = every_target || (ranged > 0 && (shape_known || !radius_.started()));
+  // Whether the tracks stand in for the targets not ranged (all located, or weighed by their spread).
+  const bool tracks_stand_in = tracks_ && (tracks_->all_located() || (radius_.started() && spread_told));
+  bool measured = every_target || (ranged > 0 && (tracks_stand_in || !radius_.started()));
   double psi = 0.0, psi_variance = 0.0;  // of psi (9) as a weighted sum of independent psi_j
   if (every_target) {
     for (std::size_t j = 0; j < m; ++j) {
@@ -195,7 +196,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       psi_variance += gamma_[j] * gamma_[j] * psi_var_[j];
     }
   } else if (measured) {
-    if (shape_known) {
+    if (tracks_stand_in) {
       // (9) with each unranged target's psi_j from its track, p12^T s_hat_j; the targets ranged give their own, as
       // on a step with every range. The error is the unranged tracks' alone, weighted by gamma_j, and the
       // measurement does not jump as targets come and go: the RLS with forgetting 0.1 reads an error that flips
@@ -247,7 +248,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
         value += gamma_[j] * images->value[j];
         variance += gamma_[j] * gamma_[j] * images->variance[j];
         weight += gamma_[j];
-      } else if (!every_target && shape_known) {
+      } else if (!every_target && tracks_stand_in) {
         value += gamma_[j] * images->direction.dot(tracks_->position(j));
         variance += gamma_[j] * gamma_[j] * tracks_->planar_std(j) * tracks_->planar_std(j);
         weight += gamma_[j];
