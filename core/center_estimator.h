@@ -52,6 +52,9 @@ class CenterEstimator {
   /// Whether step() weighs psi by psi_variance (the paper's RLS takes every psi alike): the loop gives such an
   /// estimator measurements that are weak but honest about it.
   virtual bool weighs_psi() const { return false; }
+  /// Whether step() learns the centre's motion from psi(k) - psi(k-1) (the paper's displacement output, §2.3):
+  /// two psi in a row must then be of the same targets, or their centres' offset reads as motion.
+  virtual bool differences_psi() const { return false; }
 
  protected:
   /// The variance a filter corrects with: psi_variance where given (> 0), else kalman_measurement_noise squared.

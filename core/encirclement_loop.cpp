@@ -189,6 +189,17 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // Whether the tracks stand in for the targets not ranged (all located, or weighed by their spread).
   const bool tracks_stand_in = tracks_ && (tracks_->all_located() || (radius_.started() && spread_told));
   bool measured = every_target || (ranged > 0 && (tracks_stand_in || !radius_.started()));
+  // At the blind start an estimator that differences psi (the paper's, §2.3) measures only a subset of targets also
+  // ranged the step before: a switch of subsets (their centres 0.5 m apart on camera-pedestrians-students003) read
+  // as target motion made the FWNN's displacement, and the RLS across a barely turning p12, jump 8-14 m
+  // (docs/decisions.md, "Partial ranges").
+  const bool blind_start = measured && !every_target && !tracks_stand_in;
+  if (blind_start && estimator_->differences_psi()) {
+    measured = blind_subset_ == ranged_;
+    blind_subset_ = ranged_;
+  } else {
+    blind_subset_.clear();
+  }
   double psi = 0.0, psi_variance = 0.0;  // of psi (9) as a weighted sum of independent psi_j
   if (every_target) {
     for (std::size_t j = 0; j < m; ++j) {

@@ -59,6 +59,7 @@ class EncirclementLoop {
   std::vector<std::uint8_t> ranged_;  ///< targets ranged by both agents this step
   std::vector<double> psi_j_;         ///< their psi_j (8)
   std::vector<double> psi_var_;       ///< and its variance (TargetTracks::psi_variance)
+  std::vector<std::uint8_t> blind_subset_;  ///< the targets ranged on the last blind-start step (none: empty)
   TargetImages images_;               ///< where each target is across the agents' line
   std::vector<double> l1_, l2_, range_var_;  ///< this step's ranges to each target, and each one's variance
   RequirementSample sample_;          ///< this step's radius requirement, as read by radius_

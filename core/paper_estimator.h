@@ -14,6 +14,7 @@ class PaperEstimator final : public CenterEstimator {
   EstimatorStep step(const Vec3& p12, double psi, bool measured, double psi_variance,
                      const CentreProjection& across) override;
   void set_gains(const Gains& g) override;
+  bool differences_psi() const override { return true; }
 
   const Fwnn& fwnn() const { return fwnn_; }
 

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 namespace encircle {
 namespace {
@@ -114,8 +115,10 @@ struct CameraRun {
 };
 
 CameraRun run_camera_scenario(const std::string& file, EstimatorKind estimator = EstimatorKind::paper,
-                              ControllerKind controller = ControllerKind::paper) {
+                              ControllerKind controller = ControllerKind::paper,
+                              std::optional<std::uint64_t> seed = std::nullopt) {
   Scenario s = load_scenario(test::source_dir() + "/" + file);
+  if (seed) s.noise.seed = *seed;
   s.gains.estimator = estimator;
   s.gains.controller = controller;
   CameraRun out;
@@ -178,6 +181,25 @@ TEST(CameraLoop, ARealPedestrianGroupIsEncircledOnRenderedImages) {
     // of the target no agent has ranged yet.
     EXPECT_EQ(run.steps_closer_than_b, 0);
     EXPECT_GT(run.stats.clearance_min, exact.gains.b);
+  }
+}
+
+TEST(CameraLoop, ThePapersEstimatorIsNotLostWhenTheTargetsInViewChangeAtTheStart) {
+  // The two camera-pedestrians runs of 40 the paper's RLS lost (seed 14 with (18): mean AS 20.4 m; seed 8 with
+  // feedforward: 85.4 m): at k = 4-5, before any radius requirement, the pair of targets in view switched (their
+  // centres 0.5 m apart) while p12 barely turned, and the step differencing psi across the switch read it as the
+  // group's motion. It now measures only a pair also ranged the step before (docs/decisions.md, "Partial ranges").
+  for (const auto& [controller, seed] : {std::pair{ControllerKind::paper, 14}, std::pair{ControllerKind::feedforward, 8}}) {
+    const CameraRun run = run_camera_scenario("scenarios/suite/camera-pedestrians-students003.json", EstimatorKind::paper,
+                                              controller, seed);
+    std::printf("camera-pedestrians-students003, paper estimator, %s controller, seed %d: mean AS %.3f m, max AS %.3f m, "
+                "least clearance %.3f m (after step 50 %.3f m)\n", choice_name(controller).c_str(), seed,
+                run.stats.as_error_mean(), run.stats.as_error_max, run.stats.clearance_min, run.stats.clearance_min_settled);
+    EXPECT_LT(run.stats.as_error_mean(), 1.0);  // after step 50
+    // Not asserted over the whole run: in steps 12-18 of seed 14 (0.257 m at k = 15) no target is ranged by both
+    // agents and no track is located, so nothing places the targets at all (the case left open in
+    // docs/decisions.md, "Clearance from what is known").
+    EXPECT_GT(run.stats.clearance_min_settled, 0.8);
   }
 }
 
