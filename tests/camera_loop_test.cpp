@@ -189,9 +189,10 @@ TEST(CameraLoop, ThePapersEstimatorIsNotLostWhenTheTargetsInViewChangeAtTheStart
   // feedforward: 85.4 m): at k = 4-5, before any radius requirement, the pair of targets in view switched (their
   // centres 0.5 m apart) while p12 barely turned, and the step differencing psi across the switch read it as the
   // group's motion. It now measures only a pair also ranged the step before (docs/decisions.md, "Partial ranges").
+  const char* file = "scenarios/suite/camera-pedestrians-students003.json";
+  const double b = load_scenario(test::source_dir() + "/" + file).gains.b;
   for (const auto& [controller, seed] : {std::pair{ControllerKind::paper, 14}, std::pair{ControllerKind::feedforward, 8}}) {
-    const CameraRun run = run_camera_scenario("scenarios/suite/camera-pedestrians-students003.json", EstimatorKind::paper,
-                                              controller, seed);
+    const CameraRun run = run_camera_scenario(file, EstimatorKind::paper, controller, seed);
     std::printf("camera-pedestrians-students003, paper estimator, %s controller, seed %d: mean AS %.3f m, max AS %.3f m, "
                 "least clearance %.3f m (after step 50 %.3f m)\n", choice_name(controller).c_str(), seed,
                 run.stats.as_error_mean(), run.stats.as_error_max, run.stats.clearance_min, run.stats.clearance_min_settled);
@@ -199,7 +200,7 @@ TEST(CameraLoop, ThePapersEstimatorIsNotLostWhenTheTargetsInViewChangeAtTheStart
     // Not asserted over the whole run: in steps 12-18 of seed 14 (0.257 m at k = 15) no target is ranged by both
     // agents and no track is located, so nothing places the targets at all (the case left open in
     // docs/decisions.md, "Clearance from what is known").
-    EXPECT_GT(run.stats.clearance_min_settled, 0.8);
+    EXPECT_GT(run.stats.clearance_min_settled, b);
   }
 }
 
