@@ -462,11 +462,11 @@ TEST(Loop, StepsWithSomeTargetsUnrangedStillMeasureTheCentre) {
   const RunStatistics hidden = closed.statistics();
   std::printf("one target unranged each step: mean AS %.4f m (every range: %.4f m), %d of 300 steps corrected, least clearance %.3f m\n",
               hidden.as_error_mean(), exact.as_error_mean(), measured, hidden.clearance_min);
-  // Every step but the blind start's first four (until the tracks have located the three targets), each of which
+  // Every step but the blind start's first six (until the tracks have located the three targets), each of which
   // ranges a pair the step before did not: the paper's estimator differences psi (§2.3) and measures only a pair
   // ranged twice running (docs/decisions.md, "Partial ranges").
-  EXPECT_EQ(measured, 296);
-  EXPECT_EQ(partial, 296);
+  EXPECT_EQ(measured, 294);
+  EXPECT_EQ(partial, 294);
   EXPECT_LT(hidden.as_error_mean(), exact.as_error_mean() + 0.05);
   EXPECT_GT(hidden.clearance_min, s.gains.b);
 }

@@ -313,9 +313,8 @@ class OneTargetUnseenAtFirst final : public LoopPort {
 TEST(Safety, ABlindStartKeepsClearOfTheTargetsItHasPlaced) {
   // The paper's start beside a group of three, the third target unseen for 30 steps: no radius requirement (a
   // target has no place), and before this rule nothing was guarded, so (18) flew the agents through the two
-  // ranged (0.200 m from one). The guard keeps b from their mirror images all the same (1.130 m; 1.383 m since
-  // the group's disk keeps the agents round the unseen third too), and says it assures nothing while the third
-  // has no place.
+  // ranged (0.200 m from one). The guard keeps b from their mirror images all the same (1.130 m), and says it
+  // assures nothing while the third has no place.
   Scenario s = test::paper_scenario_with(R"([
       {"start": [0, 0.8, 0.5], "motion": {"type": "static"}},
       {"start": [0.3, 1.4, 0.5], "motion": {"type": "static"}},
