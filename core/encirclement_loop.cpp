@@ -104,10 +104,11 @@ int EncirclementLoop::pair_uncertain_age(const Frame& f, int stated) {
   return best;
 }
 
-void EncirclementLoop::known_places(const std::array<Vec3, 2>& x_then, const Frame& f, double target_height) {
+void EncirclementLoop::known_places(const std::array<Vec3, 2>& x_then, const Frame& f, const Vec3& center,
+                                     bool group_disk) {
   const std::size_t m = gamma_.size();
   blind_places_.clear();
-  const std::optional<AgentsLine> line = agents_line(x_then[0], x_then[1], target_height);
+  const std::optional<AgentsLine> line = agents_line(x_then[0], x_then[1], center.z());
   for (std::size_t j = 0; j < m; ++j) {
     if (ranged_[j]) {
       // Both images: nothing here has ruled one out. Agents one above the other place it nowhere.
@@ -120,6 +121,21 @@ void EncirclementLoop::known_places(const std::array<Vec3, 2>& x_then, const Fra
       blind_places_.push_back({{at, at}, 1, 2.0 * tracks_->planar_std(j)});
     }
   }
+  if (!group_disk || blind_places_.empty() || blind_places_.size() == m) return;
+  // Decision (the group's disk, docs/decisions.md "Clearance from what is known"): a target with no place is one of
+  // a group about C (the paper's premise), so it is taken to be as near C_hat as the farthest target placed (each
+  // at its image nearer C_hat): the agents go round that disk rather than cross it to their points on the circle.
+  // Not a bound (the step stays clearance_not_assured), but a target no camera has found yet is most likely there.
+  // Only for a filter that takes the tracks' spread: the paper's RLS, measuring the targets ranged alone, learned a
+  // 4 m jump across a p12 the detour barely turned (camera-paper seed 7) and starved at dusk (camera-low-light).
+  const Eigen::Vector2d c(center.x(), center.y());
+  double extent = 0.0;
+  for (const TargetPlace& p : blind_places_) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < p.count; ++i) nearest = std::min(nearest, (p.at[static_cast<std::size_t>(i)] - c).norm());
+    if (p.count > 0) extent = std::max(extent, nearest + p.margin);
+  }
+  blind_places_.push_back({{c, c}, 1, extent});
 }
 
 const StepResult& EncirclementLoop::step(const Frame& f) {
@@ -182,12 +198,14 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // requirement (the blind start: a guess of C_hat is all there is, and a camera pointed at it may never see every
   // target at once).
   // A filter told psi's variance (ranges from images; other sources give it the gains' noise) also takes the tracks
-  // not located, each with its spread, once the radius has started: a step that only predicted coasted the IMM
-  // out of the group for tens of steps while both agents ranged two targets of three
-  // (camera-pedestrians-students003, docs/decisions.md "Partial ranges").
+  // not located, each with its spread, from the first step: a step that only predicted coasted the IMM out of the
+  // group for tens of steps while both agents ranged two targets of three (camera-pedestrians-students003), and at
+  // the blind start the centre of the targets ranged is biased by those not ranged, which no variance says: the
+  // Kalman filter followed a switch of subsets 2.3 m off and sure of it (camera-low-light, docs/decisions.md
+  // "Partial ranges").
   const bool spread_told = ranged_from_images && estimator_->weighs_psi();
   // Whether the tracks stand in for the targets not ranged (all located, or weighed by their spread).
-  const bool tracks_stand_in = tracks_ && (tracks_->all_located() || (radius_.started() && spread_told));
+  const bool tracks_stand_in = tracks_ && (tracks_->all_located() || spread_told);
   bool measured = every_target || (ranged > 0 && (tracks_stand_in || !radius_.started()));
   // At the blind start an estimator that differences psi (the paper's, §2.3) measures only a subset of targets also
   // ranged the step before: a switch of subsets (their centres 0.5 m apart on camera-pedestrians-students003) read
@@ -364,7 +382,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // Without a requirement the radius rule has no places; the guard still keeps b from every target that has one
   // (docs/decisions.md, "Clearance from what is known"): a blind start flies the agents across a group they see
   // in part.
-  if (!requirement_known) known_places(x_then, f, center.z());
+  if (!requirement_known) known_places(x_then, f, center, spread_told);
   const std::vector<TargetPlace>& places = requirement_known ? radius_.places() : blind_places_;
   double assured_at = -1.0;  // a radius at which the guard found both agents' next positions clear
   if (requirement_known) {

@@ -28,8 +28,9 @@ struct LoopSetup {
 /// A step on which some targets are ranged by both agents and some are not (a camera's occluded target, a
 /// dropout) is measured (flagged kPartialRanges) once every target's track is located (target_tracks.h): (9) with
 /// each unranged target's psi_j from its track; or, before the radius has had any requirement, as the centre of the
-/// targets ranged; otherwise it predicts as above. The radius takes a target not ranged from its track, and is held
-/// while a target is not located. A step with every target ranged is the paper's (9), unchanged.
+/// targets ranged; otherwise it predicts as above. A filter given psi's variance from images takes the tracks not
+/// located too, each with its spread, on every such step. The radius takes a target not ranged from its track, and
+/// is held while a target is not located. A step with every target ranged is the paper's (9), unchanged.
 /// A range the screen catches (frozen or jumping sensor, range_screen.h) is missing in the same sense, and flagged.
 class EncirclementLoop {
  public:
@@ -65,8 +66,10 @@ class EncirclementLoop {
   RequirementSample sample_;          ///< this step's radius requirement, as read by radius_
   double blind_radius_ = 0.0;         ///< r before the first radius requirement (0: not yet needed)
   /// Where the targets can be on a step without a radius requirement, for the clearance guard: the mirror images
-  /// of each target both agents ranged, the tracks located. The targets without either are not kept clear of.
-  void known_places(const std::array<Vec3, 2>& x_then, const Frame& f, double target_height);
+  /// of each target both agents ranged, the tracks located, and for the targets without either the group's disk
+  /// about C_hat (`center`), as wide as the farthest target placed, where `group_disk`; with none placed, nothing
+  /// is kept clear of.
+  void known_places(const std::array<Vec3, 2>& x_then, const Frame& f, const Vec3& center, bool group_disk);
   std::vector<TargetPlace> blind_places_;
   /// The agents' positions of the last kMaxRangeAge + 1 steps, at [k % size] with their k: ranges that are
   /// range_age steps old are paired with the positions of their own step.
