@@ -184,6 +184,22 @@ TEST(CameraLoop, ARealPedestrianGroupIsEncircledOnRenderedImages) {
   }
 }
 
+TEST(CameraLoop, AtDuskTheKalmanFilterKeepsTheGroupFromTheBlindStart) {
+  // camera-low-light, more than half the ranges missing. Before the filters took the tracks with their spread at the
+  // blind start (docs/decisions.md, "Partial ranges"), the centre of whichever targets were ranged threw the Kalman
+  // filter off when the subset changed, sure of itself: seed 16 mean AS 19.0 m, least clearance after step 50
+  // 0.185 m (9 steps under b); seed 10 1.50 m and 0.643 m. Now 0.975 m and 1.192 m; 0.550 m and 1.900 m.
+  const char* file = "scenarios/suite/camera-low-light.json";
+  const double b = load_scenario(test::source_dir() + "/" + file).gains.b;
+  for (int seed : {16, 10}) {
+    const CameraRun run = run_camera_scenario(file, EstimatorKind::kalman, ControllerKind::paper, seed);
+    std::printf("camera-low-light, kalman, paper controller, seed %d: mean AS %.3f m, least clearance after step 50 "
+                "%.3f m\n", seed, run.stats.as_error_mean(), run.stats.clearance_min_settled);
+    EXPECT_LT(run.stats.as_error_mean(), 1.5) << seed;
+    EXPECT_GT(run.stats.clearance_min_settled, b) << seed;
+  }
+}
+
 TEST(CameraLoop, ThePapersEstimatorIsNotLostWhenTheTargetsInViewChangeAtTheStart) {
   // The two camera-pedestrians runs of 40 the paper's RLS lost (seed 14 with (18): mean AS 20.4 m; seed 8 with
   // feedforward: 85.4 m): at k = 4-5, before any radius requirement, the pair of targets in view switched (their
