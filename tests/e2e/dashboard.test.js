@@ -605,15 +605,19 @@ test('a recording as MCAP, chosen beside the Record button, replays like a JSON-
   // A live run to record (the last test left one running, or the shipped scenario).
   await page.selectOption('#source', 'scenario:paper');
   await until('live', () => page.evaluate(() => { const s = window.encircle.latest(); return s && !s.replay && s.k !== null; }));
+  // From the start of the run: the server runs with --repeat at 3x, so the 300-step scenario starts again every
+  // 10 s, and a recording across that restart goes on in a new file (a try on CI read the new file's name and
+  // replayed its few frames).
+  await page.click('#reset');
   await page.click('#play');  // an earlier test may have left the run paused or finished
-  await until('playing', () => page.evaluate(() => { const s = window.encircle.latest(); return s.playing && s.k > 3; }));
+  await until('playing from the start', () => page.evaluate(() => { const s = window.encircle.latest(); return s.playing && s.k > 3 && s.k < 100; }));
   await page.selectOption('#record-format', 'mcap');
   await page.click('#record');
-  await until('recording MCAP', () => page.evaluate(() => { const r = window.encircle.latest().recording; return r && r.file.endsWith('.mcap') && r.lines > 30; }));
+  // One snapshot of the recording (its name and its count together); more than 40 lines, as the count holds the
+  // header and the events too.
+  const { file, lines } = await until('recording MCAP', () => page.evaluate(() => { const r = window.encircle.latest().recording; return r && r.file.endsWith('.mcap') && r.lines > 40 && r; }));
   assert.strictEqual(await page.isDisabled('#record-format'), true, 'the format is kept while recording');
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-recording-mcap.png'), clip: { x: 0, y: 0, width: 1280, height: 80 } });
-  const file = await page.evaluate(() => window.encircle.latest().recording.file);
-  const lines = await page.evaluate(() => window.encircle.latest().recording.lines);
   await page.click('#record');
   await until('stopped', () => page.evaluate(() => !window.encircle.latest().recording));
   const stopped = await until('the stop told', () => page.evaluate((f) => [...document.querySelectorAll('#messages *')].map((e) => e.textContent).find((t) => t.includes(`Recording stopped: ${f}`)), file));
