@@ -30,16 +30,6 @@ void bound_state(Eigen::Matrix<double, N, N>& p, Eigen::Matrix<double, N, 1>& x,
   if (!x.allFinite()) x.setZero();
 }
 
-// A coast: after kCoastSteps steps without a measurement (a camera that lost every marker, a radio that went
-// quiet), each further step keeps kCoastDecay of the estimated displacement (and, in the IMM, of its change). A
-// constant-velocity prediction would otherwise walk the estimate on for as long as the gap lasts, 2 m in 44 steps
-// at dusk, while the targets it stood for may have stopped or turned; with the decay the walk beyond the first
-// second is at most 9 steps' worth of the last displacement. The covariance still grows as at constant velocity,
-// so the loop's clearance keeps widening for what is not known. Ten steps (a second at the paper's rate) leave a
-// short dropout's prediction as it was: every scenario without cameras runs bit for bit as before.
-constexpr int kCoastSteps = 10;
-constexpr double kCoastDecay = 0.9;
-
 class KalmanEstimator final : public CenterEstimator {
  public:
   KalmanEstimator(const Gains& g, const Vec3& center, const Vec3& displacement);
@@ -59,7 +49,6 @@ class KalmanEstimator final : public CenterEstimator {
   Vec6 x_;   ///< [C_hat, h_hat]
   Mat6 p_;
   bool started_ = false;
-  int unmeasured_steps_ = 0;  ///< since the last correction, for the coast
 };
 
 }  // namespace encircle
