@@ -94,6 +94,9 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
   const double stay = 1.0 - g_.imm_switch_probability, leave = g_.imm_switch_probability;
   std::array<double, kModels> predicted_mu = mu_;
   if (started_) {
+    // The coast (kalman_estimator.h): the displacement and its change decay in every model alike.
+    if (unmeasured_steps_ >= kCoastSteps)
+      for (Vec9& x : x_) x.tail<6>() *= kCoastDecay;
     // Mixing: each model starts from the estimates of both, weighted by the chance it came from each.
     std::array<Vec9, kModels> x0;
     std::array<Mat9, kModels> p0;
@@ -160,6 +163,7 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
       p_ = p;
     }
   }
+  unmeasured_steps_ = corrected ? 0 : unmeasured_steps_ + 1;
   // Mode probabilities: mu_j proportional to c_j times the likelihood of psi under model j (the largest factored
   // out, so that neither underflows); without a measurement, the transition alone.
   double total = 0.0;

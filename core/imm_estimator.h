@@ -47,6 +47,7 @@ class ImmEstimator final : public CenterEstimator {
   std::array<Mat9, kModels> p_;
   std::array<double, kModels> mu_{};
   bool started_ = false;
+  int unmeasured_steps_ = 0;  ///< since the last correction, for the coast (kalman_estimator.h)
 };
 
 }  // namespace encircle

@@ -16,6 +16,7 @@ EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, 
                                     const CentreProjection& across) {
   psi_variance = psi_variance_or_gains(g_, psi_variance);
   if (started_) {
+    if (unmeasured_steps_ >= kCoastSteps) x_.tail<3>() *= kCoastDecay;  // the coast (kalman_estimator.h)
     // Predict: C(k) = C(k-1) + h(k-1), h(k) = h(k-1) + noise.
     x_.head<3>() += x_.tail<3>();
     const Mat3 pcc = p_.topLeftCorner<3, 3>(), pch = p_.topRightCorner<3, 3>(), phh = p_.bottomRightCorner<3, 3>();
@@ -42,10 +43,12 @@ EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, 
     const Mat6 a = Mat6::Identity() - k * h.transpose();
     p_ = (a * p_ * a.transpose() + r * k * k.transpose()).eval();
   };
-  if (measured && p12.allFinite() && std::isfinite(psi)) {
+  const bool corrected = measured && p12.allFinite() && std::isfinite(psi);
+  if (corrected) {
     correct(p12, psi, psi_variance);  // psi = p12^T C (9)
     if (across.usable()) correct(across.direction, across.value, across.variance);
   }
+  unmeasured_steps_ = corrected ? 0 : unmeasured_steps_ + 1;
   bound_state(p_, x_, g_.covariance_max);
   EstimatorStep out;
   out.center = x_.head<3>();

@@ -30,6 +30,19 @@ void bound_state(Eigen::Matrix<double, N, N>& p, Eigen::Matrix<double, N, 1>& x,
   if (!x.allFinite()) x.setZero();
 }
 
+// A coast: after kCoastSteps steps without a measurement (a camera that lost every marker, a group out of view),
+// each further step keeps kCoastDecay of the estimated displacement (and, in the IMM, of its change). A
+// constant-velocity prediction would otherwise walk the estimate on for as long as the gap lasts (at dusk 2 m from
+// the group, on a velocity learned from sparse steps), while the targets it stood for may have stopped or turned;
+// with the decay the walk beyond the first second is at most 9 steps' worth of the last displacement. The
+// covariance still grows as at constant velocity, so the loop's clearance keeps widening for what is not known.
+// Ten steps (a second at the paper's rate) leave a short dropout's prediction as it was: every suite scenario
+// without cameras runs bit for bit as before (docs/decisions.md, "Partial ranges"). The per-target tracks
+// (target_tracks.h) are this filter and coast only while the whole group is unseen: a pedestrian hidden behind
+// another walks on beside it (keep_velocity()), and its track's growing spread ends its use after about 4 s.
+constexpr int kCoastSteps = 10;
+constexpr double kCoastDecay = 0.9;
+
 class KalmanEstimator final : public CenterEstimator {
  public:
   KalmanEstimator(const Gains& g, const Vec3& center, const Vec3& displacement);
@@ -43,12 +56,15 @@ class KalmanEstimator final : public CenterEstimator {
   using Vec6 = Eigen::Matrix<double, 6, 1>;
   using Mat6 = Eigen::Matrix<double, 6, 6>;
   const Mat6& covariance() const { return p_; }
+  /// This step the filter's own target is not measured but others of its group are: no coast begins.
+  void keep_velocity() { unmeasured_steps_ = 0; }
 
  private:
   Gains g_;
   Vec6 x_;   ///< [C_hat, h_hat]
   Mat6 p_;
   bool started_ = false;
+  int unmeasured_steps_ = 0;  ///< since the last correction, for the coast
 };
 
 }  // namespace encircle

@@ -23,7 +23,9 @@ double TargetTracks::psi_variance(const Gains& g, double l1, double l2) {
 
 void TargetTracks::step(const Vec3& p12, const std::vector<double>& psi_j, const std::vector<double>& psi_var,
                         const std::vector<std::uint8_t>& ranged) {
+  const bool group_seen = std::any_of(ranged.begin(), ranged.end(), [](std::uint8_t r) { return r != 0; });
   for (std::size_t j = 0; j < filters_.size(); ++j) {
+    if (group_seen) filters_[j].keep_velocity();  // the coast is for a group unseen (kalman_estimator.h)
     const EstimatorStep s = filters_[j].step(p12, psi_j[j], ranged[j] != 0, psi_var[j]);
     positions_[j] = s.center;
     // The spread along the ground plane's worst direction.

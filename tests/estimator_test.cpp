@@ -7,6 +7,8 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
+#include <memory>
+
 namespace encircle {
 namespace {
 
@@ -95,6 +97,56 @@ TEST(KalmanEstimator, AFarCameraRangesErrorAtTheStartIsNotTakenForMotion) {
       // images.
       if (from_images) EXPECT_LT(fastest, 0.05) << choice_name(kind);
       else EXPECT_GT(fastest, 0.1) << choice_name(kind) << ": the case the test is for no longer arises";
+    }
+  }
+}
+
+TEST(KalmanEstimator, ALongCoastSlowsToRestAndAShortOneKeepsItsVelocity) {
+  // A walker at 0.05 m a step, measured for 300 steps, then not measured: for 9 steps (a dropout) and for 60 (a
+  // camera that lost every marker at dusk), then measured again.
+  Gains g;
+  for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
+    g.estimator = kind;
+    for (int gap : {9, 60}) {
+      std::unique_ptr<CenterEstimator> e;
+      if (kind == EstimatorKind::kalman) e = std::make_unique<KalmanEstimator>(g, Vec3(0, 0, 0.5), Vec3::Zero());
+      else e = std::make_unique<ImmEstimator>(g, Vec3(0, 0, 0.5), Vec3::Zero());
+      const Vec3 v(0.05, 0, 0);
+      Vec3 c(0, 0, 0.5);
+      EstimatorStep r;
+      int k = 0;
+      const auto measure = [&](bool measured) {
+        c += v;
+        const double th = 0.13 * k++;
+        const Vec3 p12(4 * std::cos(th), 4 * std::sin(th), 0);
+        r = e->step(p12, p12.dot(c), measured);
+      };
+      for (int i = 0; i < 300; ++i) measure(true);
+      const Vec3 seen_last = r.center;
+      // In the ground plane: z, which the agents at one height never measure, sits at covariance_max.
+      const auto planar = [&] { return r.covariance.topLeftCorner<2, 2>().trace(); };
+      const double variance_then = planar();
+      for (int i = 0; i < gap; ++i) measure(false);
+      const double walked = (r.center - seen_last).norm();
+      std::printf("%-6s gap %2d: walked %.3f m unseen, displacement at its end %.4f m/step, planar C variance %.2e -> %.2e m^2\n",
+                  std::string(choice_name(kind)).c_str(), gap, walked, r.displacement.norm(), variance_then,
+                  planar());
+      if (gap < kCoastSteps) {
+        // A dropout is predicted at the velocity estimated: as before the coast existed.
+        EXPECT_NEAR(r.displacement.norm(), 0.05, 0.002) << choice_name(kind);
+        EXPECT_NEAR(walked, 0.05 * gap, 0.02) << choice_name(kind);
+      } else {
+        // Constant velocity would walk 3 m; the coast stops within 10 + 9 steps' worth (0.95 m).
+        EXPECT_LT(walked, 0.96) << choice_name(kind);
+        EXPECT_GT(walked, 0.5) << choice_name(kind);
+        EXPECT_LT(r.displacement.norm(), 0.005) << choice_name(kind);
+      }
+      // What is not known is not forgotten: the centre's variance grows through the gap.
+      EXPECT_GT(planar(), variance_then) << choice_name(kind);
+      // Measured again, the velocity is learnt again and the estimate comes back to the walker.
+      for (int i = 0; i < 200; ++i) measure(true);
+      EXPECT_LT((r.center - c).norm(), 0.05) << choice_name(kind) << " gap " << gap;
+      EXPECT_NEAR(r.displacement.x(), 0.05, 0.005) << choice_name(kind) << " gap " << gap;
     }
   }
 }
