@@ -494,5 +494,33 @@ TEST(TargetTracks, ATargetRangedFromTurningDirectionsIsLocatedAndAHiddenOneIsLos
   EXPECT_GT(tracks.planar_std(1), TargetTracks::kLocatedStd);
 }
 
+TEST(TargetTracks, AHiddenTargetWalksOnBesideItsGroupAndAnUnseenGroupComesToRest) {
+  // The coast (kalman_estimator.h) is for a group out of view: a target hidden behind another while the rest of
+  // its group is ranged keeps its velocity, and only when no target is ranged do the tracks slow to rest.
+  Gains g;
+  TargetTracks tracks(g, 2, Vec3(0, 0, 0.5));
+  const Vec3 s0(1.0, -0.5, 0.5), s1(-0.7, 0.8, 0.5), v(0.02, 0.01, 0.0);  // both walk v a step
+  std::vector<double> psi(2), var(2, 0.01 * 0.01);
+  std::vector<std::uint8_t> ranged(2);
+  Vec3 seen_last;
+  for (int k = 0; k < 130; ++k) {
+    const double a = 0.13 * k;
+    const Vec3 p12(4.0 * std::cos(a), 4.0 * std::sin(a), 0.0);
+    psi = {p12.dot(s0 + k * v), p12.dot(s1 + k * v)};  // (8)
+    ranged = {k < 70, k < 40};                          // target 1 hidden from 40, the group unseen from 70
+    tracks.step(p12, psi, var, ranged);
+    if (k == 69) {
+      // 30 steps hidden: had its track coasted after 10 of them, it would lag its target by about 0.25 m.
+      EXPECT_LT((tracks.position(1) - (s1 + k * v)).head<2>().norm(), 0.05);
+      seen_last = tracks.position(0);
+    }
+  }
+  // 60 steps with the group unseen: at constant velocity the track would walk 60 |v| = 1.34 m; it walks about
+  // 10 + 9 steps' worth (0.43 m) and stops.
+  const double walked = (tracks.position(0) - seen_last).head<2>().norm();
+  EXPECT_GT(walked, 0.3);
+  EXPECT_LT(walked, 0.5);
+}
+
 }  // namespace
 }  // namespace encircle
