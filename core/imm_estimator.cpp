@@ -28,16 +28,6 @@ constexpr double kLeastModeProbability = 1e-6;
 // overflow.
 constexpr double kLargestEstimate = 1e7;
 
-// P <- F P F^T + Q over F's nonzeros alone (at most 15 of 81): the step's largest cost, a fifth of the dense
-// product.
-template <typename Entries>
-void predict_covariance(const Entries& f, const Mat9& p0, const Mat9& q, Mat9& out) {
-  Mat9 fp = Mat9::Zero();
-  for (const auto& [row, col, value] : f) fp.row(row) += value * p0.row(col);
-  out = q;
-  for (const auto& [row, col, value] : f) out.col(row) += value * fp.col(col);
-}
-
 }  // namespace
 
 ImmEstimator::ImmEstimator(const Gains& g, const Vec3& center, const Vec3& displacement) : g_(g) {
@@ -56,10 +46,6 @@ ImmEstimator::ImmEstimator(const Gains& g, const Vec3& center, const Vec3& displ
   }
   p_[kConstantVelocity].block<3, 3>(6, 6).setZero();  // its a is 0, known
   p_[kConstantAcceleration](8, 8) = 0.0;               // and a_z for both (set_models says why)
-  // The turn holds a at 0 and starts omega at 0 with ten steps' worth of its noise.
-  p_[kCoordinatedTurn].block<3, 3>(6, 6).setZero();
-  const double w = g.imm_turn_rate_noise * 10.0;
-  p_[kCoordinatedTurn](kTurnRate, kTurnRate) = w * w;
   mu_.fill(1.0 / static_cast<double>(kModels));
 }
 
@@ -95,12 +81,6 @@ void ImmEstimator::set_models() {
   f_[kConstantAcceleration](2, 8) = f_[kConstantAcceleration](5, 8) = 0.0;
   q_[kConstantAcceleration].row(8).setZero();
   q_[kConstantAcceleration].col(8).setZero();
-  // The coordinated turn: C(k) = C + h, h_xy(k) = R(omega) h_xy, omega(k) = omega + w, with a held at 0. Its
-  // transition depends on h and omega, so it is linearised about each step's mixed estimate (predict_turn); here
-  // only its noise: the constant-velocity model's on C and h, and omega's own.
-  f_[kCoordinatedTurn].setZero();
-  q_[kCoordinatedTurn] = q_[kConstantVelocity];
-  q_[kCoordinatedTurn](kTurnRate, kTurnRate) = g_.imm_turn_rate_noise * g_.imm_turn_rate_noise;
   for (int j = 0; j < kModels; ++j) {
     nonzeros_[j].clear();
     for (int r = 0; r < 9; ++r)
@@ -111,11 +91,10 @@ void ImmEstimator::set_models() {
 
 EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance,
                                  const CentreProjection& across) {
-  // A Markov switch: each model is left with imm_switch_probability a step, to each other model alike.
-  const double stay = 1.0 - g_.imm_switch_probability, leave = g_.imm_switch_probability / (kModels - 1);
+  const double stay = 1.0 - g_.imm_switch_probability, leave = g_.imm_switch_probability;
   std::array<double, kModels> predicted_mu = mu_;
   if (started_) {
-    // The coast (kalman_estimator.h): the displacement, its change and its turn decay in every model alike.
+    // The coast (kalman_estimator.h): the displacement and its change decay in every model alike.
     if (unmeasured_steps_ >= kCoastSteps)
       for (Vec9& x : x_) x.tail<6>() *= kCoastDecay;
     // Mixing: each model starts from the estimates of both, weighted by the chance it came from each.
@@ -139,12 +118,13 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
       }
     }
     for (int j = 0; j < kModels; ++j) {
-      if (j == kCoordinatedTurn) {
-        predict_turn(x0[j], p0[j]);
-        continue;
-      }
       x_[j] = f_[j] * x0[j];
-      predict_covariance(nonzeros_[j], p0[j], q_[j], p_[j]);
+      // F P F^T over F's nonzeros alone (9 or 15 of 81): the step's largest cost, a fifth of the dense product.
+      Mat9 fp = Mat9::Zero();
+      for (const auto& [row, col, value] : nonzeros_[j]) fp.row(row) += value * p0[j].row(col);
+      Mat9& out = p_[j];
+      out = q_[j];
+      for (const auto& [row, col, value] : nonzeros_[j]) out.col(row) += value * fp.col(col);
     }
   }
   started_ = true;
@@ -206,29 +186,11 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
   EstimatorStep out;
   out.center = x.head<3>();
   // h_hat(k), the predicted C(k+1) - C(k) the controller feeds forward: the displacement plus half the change of
-  // it under the acceleration model, as its transition moves C (the turn moves C by h itself).
-  out.displacement = x.segment<3>(3) + 0.5 * Vec3(x(6), x(7), 0.0);
+  // it under the acceleration model, as its transition moves C.
+  out.displacement = x.segment<3>(3) + 0.5 * x.tail<3>();
   out.covariance = p;
   out.trained = measured;
   return out;
-}
-
-void ImmEstimator::predict_turn(const Vec9& x0, const Mat9& p0) {
-  const double w = x0(kTurnRate), cw = std::cos(w), sw = std::sin(w), hx = x0(3), hy = x0(4);
-  Vec9& x = x_[kCoordinatedTurn];
-  x.setZero();
-  x.head<3>() = x0.head<3>() + x0.segment<3>(3);
-  x(3) = cw * hx - sw * hy;
-  x(4) = sw * hx + cw * hy;
-  x(5) = x0(5);
-  x(kTurnRate) = w;
-  // The Jacobian of that transition at x0 (an extended Kalman filter's prediction): h_xy's derivative along omega
-  // is R'(omega) h_xy.
-  const std::array<Entry, 14> f{{{0, 0, 1.0}, {0, 3, 1.0}, {1, 1, 1.0}, {1, 4, 1.0}, {2, 2, 1.0}, {2, 5, 1.0},
-                                 {3, 3, cw}, {3, 4, -sw}, {3, kTurnRate, -sw * hx - cw * hy},
-                                 {4, 3, sw}, {4, 4, cw}, {4, kTurnRate, cw * hx - sw * hy},
-                                 {5, 5, 1.0}, {kTurnRate, kTurnRate, 1.0}}};
-  predict_covariance(f, p0, q_[kCoordinatedTurn], p_[kCoordinatedTurn]);
 }
 
 }  // namespace encircle

@@ -238,33 +238,32 @@ TEST(ImmEstimator, AHeightTheAgentsNeverMeasureStaysBitForBit) {
   EXPECT_EQ(worst, 0.0);
 }
 
-TEST(ImmEstimator, TheTurnModelTakesOverInATurnAndGarbageLeavesAProbability) {
+TEST(ImmEstimator, TheAccelerationModelTakesOverInATurnAndGarbageLeavesAProbability) {
   Gains g;
   g.estimator = EstimatorKind::imm;
   ImmEstimator imm(g, Vec3(0, 0, 0.5), Vec3::Zero());
   KalmanEstimator kalman(g, Vec3(0, 0, 0.5), Vec3::Zero());
   Vec3 c(0, 0, 0.5), v(0.05, 0, 0);
-  double straight = 0.0, turning = 0.0, imm_error = 0.0, kalman_error = 0.0, turn_rate = 0.0;
+  double straight = 0.0, turning = 0.0, imm_error = 0.0, kalman_error = 0.0;
   for (int k = 0; k < 600; ++k) {
     if (k >= 300) v = Eigen::AngleAxisd(0.05, Vec3::UnitZ()) * v;  // a walker at 0.5 m/s turning round, 0.5 rad/s
     c += v;
     const double th = 0.13 * k;
     const Vec3 p12(4 * std::cos(th), 4 * std::sin(th), 0);
     const Vec3 from_imm = imm.step(p12, p12.dot(c), true).center, from_kalman = kalman.step(p12, p12.dot(c), true).center;
-    const double mu = imm.mode_probabilities()[ImmEstimator::kCoordinatedTurn];
+    const double mu = imm.mode_probabilities()[ImmEstimator::kConstantAcceleration];
     if (k >= 200 && k < 300) straight += mu / 100;
     if (k >= 400 && k < 500) {
       turning += mu / 100;
-      turn_rate += imm.turn_rate() / 100;
       imm_error += (from_imm - c).norm() / 100;
       kalman_error += (from_kalman - c).norm() / 100;
     }
   }
-  // Measured: MEASURED.
-  std::printf("coordinated-turn model's mean probability: straight %.3f, turning %.3f (turn rate %.4f rad a step); "
-              "error in the turn: imm %.4f m, kalman %.4f m\n", straight, turning, turn_rate, imm_error, kalman_error);
-  EXPECT_GT(turning, straight + 0.3);
-  EXPECT_NEAR(turn_rate, 0.05, 0.005);
+  // Measured: 0.382 straight (both models predict a straight walk exactly: the stationary mix of the two), 0.656
+  // turning; centre error in the turn 0.096 m (imm) against 0.142 m (kalman).
+  std::printf("constant-acceleration model's mean probability: straight %.3f, turning %.3f; error in the turn: imm "
+              "%.4f m, kalman %.4f m\n", straight, turning, imm_error, kalman_error);
+  EXPECT_GT(turning, straight + 0.15);
   EXPECT_LT(imm_error, 0.8 * kalman_error);
   // Non-finite or absurd input: the step is a prediction, the probabilities stay a distribution, nothing is NaN.
   const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
