@@ -188,7 +188,8 @@ TEST(CameraLoop, AtDuskTheKalmanFilterKeepsTheGroupFromTheBlindStart) {
   // camera-low-light, more than half the ranges missing. Before the filters took the tracks with their spread at the
   // blind start (docs/decisions.md, "Partial ranges"), the centre of whichever targets were ranged threw the Kalman
   // filter off when the subset changed, sure of itself: seed 16 mean AS 19.0 m, least clearance after step 50
-  // 0.185 m (9 steps under b); seed 10 1.50 m and 0.643 m. Now 0.975 m and 1.192 m; 0.550 m and 1.900 m.
+  // 0.185 m (9 steps under b); seed 10 1.50 m and 0.643 m. Then 0.975 m and 1.192 m; 0.550 m and 1.900 m; with the
+  // filters' coast (2026-12-23) 0.776 m and 1.740 m; 0.402 m and 1.903 m.
   const char* file = "scenarios/suite/camera-low-light.json";
   const double b = load_scenario(test::source_dir() + "/" + file).gains.b;
   for (int seed : {16, 10}) {
@@ -197,6 +198,21 @@ TEST(CameraLoop, AtDuskTheKalmanFilterKeepsTheGroupFromTheBlindStart) {
                 "%.3f m\n", seed, run.stats.as_error_mean(), run.stats.clearance_min_settled);
     EXPECT_LT(run.stats.as_error_mean(), 1.5) << seed;
     EXPECT_GT(run.stats.clearance_min_settled, b) << seed;
+  }
+}
+
+TEST(CameraLoop, AtDuskTheGroupsDiskKeepsTheAgentsOffTheTargetsNoCameraHasFoundYet) {
+  // At the blind start a target no camera has found has no place; the filters take it to be within the group's
+  // disk about C_hat and the agents go round it (docs/decisions.md, "Clearance from what is known"). Measured on
+  // camera-low-light seed 13 (2026-12-23), least clearance over the whole run: Kalman 0.867 m, IMM 0.867 m; without
+  // the disk both 0.548 m, and 12 of the 20 suite seeds came closer than b before step 50 against 6 with it.
+  const char* file = "scenarios/suite/camera-low-light.json";
+  const double b = load_scenario(test::source_dir() + "/" + file).gains.b;
+  for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
+    const CameraRun run = run_camera_scenario(file, kind, ControllerKind::paper, 13);
+    std::printf("camera-low-light, %s, paper controller, seed 13: least clearance %.3f m over the whole run\n",
+                choice_name(kind).c_str(), run.stats.clearance_min);
+    EXPECT_GT(run.stats.clearance_min, b) << choice_name(kind);
   }
 }
 
