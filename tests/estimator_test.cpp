@@ -108,9 +108,7 @@ TEST(KalmanEstimator, ALongCoastSlowsToRestAndAShortOneKeepsItsVelocity) {
   for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
     g.estimator = kind;
     for (int gap : {9, 60}) {
-      std::unique_ptr<CenterEstimator> e;
-      if (kind == EstimatorKind::kalman) e = std::make_unique<KalmanEstimator>(g, Vec3(0, 0, 0.5), Vec3::Zero());
-      else e = std::make_unique<ImmEstimator>(g, Vec3(0, 0, 0.5), Vec3::Zero());
+      const std::unique_ptr<CenterEstimator> e = make_estimator(g, Vec3(0, 0, 0.5), Vec3::Zero());
       const Vec3 v(0.05, 0, 0);
       Vec3 c(0, 0, 0.5);
       EstimatorStep r;
