@@ -308,6 +308,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // did not. With a target neither ranged nor located there is no requirement: the radius is held.
   bool requirement_known = measured;
   sample_.clear();
+  sample_.step = f.k - age;
   sample_.agents = x_then;
   for (std::size_t j = 0; j < m && requirement_known; ++j) {
     if (ranged_[j]) {
@@ -323,7 +324,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   }
   double radius;
   if (requirement_known) {
-    radius = radius_.update(sample_, est.center, h);  // (19)
+    radius = radius_.update(sample_, est.center, h, 1 + age);  // (19)
     out.radius_requirement = radius_.requirement();
   } else {
     out.radius_requirement = last_.radius_requirement;
@@ -376,9 +377,12 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // How far a target may step before k + 1, for each step since the ranges' own: the speed limit the loop was
   // told, or else the largest step seen lately; before any step is seen nothing bounds it, and b is not claimed.
   const bool step_bounded = gains_.target_max_step > 0.0 || radius_.target_steps_seen() > 0;
-  const double target_step =
+  double target_step =
       static_cast<double>(1 + age) *
       (gains_.target_max_step > 0.0 ? gains_.target_max_step : radius_.recent_target_step());
+  // Ranges some steps old: how far a target was seen to move over as many steps, where that was measured.
+  if (gains_.target_max_step <= 0.0 && age > 0)
+    if (const double seen = radius_.lookahead_target_step(1 + age); seen < target_step) target_step = seen;
   // Without a requirement the radius rule has no places; the guard still keeps b from every target that has one
   // (docs/decisions.md, "Clearance from what is known"): a blind start flies the agents across a group they see
   // in part.

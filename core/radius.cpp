@@ -98,6 +98,23 @@ double reading(const Readings& r, MirrorReading mirror) {
 
 }  // namespace
 
+double largest_target_displacement(const RequirementSample& now, const RequirementSample& then, const Vec3& c) {
+  const Geometry g_now(now.agents[0], now.agents[1], c), g_then(then.agents[0], then.agents[1], c);
+  double largest = 0.0;
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < now.ranges.size(); ++i) {
+    for (; n < then.target.size() && then.target[n] < now.target[i]; ++n) {}
+    if (n == then.target.size() || then.target[n] != now.target[i]) continue;
+    const Readings r = g_now.readings(now.ranges[i][0], now.ranges[i][1]);
+    const Readings p = g_then.readings(then.ranges[n][0], then.ranges[n][1]);
+    double best = std::numeric_limits<double>::infinity();
+    for (int a = 0; a < 2; ++a)
+      for (int b = 0; b < 2; ++b) best = std::min(best, (r.at[a] - p.at[b]).squaredNorm());
+    largest = std::max(largest, std::sqrt(best));
+  }
+  return largest;
+}
+
 PresentRequirement present_requirement(const RequirementSample& now, const Vec3& c, const RequirementSample* before,
                                        const Vec3& c_before, MirrorReading mirror, double target_step_max,
                                        std::vector<TargetPlace>* places) {
@@ -205,6 +222,14 @@ void RadiusRule::set_gains(const Gains& g) {
   if (relevel && started_) radius_ = level_ + g_.b;
 }
 
+double RadiusRule::lookahead_target_step(int lookahead) const {
+  double largest = std::numeric_limits<double>::quiet_NaN();
+  // A span longer than asked bounds the shorter one too (a target's displacement over it), a shorter one does not.
+  for (const Lookahead& l : lookahead_)
+    if (l.steps >= lookahead && !(l.displacement <= largest)) largest = l.displacement;
+  return largest;
+}
+
 const RequirementSample& RadiusRule::kept(int age) const {
   const int n = static_cast<int>(samples_.size());
   return samples_[static_cast<std::size_t>((newest_ - age + n) % n)];
@@ -216,7 +241,7 @@ double RadiusRule::level_for(double requirement) const {
   return std::max(0.0, std::ceil((requirement - 1e-9) / q)) * q;
 }
 
-double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const Vec3& h) {
+double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const Vec3& h, int lookahead) {
   const MirrorReading mirror = g_.conservative_mirror ? MirrorReading::larger : MirrorReading::paper;
   // Where the centre was `age` steps ago, by the present estimate.
   const auto then = [&](int age) { return Vec3(c - static_cast<double>(age) * h); };
@@ -233,6 +258,14 @@ double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const 
   put_in_window(growth_, growth_at_, growth_max_, growth);
   put_in_window(steps_, growth_at_, step_max_, present.target_step);
   if (present.target_step_seen) ++steps_seen_;
+  Lookahead& span = lookahead_[static_cast<std::size_t>(growth_at_)];
+  span = {};
+  if (lookahead > 1)
+    for (int age = 1; age < count_; ++age)
+      if (const RequirementSample& then = kept(age); sample.step - then.step >= lookahead) {
+        span = {lookahead, largest_target_displacement(sample, then, c)};
+        break;
+      }
   growth_at_ = (growth_at_ + 1) % kGrowthWindow;
   const double wanted = level_for(requirement + g_.radius_lead * growth_max_);
   if (!started_) {

@@ -18,6 +18,7 @@ double target_distance_from_center(const Vec3& x1, const Vec3& x2, const Vec3& c
 /// later, better estimate of the centre: where the agents were when they ranged, the ranges of every target both
 /// agents ranged, and the hidden targets' track positions with their margins.
 struct RequirementSample {
+  std::int64_t step = 0;                      ///< k of the ranges (k - range_age of the frame)
   std::array<Vec3, 2> agents{Vec3::Zero(), Vec3::Zero()};
   std::vector<std::uint32_t> target;          ///< j of each target both agents ranged, increasing
   std::vector<std::array<double, 2>> ranges;  ///< and its (l_1j, l_2j)
@@ -56,6 +57,11 @@ PresentRequirement present_requirement(const RequirementSample& now, const Vec3&
                                        MirrorReading mirror, double target_step_max,
                                        std::vector<TargetPlace>* places = nullptr);
 
+/// The largest planar displacement of a target both samples ranged, each at its pair of images nearest each other
+/// (the one way it can have moved from `then` to `now`), its height taken as C_hat's; 0 with no target in common.
+double largest_target_displacement(const RequirementSample& now, const RequirementSample& then,
+                                   const Vec3& center_estimate);
+
 /// R{.}: quantised ceiling with hysteresis.
 /// Decision (rounding): rounding to the nearest level lets a target sit closer than b to the circle, so r rises
 /// at once to ceil(D / q) q + b and falls only when D has stayed radius_fall_margin below the next lower level
@@ -81,14 +87,23 @@ class RadiusRule {
   explicit RadiusRule(const Gains& g);
   void set_gains(const Gains& g);
 
-  /// r(k) for this step's sample, seen from C_hat of the ranges' step, moving `displacement` a step.
-  double update(const RequirementSample& sample, const Vec3& center_estimate, const Vec3& displacement);
+  /// r(k) for this step's sample, seen from C_hat of the ranges' step, moving `displacement` a step. `lookahead`:
+  /// how many steps after the sample's the clearance guard must bound the targets for (1 + the ranges' age).
+  double update(const RequirementSample& sample, const Vec3& center_estimate, const Vec3& displacement,
+                int lookahead = 1);
   /// D = max_j d_j of the last update.
   double requirement() const { return requirement_; }
   /// Where each target could be at the last update's ranges (the clearance guard's input).
   const std::vector<TargetPlace>& places() const { return places_; }
   /// The largest target step seen over the last kGrowthWindow updates [m].
   double recent_target_step() const { return step_max_; }
+  /// Decision (a camera's latency, docs/decisions.md): the largest displacement of a target over at least
+  /// `lookahead` steps seen over the last kGrowthWindow updates, measured between samples that many steps apart;
+  /// NaN when none was. The step between two fixes is mostly their error (0.2-0.5 m a step of targets walking
+  /// 0.005 m on the paper camera scenario, with the agents on either side of the group); lookahead times it counts
+  /// that error once per step of the image's age, and three steps of age flew the agents out of the cameras' reach.
+  /// Measured over the span itself, the fixes' error counts once.
+  double lookahead_target_step(int lookahead) const;
   /// How many updates have measured a target's step (a target ranged on two consecutive updates).
   std::int64_t target_steps_seen() const { return steps_seen_; }
   /// Raise r to at least `radius` now, quantised upwards as a rise of (19) is, and hold it as any rise.
@@ -121,6 +136,11 @@ class RadiusRule {
   double growth_max_ = 0.0;  ///< the ring's largest entry, scanned again only when that entry leaves it
   std::array<double, kGrowthWindow> steps_{};  ///< ring of recent largest target steps, beside growth_
   double step_max_ = 0.0;
+  struct Lookahead {
+    int steps = 0;  ///< the span it was measured over is at least this; 0: empty
+    double displacement = 0.0;
+  };
+  std::array<Lookahead, kGrowthWindow> lookahead_{};  ///< beside growth_, for lookaheads beyond one step
   std::int64_t steps_seen_ = 0;
   std::vector<TargetPlace> places_;
   int changes_ = 0;

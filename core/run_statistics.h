@@ -56,9 +56,11 @@ struct RunStatistics {
   double agent_error_mean() const { return settled_steps ? agent_error_sum / settled_steps : 0.0; }
 };
 
-/// How measured ranges compare with the truth (simulated runs): the share missing, and quantiles of the relative
-/// error |l_ij - |x_i - s_j|| / |x_i - s_j| from a histogram of 0.01 % bins up to 100 % (constant memory at any
-/// run length; a quantile is exact to the bin).
+/// How measured ranges compare with the truth (simulated runs, rigs with a truth): the share missing, and quantiles
+/// of the relative error |l_ij - |x_i - s_j|| / |x_i - s_j| from a histogram of 0.01 % bins up to 100 % (constant
+/// memory at any run length; a quantile is exact to the bin). Ranges range_age steps old are compared with the
+/// truth of their own step, the one the frame says they are of: a camera's latency is not counted as range error,
+/// a wrong guess of it is.
 struct RangeStatistics {
   static constexpr int kBins = 10'000;
   static constexpr double kBinWidth = 1e-4;
@@ -66,7 +68,16 @@ struct RangeStatistics {
   std::array<std::int64_t, kBins + 1> histogram{};  ///< the last bin: 100 % and more
 
   void add(const Frame& f) {
+    Truth& now = past_[static_cast<std::size_t>(f.k) % past_.size()];
+    now.k = f.has_truth ? f.k : -1;
+    if (f.has_truth) {
+      now.agents = f.agents_true;
+      now.targets.assign(f.targets_true.begin(), f.targets_true.end());
+    }
     if (!f.has_truth) return;
+    const std::int64_t then_k = f.k - f.range_age;
+    const Truth& then = past_[static_cast<std::size_t>(std::max<std::int64_t>(then_k, 0)) % past_.size()];
+    const bool then_known = f.range_age >= 0 && f.range_age <= kMaxRangeAge && then_k >= 0 && then.k == then_k;
     const std::size_t m = f.target_count();
     for (int i = 0; i < 2; ++i)
       for (std::size_t j = 0; j < m && j < f.targets_true.size(); ++j) {
@@ -74,7 +85,8 @@ struct RangeStatistics {
           ++missing;
           continue;
         }
-        const double truth = (f.agents_true[i] - f.targets_true[j]).norm();
+        if (!then_known || j >= then.targets.size()) continue;
+        const double truth = (then.agents[static_cast<std::size_t>(i)] - then.targets[j]).norm();
         if (!(truth > 0)) continue;
         const double relative = std::abs(f.range(i, j) - truth) / truth;
         ++measured;
@@ -91,6 +103,14 @@ struct RangeStatistics {
       if ((seen += histogram[static_cast<std::size_t>(b)]) >= std::max<std::int64_t>(wanted, 1)) return (b + 1) * kBinWidth;
     return (kBins + 1) * kBinWidth;
   }
+
+ private:
+  struct Truth {
+    std::int64_t k = -1;  ///< the step this is the truth of; -1: none
+    std::array<Vec3, 2> agents{Vec3::Zero(), Vec3::Zero()};
+    std::vector<Vec3> targets;
+  };
+  std::array<Truth, kMaxRangeAge + 1> past_;
 };
 
 }  // namespace encircle

@@ -150,6 +150,37 @@ TEST(CameraLoop, ThePaperScenarioClosesTheLoopOnRenderedImages) {
   }
 }
 
+TEST(CameraLoop, ImagesThreeStepsLateAreRangedAtTheirOwnStepAndStillCloseTheLoop) {
+  // A Tello's stream reaches the loop 0.1-0.3 s after the image was taken: paper-camera with the ranges of each
+  // image three steps late. The loop pairs them with the agents of their step, and the clearance guard bounds
+  // the targets over those steps by their displacement seen over as many (docs/decisions.md, "Latency"). Before
+  // it multiplied the fix-to-fix step by four, and that step is mostly the fixes' error (0.2-0.5 m with the
+  // targets walking 0.005 m): no circle was clear, and the agents were steered out of the cameras' reach and
+  // back. Measured 2026-12-23, the paper's estimator: mean AS 1.221 m, 77 measured steps of 300, 62.8 % of the
+  // ranges missing, now 0.130 m, 250, 18.5 %; the Kalman filter 0.629 m, 102, 55.2 %, now 0.057 m, 269, 18.2 %.
+  Scenario s = load_scenario(test::source_dir() + "/scenarios/paper-camera.json");
+  s.camera->latency_steps = 3;
+  for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman}) {
+    s.gains.estimator = e;
+    CameraRun run;
+    run.stats = test::run_closed_loop(s, s.steps, [&](const Frame& f, const StepResult& r) {
+      run.ranges.add(f);
+      run.steps_closer_than_b += r.has(kClearanceUnderB);
+    });
+    std::printf("paper-camera three steps late, %s: range error median %.2f %%, missing %.1f %%, %lld measured steps, "
+                "mean AS %.3f m, least clearance %.3f m\n", choice_name(e).c_str(),
+                100 * run.ranges.relative_error_quantile(0.5), 100 * run.ranges.missing_share(),
+                static_cast<long long>(run.stats.measured_steps), run.stats.as_error_mean(), run.stats.clearance_min);
+    // Compared with the truth of the image's own step (RangeStatistics): as good as without the latency.
+    EXPECT_LT(run.ranges.relative_error_quantile(0.5), 0.01);
+    EXPECT_LE(run.ranges.missing_share(), 0.25);
+    EXPECT_GT(run.stats.measured_steps, 200);
+    EXPECT_LT(run.stats.as_error_mean(), 0.2);  // after step 50; without the latency 0.094 and 0.044 m (suite)
+    EXPECT_EQ(run.steps_closer_than_b, 0);
+    EXPECT_GE(run.stats.clearance_min, s.gains.b);
+  }
+}
+
 TEST(CameraLoop, ARealPedestrianGroupIsEncircledOnRenderedImages) {
   // Three pedestrians of UCY students003 carrying marker cubes. Walking side by side one hides another for long
   // stretches: the loop measures the centre on those steps from the targets' tracks (docs/decisions.md, "Partial

@@ -293,6 +293,45 @@ TEST(RadiusRule, AShorterOrLongerHoldSetLiveKeepsTheNewestSamples) {
   EXPECT_NEAR(feed(rule, 1.0), 1.9, 1e-12);
 }
 
+/// The sample of step k with one target at `s`, ranged exactly by agents on a line 3 m from it (its mirror image
+/// across their line is 6 m away, so the nearest pair of images is the target's own).
+RequirementSample ranged_at(std::int64_t k, const Vec3& s) {
+  RequirementSample sample;
+  sample.step = k;
+  sample.agents = {Vec3(-3, 3, 0.5), Vec3(3, 3, 0.5)};
+  sample.target = {0};
+  sample.ranges = {{(sample.agents[0] - s).norm(), (sample.agents[1] - s).norm()}};
+  return sample;
+}
+
+TEST(RadiusRule, OldRangesBoundATargetByItsDisplacementOverTheirAgeNotByAgeTimesOneFixsError) {
+  Gains g;
+  // A still target whose fix wanders 0.2 m from it (a camera's range error): fix to fix it seems to step 0.37 m,
+  // and four steps of that would be 1.5 m.
+  RadiusRule still(g);
+  for (std::int64_t k = 0; k < 40; ++k) {
+    const double angle = 2.4 * static_cast<double>(k);
+    still.update(ranged_at(k, Vec3(0.2 * std::cos(angle), 0.2 * std::sin(angle), 0.5)), Vec3(0, 0, 0.5),
+                 Vec3::Zero(), 4);
+  }
+  EXPECT_NEAR(still.recent_target_step(), 0.4 * std::sin(1.2), 1e-6);
+  EXPECT_LE(still.lookahead_target_step(4), 0.4 + 1e-9);
+  // A target walking 0.1 m a step with exact fixes: four steps are 0.4 m, seen as such.
+  RadiusRule walking(g);
+  for (std::int64_t k = 0; k < 40; ++k)
+    walking.update(ranged_at(k, Vec3(0.1 * static_cast<double>(k), 0, 0.5)), Vec3(0, 0, 0.5), Vec3::Zero(), 4);
+  EXPECT_NEAR(walking.recent_target_step(), 0.1, 1e-6);
+  EXPECT_NEAR(walking.lookahead_target_step(4), 0.4, 1e-6);
+  // A span of four bounds three steps as well, not five.
+  EXPECT_NEAR(walking.lookahead_target_step(3), 0.4, 1e-6);
+  EXPECT_TRUE(std::isnan(walking.lookahead_target_step(5)));
+  // Steps without ranges in between: the span is measured from the newest sample at least four steps older.
+  RadiusRule gaps(g);
+  for (std::int64_t k : {0, 1, 2, 6, 7})
+    gaps.update(ranged_at(k, Vec3(0.1 * static_cast<double>(k), 0, 0.5)), Vec3(0, 0, 0.5), Vec3::Zero(), 4);
+  EXPECT_NEAR(gaps.lookahead_target_step(4), 0.5, 1e-6);  // from step 2 to step 7
+}
+
 TEST(RadiusRule, ClearanceNeverBelowBForTheFarthestTarget) {
   Gains g;
   RadiusRule rule(g);
