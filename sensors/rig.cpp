@@ -37,7 +37,7 @@ bool stream_url_ok(const std::string& url, std::string& why) {
 
 CameraSpec parse_camera(const json& j, const std::string& path, const std::filesystem::path& base, std::size_t targets) {
   const Object o(j, path, {"agents", "dictionary", "marker_size", "marker_ids", "carrier_size", "displacements",
-                                  "frame_timeout", "latency"});
+                                  "frame_timeout", "latency", "truth"});
   CameraSpec c;
   const json& agents = json_read::array(o.at("agents"), o.path("agents"), 2, 2);
   for (std::size_t i = 0; i < 2; ++i) {
@@ -90,6 +90,13 @@ CameraSpec parse_camera(const json& j, const std::string& path, const std::files
     throw Error(o.path("displacements"), "\"" + c.displacements + "\" is not \"commands\" or \"pose_stream\"");
   c.frame_timeout = o.number_in("frame_timeout", c.frame_timeout, 0.01, 60.0);
   c.latency = o.number_in("latency", 0.0, 0.0, 5.0);
+  c.truth = o.string("truth", "");
+  if (!c.truth.empty() && c.truth != "pose_stream")
+    throw Error(o.path("truth"), "\"" + c.truth.substr(0, 80) + "\" is not \"pose_stream\" (or leave it out: no truth)");
+  // The truth measures the agents too: from the same stream, so that both are of one clock.
+  if (!c.truth.empty() && c.displacements != "pose_stream")
+    throw Error(o.path("truth"), "the targets' truth comes from the pose stream, so the agents must as well "
+                                 "(\"displacements\": \"pose_stream\")");
   return c;
 }
 

@@ -41,6 +41,10 @@ struct CameraSpec {
   /// Devices and streams: an image is ready this long after it was taken [s] (exposure, encoding, network,
   /// decoding). It tells which step an image shows; the two cameras' images of one step are ranged together.
   double latency = 0.0;
+  /// "pose_stream": the pose stream also carries each target's pose, under its name in "targets" (a motion-capture
+  /// system watching the group, or the stand-in). It is the truth the run is measured against (range error, AS
+  /// error, clearance), never what the loop is given. Empty: no truth.
+  std::string truth;
 };
 
 struct Rig {

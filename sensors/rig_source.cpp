@@ -32,7 +32,9 @@ RigSource::RigSource(const Rig& rig) : rig_(rig) {
     PoseStreamConfig config;
     config.agents[0] = rig_.agent_bodies[0];
     config.agents[1] = rig_.agent_bodies[1];
-    config.targets = rig_.type == Rig::Type::pose_stream ? rig_.target_bodies : std::vector<std::string>{};
+    // A camera rig's pose stream carries the agents, and the targets only as the truth (camera.truth).
+    const bool targets_in_stream = rig_.type == Rig::Type::pose_stream || !rig_.camera.truth.empty();
+    config.targets = targets_in_stream ? rig_.target_bodies : std::vector<std::string>{};
     config.dt = rig_.dt;
     config.max_gap = rig_.max_gap;
     config.silence_timeout = rig_.silence_timeout;
@@ -40,8 +42,10 @@ RigSource::RigSource(const Rig& rig) : rig_(rig) {
     config.seed = rig_.seed;
     poses_ = std::make_unique<PoseStreamSource>(config);
     for (const PoseFileSpec& f : rig_.files) {
-      if (rig_.type == Rig::Type::camera && f.body != rig_.agent_bodies[0] && f.body != rig_.agent_bodies[1])
-        throw RigError("files." + f.body + ": a camera rig's pose files are the agents' own");
+      if (rig_.type == Rig::Type::camera && rig_.camera.truth.empty() && f.body != rig_.agent_bodies[0] &&
+          f.body != rig_.agent_bodies[1])
+        throw RigError("files." + f.body + ": a camera rig's pose files are the agents' own (or the targets' with "
+                       "\"camera\": {\"truth\": \"pose_stream\"})");
       try {
         const Trajectory tr = load_tum(f.path);
         poses_->preload(f.body, tr.t, tr.p, f.time_offset);
@@ -90,6 +94,12 @@ const Frame& RigSource::frame() const {
   const Frame& p = poses_->frame();
   merged_.agents = p.agents;
   merged_.displacements = p.displacements;
+  // The truth, when the stream has it (camera.truth); the ranges stay the cameras'.
+  merged_.has_truth = p.has_truth;
+  merged_.agents_true = p.agents_true;
+  merged_.targets_true = p.targets_true;
+  merged_.center_true = p.center_true;
+  merged_.center_displacement_true = p.center_displacement_true;
   return merged_;
 }
 

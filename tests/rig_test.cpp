@@ -262,7 +262,8 @@ unsigned short free_udp_port_pair() {
 TEST(LiveCameraRig, TheStandInsH264StreamsCloseTheLoop) {
   // encircle stand-in renders each agent's view and streams it as H.264 over UDP, as a Tello does; the shipped
   // rig ranges the markers in the two streams, takes the agents' positions from the stand-in's poses and sends
-  // the commands back. 150 steps in real time (15 s).
+  // the commands back. 200 steps in real time (20 s). The stand-in's target poses are the rig's truth
+  // (camera.truth), so the run is measured as a simulated one is.
 #if defined(__SANITIZE_ADDRESS__)
   // GStreamer keeps GLib allocations to the end of the process, which LeakSanitizer reports as leaks of the
   // stand-in (checked: a 20-image H.264 writer alone exits with 16 kB "leaked" from g_malloc).
@@ -290,8 +291,8 @@ TEST(LiveCameraRig, TheStandInsH264StreamsCloseTheLoop) {
     std::ofstream(dir / "rig.json") << rig.dump();
     r = test::shell(bin + " stand-in --scenario " + scenario + " --poses 127.0.0.1:" + std::to_string(poses) +
                     " --commands 127.0.0.1:" + std::to_string(commands) + " --cameras 127.0.0.1:" +
-                    std::to_string(cameras) + " --steps 150 --timeout 60 > " + (dir / "world.json").string() + " & " +
-                    bin + " run --rig " + (dir / "rig.json").string() + " --steps 150 --summary --out " +
+                    std::to_string(cameras) + " --steps 200 --timeout 60 > " + (dir / "world.json").string() + " & " +
+                    bin + " run --rig " + (dir / "rig.json").string() + " --steps 200 --summary --out " +
                     (dir / "run.jsonl").string() + "; wait");
     if (r.err.find("cannot listen") == std::string::npos) break;  // a port was taken in between: new ones
   }
@@ -301,15 +302,26 @@ TEST(LiveCameraRig, TheStandInsH264StreamsCloseTheLoop) {
   const json world = json::parse(world_file);
   const json& cameras = live["source_status"]["cameras"];
   const double share = cameras["sightings"].get<double>() / (3.0 * std::max(1.0, cameras["frames"].get<double>()));
-  std::printf("camera loop over H.264: %d images sent, %d ranged, %.0f %% of sightings, %d corrected steps, least "
+  const auto number = [&](const char* key) { return live.contains(key) && live[key].is_number() ? live[key].get<double>() : NAN; };
+  std::printf("camera loop over H.264: %d images sent, %d ranged, %.0f %% of sightings, %d corrected steps, range "
+              "error median %.2f %% (95 %%: %.2f %%), %.0f %% missing, mean AS %.3f m, %.1f steps a second, least "
               "clearance %.3f m, %d stream breaks\n",
               world["camera_images_sent"].get<int>(), cameras["frames"].get<int>(), 100 * share,
-              live["measured_steps"].get<int>(), world["clearance_min"].get<double>(), cameras["stream_breaks"].get<int>());
-  EXPECT_EQ(world["steps"], 150);
-  EXPECT_GE(world["camera_images_sent"].get<int>(), 300);  // both cameras, every step, and while waiting
-  EXPECT_GT(cameras["frames"].get<int>(), 200);            // the rig decoded and ranged them
-  EXPECT_GT(cameras["sightings"].get<int>(), 100);
+              live["measured_steps"].get<int>(), 100 * number("range_error_median"),
+              100 * number("range_error_p95"), 100 * number("ranges_missing_share"),
+              live["as_error_mean"].get<double>(), live["steps_per_second"].get<double>(),
+              world["clearance_min"].get<double>(), cameras["stream_breaks"].get<int>());
+  EXPECT_EQ(world["steps"], 200);
+  EXPECT_GE(world["camera_images_sent"].get<int>(), 400);  // both cameras, every step, and while waiting
+  EXPECT_GT(cameras["frames"].get<int>(), 300);            // the rig decoded and ranged them
+  EXPECT_GT(cameras["sightings"].get<int>(), 300);          // of 1200 possible; 72-80 % measured
   EXPECT_GT(live["measured_steps"].get<int>(), 0);
+  // Measured against the stand-in's truth, at the step each image shows.
+  EXPECT_TRUE(live["errors_from_truth"].get<bool>());
+  EXPECT_LT(number("range_error_median"), 0.02);
+  // The loop keeps its rate (10 steps a second; the waits for the first poses and images included): a stream that
+  // stalled it would show here.
+  EXPECT_GT(number("steps_per_second"), 5.0);
   // The log says how old each step's ranges were: the stream's latency, matched to the agents' positions.
   int aged = 0;
   std::ifstream log(dir / "run.jsonl");
@@ -318,13 +330,14 @@ TEST(LiveCameraRig, TheStandInsH264StreamsCloseTheLoop) {
     if (line.is_object() && line.value("type", "") == "frame" && line.value("range_age", 0) > 0) ++aged;
   }
   EXPECT_GT(aged, 100);
-  // How well the loop closes over the streams is printed, not asserted (issue 16). The sightings asserted above
-  // failed 2 runs in 6 on 2026-12-21 (64 and 88: a loaded machine read the images a step later than the rig's
-  // latency says, and at the start, where the agents cross 2 m a step, the wrong pairing threw C_hat away). Since
-  // the loop pairs a live camera's ranges with the step that fits the targets (docs/decisions.md, "An age that is
-  // a guess"), 2026-12-22: idle 56-64 % of the sightings, with four busy loops on the two cores 53-62 % (473
-  // sightings or more, 7 runs). Clearance is not asserted: at the start a target seen by one agent only has no place, and the loop says
-  // so (clearance_not_assured) without yet acting on the one range it has.
+  // The AS error and clearance are printed, not asserted: they depend on how late a loaded machine reads the
+  // images. The sightings asserted above failed 2 runs in 6 on 2026-12-21 (64 and 88: the images read a step later
+  // than the rig's latency says, and a wrong pairing at the start threw C_hat away), until the loop paired a live
+  // camera's ranges with the step that fits the targets (docs/decisions.md, "An age that is a guess"). Measured
+  // 2026-12-23, 200 steps, since the guard bounds the targets over the images' age by their displacement seen
+  // over as many steps: idle (6 runs) 77-80 % of the sightings, range error median 0.51-0.55 %, mean AS
+  // 0.078-0.099 m, 8.1-8.3 steps a second; with four busy loops on the two cores (3 runs) 72-75 %, 1.16-1.25 %,
+  // 0.40-1.07 m, 7.0-7.1 steps a second; least clearance 0.95-1.42 m.
   std::filesystem::remove_all(dir);
 }
 
@@ -460,6 +473,13 @@ TEST(CameraRigFile, StreamsAndCarriersAreCheckedAndNamed) {
       {[](json& j) { j["camera"]["marker_ids"] = {json::array(), 1}; }, "camera.marker_ids[0]: expected 1..6 entries"},
       {[](json& j) { j["camera"]["carrier_size"] = 0.1; }, "camera.carrier_size: a carrier of 0.1 m cannot hold a marker of 0.2 m"},
       {[](json& j) { j["camera"]["latency"] = -1; }, "camera.latency"},
+      {[](json& j) { j["camera"]["truth"] = "mocap"; }, "camera.truth: \"mocap\" is not \"pose_stream\""},
+      {[](json& j) { j["camera"]["truth"] = "pose_stream"; },
+       "camera.truth: the targets' truth comes from the pose stream, so the agents must as well"},
+      {[](json& j) {
+         j["camera"]["truth"] = j["camera"]["displacements"] = "pose_stream";
+         j["listen"] = "127.0.0.1:0";
+       }, "parsed, reach: "},
       {[](json& j) { j["camera"]["agents"][1]["stream"] = "rtsp://192.168.10.1/cam"; }, "parsed, reach: reads a camera stream from 192.168.10.1"},
       {[](json& j) { j["camera"]["agents"][0]["stream"] = "udp://@:11111"; }, "parsed, reach: listens for a camera stream on every address"},
   };
