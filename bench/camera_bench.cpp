@@ -66,6 +66,42 @@ void DecodeDetectAndRange(benchmark::State& state) {
 }
 BENCHMARK(DecodeDetectAndRange)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+/// A rig that names the wrong dictionary looks for the markers among the other families (CameraSource, at most
+/// once per 50 steps): the cost of one such look, decoding included, against DecodeDetectAndRange.
+void DecodeAndLookForAnotherDictionary(benchmark::State& state) {
+  cv::setNumThreads(1);
+  cv::VideoCapture capture(video());
+  const encircle::MarkerRanger ranger(cv::aruco::DICT_5X5_50, 0.3, {kCamera, cv::Mat::zeros(1, 5, CV_64F), cv::Size()});
+  cv::Mat image;
+  std::size_t named = 0;
+  for (auto _ : state) {
+    if (!capture.read(image)) {
+      capture.set(cv::CAP_PROP_POS_FRAMES, 0);
+      capture.read(image);
+    }
+    named += !ranger.other_dictionary(image).empty();
+  }
+  state.counters["named_share"] = static_cast<double>(named) / static_cast<double>(state.iterations());
+}
+BENCHMARK(DecodeAndLookForAnotherDictionary)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// The dearest look: squares that are no marker of any family (plain black squares on white cards), so that all
+/// eight families are tried.
+void LookForAnotherDictionaryAmongPlainSquares(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const encircle::MarkerRanger ranger(cv::aruco::DICT_5X5_50, 0.3, {kCamera, cv::Mat::zeros(1, 5, CV_64F), cv::Size()});
+  cv::Mat image(480, 640, CV_8UC1, cv::Scalar(110));
+  for (int c = 0; c < 3; ++c) {
+    const cv::Point at(60 + 200 * c, 160);
+    cv::rectangle(image, cv::Rect(at, cv::Size(150, 150)), cv::Scalar(235), cv::FILLED);
+    cv::rectangle(image, cv::Rect(at + cv::Point(25, 25), cv::Size(100, 100)), cv::Scalar(20), cv::FILLED);
+  }
+  std::size_t named = 0;
+  for (auto _ : state) named += !ranger.other_dictionary(image).empty();
+  state.counters["named_share"] = static_cast<double>(named) / static_cast<double>(state.iterations());
+}
+BENCHMARK(LookForAnotherDictionaryAmongPlainSquares)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 /// What MarkerRanger did before its corners came from the edges: cv::aruco's own sub-pixel corner step.
 void DecodeDetectAndRangeWithArucoSubpix(benchmark::State& state) {
   cv::setNumThreads(1);

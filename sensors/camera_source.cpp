@@ -187,6 +187,7 @@ CameraIntrinsics load_intrinsics(const std::filesystem::path& file) {
 MarkerRanger::MarkerRanger(cv::aruco::PREDEFINED_DICTIONARY_NAME dictionary, double marker_size,
                            CameraIntrinsics intrinsics)
     : dictionary_(cv::aruco::getPredefinedDictionary(dictionary)),
+      dictionary_name_(dictionary),
       parameters_(cv::aruco::DetectorParameters::create()),
       marker_size_(marker_size),
       intrinsics_(std::move(intrinsics)) {
@@ -200,7 +201,7 @@ std::vector<MarkerSighting> MarkerRanger::measure(const cv::Mat& image) {
   else cv::cvtColor(image, gray_, cv::COLOR_BGR2GRAY);
   std::vector<std::vector<cv::Point2f>> corners;
   std::vector<int> ids;
-  cv::aruco::detectMarkers(gray_, dictionary_, corners, ids, parameters_);
+  cv::aruco::detectMarkers(gray_, dictionary_, corners, ids, parameters_, rejected_);
   std::vector<MarkerSighting> out;
   if (ids.empty()) return out;
   const int cells = dictionary_->markerSize + 2;
@@ -235,6 +236,31 @@ std::vector<MarkerSighting> MarkerRanger::measure(const cv::Mat& image) {
     out.push_back(s);
   }
   return out;
+}
+
+std::string MarkerRanger::other_dictionary(const cv::Mat& image) const {
+  // The largest dictionary of each family (each smaller one is its first ids); AprilTag 16h5 is left out, as its
+  // few bits decode ordinary squares too.
+  static constexpr std::pair<const char*, cv::aruco::PREDEFINED_DICTIONARY_NAME> kFamilies[] = {
+      {"DICT_4X4_1000", cv::aruco::DICT_4X4_1000},         {"DICT_5X5_1000", cv::aruco::DICT_5X5_1000},
+      {"DICT_6X6_1000", cv::aruco::DICT_6X6_1000},         {"DICT_7X7_1000", cv::aruco::DICT_7X7_1000},
+      {"DICT_ARUCO_ORIGINAL", cv::aruco::DICT_ARUCO_ORIGINAL}, {"DICT_APRILTAG_25h9", cv::aruco::DICT_APRILTAG_25h9},
+      {"DICT_APRILTAG_36h10", cv::aruco::DICT_APRILTAG_36h10}, {"DICT_APRILTAG_36h11", cv::aruco::DICT_APRILTAG_36h11}};
+  cv::Mat gray;
+  if (image.channels() == 1) gray = image;
+  else cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+  std::vector<std::vector<cv::Point2f>> corners;
+  std::vector<int> ids;
+  // DICT_4X4_50 .. DICT_7X7_1000 come in families of four sizes, each in order.
+  const auto family_of = [](cv::aruco::PREDEFINED_DICTIONARY_NAME d) {
+    return d <= cv::aruco::DICT_7X7_1000 ? static_cast<int>(d) / 4 : static_cast<int>(d) + 100;
+  };
+  for (const auto& [name, family] : kFamilies) {
+    if (family_of(family) == family_of(dictionary_name_)) continue;
+    cv::aruco::detectMarkers(gray, cv::aruco::getPredefinedDictionary(family), corners, ids, parameters_);
+    if (!ids.empty()) return std::string(name) + " (id " + std::to_string(ids.front()) + ")";
+  }
+  return "";
 }
 
 namespace {
@@ -460,6 +486,14 @@ void CameraSource::capture() {
     ++counts_.frames;
     MarkerCarriers::Tally tally;
     std::vector<MarkerSighting> sightings = eye.ranger->measure(eye.image);
+    if (!sightings.empty() || eye.ranger->rejected() == 0) {
+      eye.undecoded_images = 0;
+      eye.other_dictionary.clear();
+    } else if (++eye.undecoded_images >= kUndecodedImages && frame_.k >= eye.probe_after) {
+      // Squares, and none of them a marker of the rig's dictionary: markers of another, most likely.
+      eye.other_dictionary = eye.ranger->other_dictionary(eye.image);
+      eye.probe_after = frame_.k + kDictionaryProbeSteps;
+    }
     carriers_->locate(sightings, fixes_, tally);
     counts_.unknown_markers += tally.unknown;
     counts_.absurd += tally.absurd;
@@ -539,8 +573,12 @@ void CameraSource::apply(const std::array<Vec3, 2>& commands) {
 }
 
 void CameraSource::restart() {
-  for (Eye& eye : eyes_)
+  for (Eye& eye : eyes_) {
     if (eye.is_file && eye.capture.set(cv::CAP_PROP_POS_FRAMES, 0)) eye.next_index = 0;
+    eye.undecoded_images = 0;
+    eye.probe_after = 0;
+    eye.other_dictionary.clear();
+  }
   frame_.k = 0;
   frame_.t = 0.0;
   frame_.agents = rig_.agents_start;
@@ -582,6 +620,9 @@ nlohmann::json CameraSource::status() const {
       w = eye.name + " sends " + std::to_string(eye.wrong_size.width) + " x " + std::to_string(eye.wrong_size.height) +
           " images; its intrinsics are for " + std::to_string(eye.calibrated.width) + " x " + std::to_string(eye.calibrated.height);
     else if (eye.stalled) w = eye.name + " delivered no image for the last step";
+    else if (!eye.other_dictionary.empty())
+      w = eye.name + " sees markers of " + eye.other_dictionary + " and none of " + rig_.camera.dictionary +
+          ", the rig's camera.dictionary";
     if (!w.empty()) warning += (warning.empty() ? "" : "; ") + w;
   }
   if (!warning.empty()) j["warning"] = warning;

@@ -51,9 +51,18 @@ class MarkerRanger {
  public:
   MarkerRanger(cv::aruco::PREDEFINED_DICTIONARY_NAME dictionary, double marker_size, CameraIntrinsics intrinsics);
   std::vector<MarkerSighting> measure(const cv::Mat& image);
+  /// Square candidates of the last measure() that decoded as no marker of the dictionary.
+  std::size_t rejected() const { return rejected_.size(); }
+  /// The first of the other ArUco and AprilTag families whose markers `image` shows, as "DICT_5X5_1000 (id 12)";
+  /// empty for none. Not the dictionary's own family (DICT_4X4_1000 for DICT_4X4_50): its larger dictionary reads a
+  /// marker too far or too blurred for the smaller one as some other id. Up to 2.6 measure() calls (all eight families tried: docs/performance.md): for telling a
+  /// person the rig names the wrong dictionary, not for every image.
+  std::string other_dictionary(const cv::Mat& image) const;
 
  private:
   cv::Ptr<cv::aruco::Dictionary> dictionary_;
+  cv::aruco::PREDEFINED_DICTIONARY_NAME dictionary_name_;
+  std::vector<std::vector<cv::Point2f>> rejected_;
   cv::Ptr<cv::aruco::DetectorParameters> parameters_;
   double marker_size_;
   CameraIntrinsics intrinsics_;
@@ -184,7 +193,17 @@ class CameraSource final : public RangeSource {
     std::int64_t image_k = -1;       ///< its step; -1: none
     std::int64_t given_k = -1;       ///< the step of the last image newest_images() gave
     std::vector<MarkerOutline> found;  ///< in `image`
+    /// Images in a row with square candidates but no marker of the rig's dictionary, and what they show instead
+    /// (MarkerRanger::other_dictionary, tried at most once per kDictionaryProbeSteps steps).
+    int undecoded_images = 0;
+    std::int64_t probe_after = 0;
+    std::string other_dictionary;
   };
+  /// A camera whose images show squares but no marker for this many images in a row is checked for markers of
+  /// another dictionary (a second at 10 Hz), and then at most once per kDictionaryProbeSteps steps: a check costs
+  /// at most 11 ms of the loop's thread (docs/performance.md).
+  static constexpr int kUndecodedImages = 10;
+  static constexpr int kDictionaryProbeSteps = 50;
   Rig rig_;
   std::optional<MarkerCarriers> carriers_;
   std::array<Eye, 2> eyes_;

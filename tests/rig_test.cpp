@@ -632,6 +632,44 @@ TEST(CameraSource, AnImageOfAnotherSizeThanCalibratedIsNotRangedAndSaysSo) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(CameraSource, MarkersOfAnotherDictionaryAreNamedAfterASecond) {
+  // A rig that names DICT_5X5_50 in front of DICT_4X4 markers finds squares and decodes none: after ten such images
+  // (a second at 10 Hz) it looks for them among the other families and says what it found, and the loop goes on
+  // with the ranges missing.
+  const auto dir = test::temp_dir("camera_dictionary");
+  const cv::Mat k = test::pinhole();
+  write_intrinsics(dir / "cam.yaml", k);
+  {
+    cv::VideoWriter video((dir / "v.avi").string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10.0, cv::Size(640, 480), false);
+    ASSERT_TRUE(video.isOpened());
+    for (int f = 0; f < 20; ++f)
+      video.write(test::render_markers({{3, Vec3(0.1, 0, 2.0), 0.2, 0}}, 0.2, k, 640, 480, 0.8, 3.0, static_cast<unsigned>(f + 1)));
+  }
+  auto rig_with = [&](const std::string& dictionary) {
+    return json{{"type", "camera"}, {"dt", 0.1}, {"targets", {"card3"}},
+                {"camera", {{"agents", {{{"video", "v.avi"}, {"intrinsics", "cam.yaml"}}, {{"video", "v.avi"}, {"intrinsics", "cam.yaml"}}}},
+                            {"dictionary", dictionary}, {"marker_size", 0.2}, {"marker_ids", {3}}}}};
+  };
+  RigSource wrong(parse_rig(rig_with("DICT_5X5_50"), "rig.json", dir));
+  RigSource right(parse_rig(rig_with("DICT_4X4_50"), "rig.json", dir));
+  for (int step = 0; step < 15; ++step) {
+    EXPECT_FALSE(wrong.frame().range_ok(0, 0)) << step;
+    EXPECT_TRUE(right.frame().range_ok(0, 0)) << step;
+    const std::string warning = wrong.status()["cameras"].value("warning", "");
+    if (step < 9) {  // the tenth image is the first looked at again
+      EXPECT_EQ(warning, "") << step;
+    } else {
+      EXPECT_NE(warning.find("sees markers of DICT_4X4_1000 (id 3) and none of DICT_5X5_50, the rig's camera.dictionary"),
+                std::string::npos) << step << ": " << warning;
+      EXPECT_NE(warning.find("agent 2's camera"), std::string::npos) << warning;
+    }
+    EXPECT_FALSE(right.status()["cameras"].contains("warning")) << step;
+    wrong.apply({Vec3::Zero(), Vec3::Zero()});
+    right.apply({Vec3::Zero(), Vec3::Zero()});
+  }
+  std::filesystem::remove_all(dir);
+}
+
 TEST(CameraSource, VideoFilesGiveRangesPerStepAndMissingWhereAMarkerIsNotSeen) {
   const auto dir = test::temp_dir("camera_rig");
   const cv::Mat k = test::pinhole();
