@@ -261,9 +261,9 @@ double RadiusRule::update(const RequirementSample& sample, const Vec3& c, const 
   Lookahead& span = lookahead_[static_cast<std::size_t>(growth_at_)];
   span = {};
   if (lookahead > 1)
-    for (int age = 1; age < count_; ++age)
-      if (const RequirementSample& then = kept(age); sample.step - then.step >= lookahead) {
-        span = {lookahead, largest_target_displacement(sample, then, c)};
+    for (int i = 1; i < count_; ++i)
+      if (const RequirementSample& older = kept(i); sample.step - older.step >= lookahead) {
+        span = {lookahead, largest_target_displacement(sample, older, c)};
         break;
       }
   growth_at_ = (growth_at_ + 1) % kGrowthWindow;

@@ -55,8 +55,9 @@ class MarkerRanger {
   std::size_t rejected() const { return rejected_.size(); }
   /// The first of the other ArUco and AprilTag families whose markers `image` shows, as "DICT_5X5_1000 (id 12)";
   /// empty for none. Not the dictionary's own family (DICT_4X4_1000 for DICT_4X4_50): its larger dictionary reads a
-  /// marker too far or too blurred for the smaller one as some other id. Up to 2.6 measure() calls (all eight families tried: docs/performance.md): for telling a
-  /// person the rig names the wrong dictionary, not for every image.
+  /// marker too far or too blurred for the smaller one as some other id. Up to 2.6 measure() calls (all eight
+  /// families tried: docs/performance.md): for telling a person the rig names the wrong dictionary, not for every
+  /// image.
   std::string other_dictionary(const cv::Mat& image) const;
 
  private:
