@@ -96,6 +96,19 @@ double reading(const Readings& r, MirrorReading mirror) {
   return std::max(r.distance[0], r.distance[1]);
 }
 
+/// The pair of images, one of `now` and one of `before`, nearest each other: where a target moved from and to.
+struct NearestPair {
+  int now, before;
+  double squared;  ///< their squared distance apart
+};
+NearestPair nearest_pair(const Readings& now, const Readings& before) {
+  NearestPair best{0, 0, std::numeric_limits<double>::infinity()};
+  for (int a = 0; a < 2; ++a)
+    for (int b = 0; b < 2; ++b)
+      if (const double apart = (now.at[a] - before.at[b]).squaredNorm(); apart < best.squared) best = {a, b, apart};
+  return best;
+}
+
 }  // namespace
 
 double largest_target_displacement(const RequirementSample& now, const RequirementSample& then, const Vec3& c) {
@@ -105,12 +118,9 @@ double largest_target_displacement(const RequirementSample& now, const Requireme
   for (std::size_t i = 0; i < now.ranges.size(); ++i) {
     for (; n < then.target.size() && then.target[n] < now.target[i]; ++n) {}
     if (n == then.target.size() || then.target[n] != now.target[i]) continue;
-    const Readings r = g_now.readings(now.ranges[i][0], now.ranges[i][1]);
-    const Readings p = g_then.readings(then.ranges[n][0], then.ranges[n][1]);
-    double best = std::numeric_limits<double>::infinity();
-    for (int a = 0; a < 2; ++a)
-      for (int b = 0; b < 2; ++b) best = std::min(best, (r.at[a] - p.at[b]).squaredNorm());
-    largest = std::max(largest, std::sqrt(best));
+    const NearestPair pair = nearest_pair(g_now.readings(now.ranges[i][0], now.ranges[i][1]),
+                                          g_then.readings(then.ranges[n][0], then.ranges[n][1]));
+    largest = std::max(largest, std::sqrt(pair.squared));
   }
   return largest;
 }
@@ -142,15 +152,11 @@ PresentRequirement present_requirement(const RequirementSample& now, const Vec3&
       const Readings p = g_before->readings(before->ranges[n][0], before->ranges[n][1]);
       // The target moved from one of the step before's images to one of this step's, most likely between the
       // pair nearest each other.
-      double best = std::numeric_limits<double>::infinity();
-      std::array<double, 2> pair{0.0, 0.0};
-      for (int a = 0; a < 2; ++a)
-        for (int b = 0; b < 2; ++b)
-          if (const double apart = (r.at[a] - p.at[b]).squaredNorm(); apart < best) {
-            best = apart;
-            pair = {r.distance[a], p.distance[b]};
-          }
-      target_step = std::max(target_step, std::sqrt(best));
+      const NearestPair nearest = nearest_pair(r, p);
+      const std::array<double, 2> pair = std::isfinite(nearest.squared)
+                                             ? std::array<double, 2>{r.distance[nearest.now], p.distance[nearest.before]}
+                                             : std::array<double, 2>{0.0, 0.0};  // no pair (images not finite)
+      target_step = std::max(target_step, std::sqrt(nearest.squared));
       stepped = true;
       // Decision (mirror from motion): the target is at one of the two images now and at one of the step
       // before's, at most a target's largest step apart; the agents' line turns as they circle, so the false

@@ -69,12 +69,11 @@ struct RangeStatistics {
 
   void add(const Frame& f) {
     Truth& now = past_[static_cast<std::size_t>(f.k) % past_.size()];
-    now.k = f.has_truth ? f.k : -1;
-    if (f.has_truth) {
-      now.agents = f.agents_true;
-      now.targets.assign(f.targets_true.begin(), f.targets_true.end());
-    }
+    now.k = -1;
     if (!f.has_truth) return;
+    now.k = f.k;
+    now.agents = f.agents_true;
+    now.targets.assign(f.targets_true.begin(), f.targets_true.end());  // the slot's capacity kept
     const std::int64_t then_k = f.k - f.range_age;
     const Truth& then = past_[static_cast<std::size_t>(std::max<std::int64_t>(then_k, 0)) % past_.size()];
     const bool then_known = f.range_age >= 0 && f.range_age <= kMaxRangeAge && then_k >= 0 && then.k == then_k;
