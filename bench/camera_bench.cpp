@@ -33,15 +33,19 @@ const std::string& video() {
   return path;
 }
 
+/// The video's next image, from its first again after the last.
+void next_image(cv::VideoCapture& capture, cv::Mat& image) {
+  if (capture.read(image)) return;
+  capture.set(cv::CAP_PROP_POS_FRAMES, 0);
+  capture.read(image);
+}
+
 void DecodeOnly(benchmark::State& state) {
   cv::setNumThreads(1);
   cv::VideoCapture capture(video());
   cv::Mat image;
   for (auto _ : state) {
-    if (!capture.read(image)) {
-      capture.set(cv::CAP_PROP_POS_FRAMES, 0);
-      capture.read(image);
-    }
+    next_image(capture, image);
     benchmark::DoNotOptimize(image.data);
   }
   state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
@@ -55,10 +59,7 @@ void DecodeDetectAndRange(benchmark::State& state) {
   cv::Mat image;
   std::size_t seen = 0;
   for (auto _ : state) {
-    if (!capture.read(image)) {
-      capture.set(cv::CAP_PROP_POS_FRAMES, 0);
-      capture.read(image);
-    }
+    next_image(capture, image);
     seen += ranger.measure(image).size();
   }
   state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
@@ -75,10 +76,7 @@ void DecodeAndLookForAnotherDictionary(benchmark::State& state) {
   cv::Mat image;
   std::size_t named = 0;
   for (auto _ : state) {
-    if (!capture.read(image)) {
-      capture.set(cv::CAP_PROP_POS_FRAMES, 0);
-      capture.read(image);
-    }
+    next_image(capture, image);
     named += !ranger.other_dictionary(image).empty();
   }
   state.counters["named_share"] = static_cast<double>(named) / static_cast<double>(state.iterations());
@@ -113,10 +111,7 @@ void DecodeDetectAndRangeWithArucoSubpix(benchmark::State& state) {
   cv::Mat image, gray;
   std::size_t seen = 0;
   for (auto _ : state) {
-    if (!capture.read(image)) {
-      capture.set(cv::CAP_PROP_POS_FRAMES, 0);
-      capture.read(image);
-    }
+    next_image(capture, image);
     if (image.channels() == 1) gray = image;
     else cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
     std::vector<std::vector<cv::Point2f>> corners;
