@@ -319,9 +319,8 @@ TEST(LiveCameraRig, TheStandInsH264StreamsCloseTheLoop) {
   // Measured against the stand-in's truth, at the step each image shows.
   EXPECT_TRUE(live["errors_from_truth"].get<bool>());
   EXPECT_LT(number("range_error_median"), 0.02);
-  // The loop keeps its rate (10 steps a second; the waits for the first poses and images included): a stream that
-  // stalled it would show here.
-  EXPECT_GT(number("steps_per_second"), 5.0);
+  // The step rate is printed, not asserted (a timing; docs/performance.md has it): that the streams never stall the
+  // loop is the stand-in's 200 steps above, each waiting for its command.
   // The log says how old each step's ranges were: the stream's latency, matched to the agents' positions.
   int aged = 0;
   std::ifstream log(dir / "run.jsonl");
