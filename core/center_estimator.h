@@ -34,7 +34,8 @@ struct CentreProjection {
 class CenterEstimator {
  public:
   virtual ~CenterEstimator() = default;
-  /// psi_variance for "the gains' own": kalman_measurement_noise squared.
+  /// psi_variance for "the gains' own": kalman_measurement_noise squared (the IMM's learnt from its innovations,
+  /// never below a tenth of that: imm_estimator.cpp).
   static constexpr double kGainsPsiVariance = std::numeric_limits<double>::quiet_NaN();
   /// One step. `measured` false: no psi this step (a range was missing); predict only. `psi_variance` [m^4]: how
   /// uncertain this psi is where the ranges say so (a camera's range error grows with the range); the filters

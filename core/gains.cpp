@@ -80,6 +80,7 @@ const std::vector<GainField>& gain_fields() {
       {"kalman_measurement_noise", &Gains::kalman_measurement_noise, "Kalman: std of psi [m^2]"},
       {"kalman_initial_center_std", &Gains::kalman_initial_center_std, "Kalman: prior std of C_hat(0)'s error [m]"},
       {"imm_acceleration_noise", &Gains::imm_acceleration_noise, "IMM: change of the acceleration per step [m/step^2]"},
+      {"imm_turn_rate_noise", &Gains::imm_turn_rate_noise, "IMM: change of the turn rate per step [rad/step]"},
       {"imm_switch_probability", &Gains::imm_switch_probability, "IMM: chance per step of changing model"},
   };
   return fields;
@@ -174,6 +175,8 @@ std::vector<GainProblem> validate(const Gains& g) {
   else within("kalman_initial_center_std", g.kalman_initial_center_std, 1e-6, 1e4, " m");
   if (!(g.imm_acceleration_noise > 0.0)) error("imm_acceleration_noise", "imm_acceleration_noise must be > 0 m per step^2");
   else within("imm_acceleration_noise", g.imm_acceleration_noise, 1e-9, 100.0, " m per step^2");
+  if (!(g.imm_turn_rate_noise > 0.0)) error("imm_turn_rate_noise", "imm_turn_rate_noise must be > 0 rad per step");
+  else within("imm_turn_rate_noise", g.imm_turn_rate_noise, 1e-9, 1.0, " rad per step");
   if (!(g.imm_switch_probability >= 1e-6 && g.imm_switch_probability <= 0.5))
     error("imm_switch_probability", "imm_switch_probability = " + number(g.imm_switch_probability) + " is outside [1e-6, 0.5]");
   if (!(g.radius_lead >= 0.0 && g.radius_lead <= 100.0))

@@ -84,9 +84,10 @@ struct Gains {
   double kalman_measurement_noise = 0.05;  ///< std of psi [m^2]
   double kalman_initial_center_std = 3.0;  ///< prior std of C_hat(0)'s error [m]
   // IMM estimator (imm_estimator.h): the Kalman filter's constant-velocity model and noises, beside a
-  // constant-acceleration one
-  double imm_acceleration_noise = 0.0005;  ///< std of the change of a (h's change) per step [m per step^2]
-  double imm_switch_probability = 0.05;    ///< chance per step that the group changes model
+  // constant-acceleration and a coordinated-turn one
+  double imm_acceleration_noise = 0.0007;  ///< std of the change of a (h's change) per step [m per step^2]
+  double imm_turn_rate_noise = 0.002;      ///< std of the change of the turn rate per step [rad per step]
+  double imm_switch_probability = 0.015;   ///< chance per step that the group leaves its model
 
   bool operator==(const Gains&) const = default;
 };

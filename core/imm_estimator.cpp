@@ -28,6 +28,33 @@ constexpr double kLeastModeProbability = 1e-6;
 // overflow.
 constexpr double kLargestEstimate = 1e7;
 
+// psi's noise where the source does not give it (ranges without a stated error): estimated from the innovations
+// (Mehra's innovation-based adaptive estimation: the mean of nu^2 less its predicted part h^T P h), as an
+// exponential mean over about 1 / kPsiNoiseRate corrections after the first kPsiNoiseWarmUp. The filter corrects with
+// kPsiVarianceMargin times that mean (the three models' mixture follows noise it underrates as manoeuvre) and never
+// with less than kLeastPsiVariance of the gains' kalman_measurement_noise squared (ranges without noise still
+// leave the models' own error). Measured on the suite (docs/decisions.md, "psi's noise learnt").
+constexpr double kPsiNoiseRate = 0.03;
+constexpr int kPsiNoiseWarmUp = 20;
+constexpr double kPsiVarianceMargin = 2.5;
+constexpr double kLeastPsiVariance = 0.1;
+// A squared innovation counts for at most this many of its predicted variances (a 4-sigma gate), and the learnt
+// variance stays below kLargestPsiVariance of the gains': one wild psi (a range from another room) moves the
+// estimate by half at most, and a filter thrown far off by it, whose innovations stay large until it is back, is
+// not made deafer the further off it is.
+constexpr double kPsiNoiseGate = 16.0;
+constexpr double kLargestPsiVariance = 100.0;
+
+// P <- F P F^T + Q over F's nonzeros alone (at most 15 of 81): the step's largest cost, a fifth of the dense
+// product.
+template <typename Entries>
+void predict_covariance(const Entries& f, const Mat9& p0, const Mat9& q, Mat9& out) {
+  Mat9 fp = Mat9::Zero();
+  for (const auto& [row, col, value] : f) fp.row(row) += value * p0.row(col);
+  out = q;
+  for (const auto& [row, col, value] : f) out.col(row) += value * fp.col(col);
+}
+
 }  // namespace
 
 ImmEstimator::ImmEstimator(const Gains& g, const Vec3& center, const Vec3& displacement) : g_(g) {
@@ -46,6 +73,10 @@ ImmEstimator::ImmEstimator(const Gains& g, const Vec3& center, const Vec3& displ
   }
   p_[kConstantVelocity].block<3, 3>(6, 6).setZero();  // its a is 0, known
   p_[kConstantAcceleration](8, 8) = 0.0;               // and a_z for both (set_models says why)
+  // The turn holds a at 0 and starts omega at 0 with ten steps' worth of its noise.
+  p_[kCoordinatedTurn].block<3, 3>(6, 6).setZero();
+  const double w = g.imm_turn_rate_noise * 10.0;
+  p_[kCoordinatedTurn](kTurnRate, kTurnRate) = w * w;
   mu_.fill(1.0 / static_cast<double>(kModels));
 }
 
@@ -81,6 +112,12 @@ void ImmEstimator::set_models() {
   f_[kConstantAcceleration](2, 8) = f_[kConstantAcceleration](5, 8) = 0.0;
   q_[kConstantAcceleration].row(8).setZero();
   q_[kConstantAcceleration].col(8).setZero();
+  // The coordinated turn: C(k) = C + h, h_xy(k) = R(omega) h_xy, omega(k) = omega + w, with a held at 0. Its
+  // transition depends on h and omega, so it is linearised about each step's mixed estimate (predict_turn); here
+  // only its noise: the constant-velocity model's on C and h, and omega's own.
+  f_[kCoordinatedTurn].setZero();
+  q_[kCoordinatedTurn] = q_[kConstantVelocity];
+  q_[kCoordinatedTurn](kTurnRate, kTurnRate) = g_.imm_turn_rate_noise * g_.imm_turn_rate_noise;
   for (int j = 0; j < kModels; ++j) {
     nonzeros_[j].clear();
     for (int r = 0; r < 9; ++r)
@@ -91,10 +128,11 @@ void ImmEstimator::set_models() {
 
 EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance,
                                  const CentreProjection& across) {
-  const double stay = 1.0 - g_.imm_switch_probability, leave = g_.imm_switch_probability;
+  // A Markov switch: each model is left with imm_switch_probability a step, to each other model alike.
+  const double stay = 1.0 - g_.imm_switch_probability, leave = g_.imm_switch_probability / (kModels - 1);
   std::array<double, kModels> predicted_mu = mu_;
   if (started_) {
-    // The coast (kalman_estimator.h): the displacement and its change decay in every model alike.
+    // The coast (kalman_estimator.h): the displacement, its change and its turn decay in every model alike.
     if (unmeasured_steps_ >= kCoastSteps)
       for (Vec9& x : x_) x.tail<6>() *= kCoastDecay;
     // Mixing: each model starts from the estimates of both, weighted by the chance it came from each.
@@ -118,13 +156,12 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
       }
     }
     for (int j = 0; j < kModels; ++j) {
+      if (j == kCoordinatedTurn) {
+        predict_turn(x0[j], p0[j]);
+        continue;
+      }
       x_[j] = f_[j] * x0[j];
-      // F P F^T over F's nonzeros alone (9 or 15 of 81): the step's largest cost, a fifth of the dense product.
-      Mat9 fp = Mat9::Zero();
-      for (const auto& [row, col, value] : nonzeros_[j]) fp.row(row) += value * p0[j].row(col);
-      Mat9& out = p_[j];
-      out = q_[j];
-      for (const auto& [row, col, value] : nonzeros_[j]) out.col(row) += value * fp.col(col);
+      predict_covariance(nonzeros_[j], p0[j], q_[j], p_[j]);
     }
   }
   started_ = true;
@@ -135,7 +172,8 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
     // Correct each model on psi = H x with H = [p12^T, 0, 0] (9), then on `across` where there is one. All or
     // none: a psi that some model cannot take (an overflow, an estimate thrown beyond any workspace) is a step
     // without a measurement for both, so the models never part on garbage.
-    const std::array<CentreProjection, 2> z{CentreProjection{p12, psi, psi_variance_or_gains(g_, psi_variance)}, across};
+    const double variance = psi_variance > 0.0 ? psi_variance : estimated_psi_variance(p12, psi, predicted_mu);
+    const std::array<CentreProjection, 2> z{CentreProjection{p12, psi, variance}, across};
     const std::size_t count = across.usable() ? 2 : 1;
     std::array<Vec9, kModels> x = x_;
     std::array<Mat9, kModels> p = p_;
@@ -161,6 +199,7 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
     if (corrected) {
       x_ = x;
       p_ = p;
+      if (!(psi_variance > 0.0)) learn_psi_variance();
     }
   }
   unmeasured_steps_ = corrected ? 0 : unmeasured_steps_ + 1;
@@ -186,11 +225,60 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
   EstimatorStep out;
   out.center = x.head<3>();
   // h_hat(k), the predicted C(k+1) - C(k) the controller feeds forward: the displacement plus half the change of
-  // it under the acceleration model, as its transition moves C.
-  out.displacement = x.segment<3>(3) + 0.5 * x.tail<3>();
+  // it under the acceleration model, as its transition moves C (the turn moves C by h itself).
+  out.displacement = x.segment<3>(3) + 0.5 * Vec3(x(6), x(7), 0.0);
   out.covariance = p;
   out.trained = measured;
   return out;
+}
+
+double ImmEstimator::estimated_psi_variance(const Vec3& p12, double psi, const std::array<double, kModels>& mu) {
+  const double given = psi_variance_or_gains(g_, 0.0);
+  // The mixture's prediction of psi and its variance without psi's noise: sum mu_j (h^T P_j h + (h^T x_j - psi_hat)^2).
+  Vec9 h;
+  h << p12, Vec3::Zero(), Vec3::Zero();
+  double predicted = 0.0, spread = 0.0;
+  for (int j = 0; j < kModels; ++j) predicted += mu[j] * h.dot(x_[j]);
+  for (int j = 0; j < kModels; ++j) {
+    const double d = h.dot(x_[j]) - predicted;
+    spread += mu[j] * (h.dot(p_[j] * h) + d * d);
+  }
+  const double used = std::max(kLeastPsiVariance * given, kPsiVarianceMargin * (psi_noise_.samples >= kPsiNoiseWarmUp ? psi_noise_.variance : given));
+  // Held until the correction is taken (learn_psi_variance): a psi the models reject teaches nothing. One psi far
+  // off counts as a gated one, so that a single outlier cannot make the filter deaf for hundreds of steps.
+  const double innovation = psi - predicted, gate = kPsiNoiseGate * (spread + used);
+  psi_noise_.pending = std::isfinite(innovation) && std::isfinite(spread)
+                           ? std::max(0.0, std::min(innovation * innovation, gate) - spread)
+                           : -1.0;
+  return used;
+}
+
+void ImmEstimator::learn_psi_variance() {
+  if (!(psi_noise_.pending >= 0.0)) return;
+  if (psi_noise_.samples == 0) psi_noise_.variance = psi_variance_or_gains(g_, 0.0);
+  ++psi_noise_.samples;
+  // The start transient's innovations are the prior's error, not psi's noise.
+  if (psi_noise_.samples > kPsiNoiseWarmUp)
+    psi_noise_.variance = std::min(psi_noise_.variance + kPsiNoiseRate * (psi_noise_.pending - psi_noise_.variance),
+                                   kLargestPsiVariance * psi_variance_or_gains(g_, 0.0));
+}
+
+void ImmEstimator::predict_turn(const Vec9& x0, const Mat9& p0) {
+  const double w = x0(kTurnRate), cw = std::cos(w), sw = std::sin(w), hx = x0(3), hy = x0(4);
+  Vec9& x = x_[kCoordinatedTurn];
+  x.setZero();
+  x.head<3>() = x0.head<3>() + x0.segment<3>(3);
+  x(3) = cw * hx - sw * hy;
+  x(4) = sw * hx + cw * hy;
+  x(5) = x0(5);
+  x(kTurnRate) = w;
+  // The Jacobian of that transition at x0 (an extended Kalman filter's prediction): h_xy's derivative along omega
+  // is R'(omega) h_xy.
+  const std::array<Entry, 14> f{{{0, 0, 1.0}, {0, 3, 1.0}, {1, 1, 1.0}, {1, 4, 1.0}, {2, 2, 1.0}, {2, 5, 1.0},
+                                 {3, 3, cw}, {3, 4, -sw}, {3, kTurnRate, -sw * hx - cw * hy},
+                                 {4, 3, sw}, {4, 4, cw}, {4, kTurnRate, cw * hx - sw * hy},
+                                 {5, 5, 1.0}, {kTurnRate, kTurnRate, 1.0}}};
+  predict_covariance(f, p0, q_[kCoordinatedTurn], p_[kCoordinatedTurn]);
 }
 
 }  // namespace encircle

@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 
 #include <memory>
+#include <random>
 
 namespace encircle {
 namespace {
@@ -164,6 +165,64 @@ TEST(ImmEstimator, FollowsManoeuvringGroupsCloserThanTheKalmanFilter) {
   }
 }
 
+TEST(ImmEstimator, WithNoisyRangesStaysWithinATenthOfTheKalmanFilter) {
+  // Issue 17's other half: no worse than the Kalman filter by more than 10 % anywhere. The rows where the IMM came
+  // closest to it, over the suite's 20 seeds (docs/decisions.md, "psi's noise learnt"): noise-0.02 1.053, the
+  // random walk 1.007; before psi's noise was learnt 1.32 and 1.09. A difference under 1 mm is a tie.
+  for (const char* name : {"noise-0.02", "noise-0.05", "random-walk", "3d-excited"}) {
+    Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/" + name + ".json");
+    const std::uint64_t first_seed = s.noise.seed;
+    double kalman = 0.0, imm = 0.0;
+    for (int i = 0; i < 20; ++i) {
+      s.noise.seed = first_seed + static_cast<std::uint64_t>(i);
+      kalman += mean_as_error(s, EstimatorKind::kalman) / 20;
+      imm += mean_as_error(s, EstimatorKind::imm) / 20;
+    }
+    std::printf("%-12s mean AS after step 50 over 20 seeds: kalman %.4f m, imm %.4f m (%.3f)\n", name, kalman, imm,
+                imm / kalman);
+    EXPECT_LT(imm, std::max(1.1 * kalman, kalman + 1e-3)) << name;
+  }
+}
+
+TEST(ImmEstimator, LearnsPsisNoiseAndOneWildPsiCannotDeafenIt) {
+  // A group walking straight, psi with a noise 4 x the gains' (std 0.2 m^2 against kalman_measurement_noise 0.05):
+  // the filter learns its variance from the innovations. One psi 10^4 m^2 off (a range from another room; it
+  // throws either filter 600-3000 m off, as no filter here rejects a psi) multiplies that estimate by at most 2.5,
+  // and it is back near the truth 300 steps later; the centre is back within 0.1 m from 100 steps after.
+  Gains g;
+  g.estimator = EstimatorKind::imm;
+  ImmEstimator imm(g, Vec3(0, 0, 0.5), Vec3::Zero());
+  std::mt19937_64 random(7);
+  std::normal_distribution<double> noise(0.0, 0.2);
+  Vec3 c(0, 0, 0.5);
+  const Vec3 v(0.01, 0.005, 0.0);
+  double before = 0.0, error_after = 0.0;
+  for (int k = 0; k < 900; ++k) {
+    c += v;
+    const double th = 0.13 * k;
+    const Vec3 p12(4 * std::cos(th), 4 * std::sin(th), 0);
+    const double psi = p12.dot(c) + noise(random) + (k == 600 ? 1e4 : 0.0);
+    // The centre across the agents' line, from the targets' images, as the loop gives it (0.05 m of noise).
+    const Vec3 n = Vec3(-p12.y(), p12.x(), 0).normalized();
+    const CentreProjection across{n, n.dot(c) + 0.05 * noise(random) / 0.2, 0.05 * 0.05};
+    const Vec3 estimate = imm.step(p12, psi, true, CenterEstimator::kGainsPsiVariance, across).center;
+    if (k == 599) before = imm.learnt_psi_variance();
+    if (k == 600) EXPECT_LT(imm.learnt_psi_variance(), 2.5 * before);
+    EXPECT_LE(imm.learnt_psi_variance(), 100 * 0.05 * 0.05 * (1 + 1e-12));
+    if (k >= 700) error_after += (estimate - c).norm() / 200;
+  }
+  // Measured: 0.050 m^4 at k = 599, 0.046 at the end; centre error from k = 700 on 0.026 m.
+  std::printf("learnt psi variance %.4f m^4 (true 0.04) at k = 599, %.4f at the end; centre error after the wild psi "
+              "%.4f m\n", before, imm.learnt_psi_variance(), error_after);
+  EXPECT_NEAR(before, 0.04, 0.015);
+  EXPECT_NEAR(imm.learnt_psi_variance(), 0.04, 0.015);
+  EXPECT_LT(error_after, 0.1);
+  // A source that states psi's variance is taken at its word; the learnt one is left as it was.
+  const double learnt = imm.learnt_psi_variance();
+  imm.step(Vec3(4, 0, 0), 4 * c.x() + 30.0, true, 0.01);
+  EXPECT_EQ(imm.learnt_psi_variance(), learnt);
+}
+
 // Agents opposite each other about `c`, 2 m out, their line turned by the paper's rho pi a step (0.13 rad).
 std::array<Vec3, 2> agents_about(const Vec3& c, int k) {
   const double th = 0.13 * k;
@@ -236,32 +295,34 @@ TEST(ImmEstimator, AHeightTheAgentsNeverMeasureStaysBitForBit) {
   EXPECT_EQ(worst, 0.0);
 }
 
-TEST(ImmEstimator, TheAccelerationModelTakesOverInATurnAndGarbageLeavesAProbability) {
+TEST(ImmEstimator, TheTurnModelTakesOverInATurnAndGarbageLeavesAProbability) {
   Gains g;
   g.estimator = EstimatorKind::imm;
   ImmEstimator imm(g, Vec3(0, 0, 0.5), Vec3::Zero());
   KalmanEstimator kalman(g, Vec3(0, 0, 0.5), Vec3::Zero());
   Vec3 c(0, 0, 0.5), v(0.05, 0, 0);
-  double straight = 0.0, turning = 0.0, imm_error = 0.0, kalman_error = 0.0;
+  double straight = 0.0, turning = 0.0, imm_error = 0.0, kalman_error = 0.0, turn_rate = 0.0;
   for (int k = 0; k < 600; ++k) {
     if (k >= 300) v = Eigen::AngleAxisd(0.05, Vec3::UnitZ()) * v;  // a walker at 0.5 m/s turning round, 0.5 rad/s
     c += v;
     const double th = 0.13 * k;
     const Vec3 p12(4 * std::cos(th), 4 * std::sin(th), 0);
     const Vec3 from_imm = imm.step(p12, p12.dot(c), true).center, from_kalman = kalman.step(p12, p12.dot(c), true).center;
-    const double mu = imm.mode_probabilities()[ImmEstimator::kConstantAcceleration];
+    const double mu = imm.mode_probabilities()[ImmEstimator::kCoordinatedTurn];
     if (k >= 200 && k < 300) straight += mu / 100;
     if (k >= 400 && k < 500) {
       turning += mu / 100;
+      turn_rate += imm.turn_rate() / 100;
       imm_error += (from_imm - c).norm() / 100;
       kalman_error += (from_kalman - c).norm() / 100;
     }
   }
-  // Measured: 0.382 straight (both models predict a straight walk exactly: the stationary mix of the two), 0.656
-  // turning; centre error in the turn 0.096 m (imm) against 0.142 m (kalman).
-  std::printf("constant-acceleration model's mean probability: straight %.3f, turning %.3f; error in the turn: imm "
-              "%.4f m, kalman %.4f m\n", straight, turning, imm_error, kalman_error);
-  EXPECT_GT(turning, straight + 0.15);
+  // Measured: 0.261 straight, 0.863 turning, omega 0.0486 rad a step; centre error in the turn 0.013 m (imm)
+  // against 0.142 m (kalman).
+  std::printf("coordinated-turn model's mean probability: straight %.3f, turning %.3f (turn rate %.4f rad a step); "
+              "error in the turn: imm %.4f m, kalman %.4f m\n", straight, turning, turn_rate, imm_error, kalman_error);
+  EXPECT_GT(turning, straight + 0.3);
+  EXPECT_NEAR(turn_rate, 0.05, 0.005);
   EXPECT_LT(imm_error, 0.8 * kalman_error);
   // Non-finite or absurd input: the step is a prediction, the probabilities stay a distribution, nothing is NaN.
   const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();

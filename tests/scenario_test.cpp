@@ -339,7 +339,7 @@ TEST(Gains, EveryNumberHasAHardRangeSoNoValueOverflowsOrVanishes) {
   }
   for (const char* positive : {"b", "max_step", "covariance_min", "nu_bar", "spread", "wavelet_scale", "radius_step",
                                "kalman_velocity_noise", "kalman_measurement_noise", "kalman_initial_center_std", "imm_acceleration_noise",
-                               "imm_switch_probability",
+                               "imm_turn_rate_noise", "imm_switch_probability",
                                "forgetting", "information"})
     EXPECT_TRUE(refused(positive, 1e-320)) << positive << ": a denormal is no physical value";
 }
