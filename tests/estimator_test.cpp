@@ -152,9 +152,9 @@ TEST(KalmanEstimator, ALongCoastSlowsToRestAndAShortOneKeepsItsVelocity) {
 
 TEST(ImmEstimator, FollowsManoeuvringGroupsCloserThanTheKalmanFilter) {
   // Issue 17: a swaying group, a real pedestrian group and a drone's flight, where a filter on psi alone lags each
-  // turn. Its target: the IMM at most a third of the paper's mean AS error. Measured with the centre across the
-  // agents' line (20 seeds, docs/decisions.md, paper controller): sinusoid 0.025 m (paper 0.116), students003
-  // 0.158 m (0.479), drone-v102 0.052 m (0.312); the Kalman filter 0.037, 0.188 and 0.083 m.
+  // turn. Its target: the IMM at most a third of the paper's mean AS error. Measured with its three models and psi's
+  // noise learnt (docs/decisions.md, paper controller): sinusoid 0.028 m (paper 0.116), students003 0.155 m (0.479),
+  // drone-v102 0.065 m (0.312); the Kalman filter 0.037, 0.188 and 0.083 m.
   for (const char* name : {"sinusoid", "pedestrians-students003", "drone-v102"}) {
     const Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/" + name + ".json");
     const double kalman = mean_as_error(s, EstimatorKind::kalman), imm = mean_as_error(s, EstimatorKind::imm);

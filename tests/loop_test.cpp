@@ -259,8 +259,8 @@ TEST(Faults, InjectedFaultsAreCaughtFlaggedAndPredictedThrough) {
                 "error %.3f m, max over steps 350-399 %.3f m\n",
                 choice_name(e).c_str(), frozen.size(), (long long)jumps.front(), (long long)predicted,
                 st.as_error_mean(), after_jump);
-    // Recovered after the jump (measured max over steps 350-399: paper 0.179, kalman 0.077, imm 0.124 m: its
-    // acceleration model reads the jump as a manoeuvre for a while).
+    // Recovered after the jump (measured 2026-12-23, max over steps 350-399: paper 0.179, kalman 0.002, imm 0.018 m:
+    // its manoeuvre models read the jump as one for a while).
     EXPECT_LT(after_jump, e == EstimatorKind::paper ? 0.5 : e == EstimatorKind::kalman ? 0.1 : 0.2);
   }
 }
