@@ -39,9 +39,9 @@ constexpr int kPsiNoiseWarmUp = 20;
 constexpr double kPsiVarianceMargin = 2.5;
 constexpr double kLeastPsiVariance = 0.1;
 // A squared innovation counts for at most this many of its predicted variances (a 4-sigma gate), and the learnt
-// variance stays below kLargestPsiVariance of the gains': one wild psi (a range from another room) moves the
-// estimate by half at most, and a filter thrown far off by it, whose innovations stay large until it is back, is
-// not made deafer the further off it is.
+// variance stays below kLargestPsiVariance of the gains': one wild psi (a range from another room) multiplies the
+// estimate by 2.5 at most (kPsiNoiseRate x kPsiNoiseGate x kPsiVarianceMargin = 1.2 of it added), and a filter
+// thrown far off by it, whose innovations stay large until it is back, is not made deafer the further off it is.
 constexpr double kPsiNoiseGate = 16.0;
 constexpr double kLargestPsiVariance = 100.0;
 
@@ -243,7 +243,8 @@ double ImmEstimator::estimated_psi_variance(const Vec3& p12, double psi, const s
     const double d = h.dot(x_[j]) - predicted;
     spread += mu[j] * (h.dot(p_[j] * h) + d * d);
   }
-  const double used = std::max(kLeastPsiVariance * given, kPsiVarianceMargin * (psi_noise_.samples >= kPsiNoiseWarmUp ? psi_noise_.variance : given));
+  const double learnt = psi_noise_.samples >= kPsiNoiseWarmUp ? psi_noise_.variance : given;
+  const double used = std::max(kLeastPsiVariance * given, kPsiVarianceMargin * learnt);
   // Held until the correction is taken (learn_psi_variance): a psi the models reject teaches nothing. One psi far
   // off counts as a gated one, so that a single outlier cannot make the filter deaf for hundreds of steps.
   const double innovation = psi - predicted, gate = kPsiNoiseGate * (spread + used);
@@ -256,7 +257,7 @@ double ImmEstimator::estimated_psi_variance(const Vec3& p12, double psi, const s
 void ImmEstimator::learn_psi_variance() {
   if (!(psi_noise_.pending >= 0.0)) return;
   if (psi_noise_.samples == 0) psi_noise_.variance = psi_variance_or_gains(g_, 0.0);
-  ++psi_noise_.samples;
+  psi_noise_.samples = std::min(psi_noise_.samples + 1, kPsiNoiseWarmUp + 1);  // counts the warm-up, no further
   // The start transient's innovations are the prior's error, not psi's noise.
   if (psi_noise_.samples > kPsiNoiseWarmUp)
     psi_noise_.variance = std::min(psi_noise_.variance + kPsiNoiseRate * (psi_noise_.pending - psi_noise_.variance),

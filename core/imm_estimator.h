@@ -60,7 +60,7 @@ class ImmEstimator final : public CenterEstimator {
   void learn_psi_variance();
   struct PsiNoise {
     double variance = 0.0;  ///< the innovations' estimate of psi's variance [m^4]
-    int samples = 0;        ///< corrections it has seen
+    int samples = 0;        ///< corrections it has seen, up to kPsiNoiseWarmUp + 1
     double pending = -1.0;  ///< this step's sample, < 0 if none
   };
   PsiNoise psi_noise_;

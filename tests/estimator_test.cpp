@@ -207,7 +207,9 @@ TEST(ImmEstimator, LearnsPsisNoiseAndOneWildPsiCannotDeafenIt) {
     const CentreProjection across{n, n.dot(c) + 0.05 * noise(random) / 0.2, 0.05 * 0.05};
     const Vec3 estimate = imm.step(p12, psi, true, CenterEstimator::kGainsPsiVariance, across).center;
     if (k == 599) before = imm.learnt_psi_variance();
-    if (k == 600) EXPECT_LT(imm.learnt_psi_variance(), 2.5 * before);
+    if (k == 600) {
+      EXPECT_LT(imm.learnt_psi_variance(), 2.5 * before);
+    }
     EXPECT_LE(imm.learnt_psi_variance(), 100 * 0.05 * 0.05 * (1 + 1e-12));
     if (k >= 700) error_after += (estimate - c).norm() / 200;
   }
