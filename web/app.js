@@ -385,7 +385,13 @@
         main.appendChild(wrap);
       } else {
         wrap.className = 'gain simple';
-        wrap.innerHTML = `<span>${f.name}</span>`;
+        // A line may break after each underscore of a long name (kalman_initial_center_std), not inside a word.
+        const name = document.createElement('span');
+        f.name.split('_').forEach((part, i) => {
+          if (i) name.append('_', document.createElement('wbr'));
+          name.append(part);
+        });
+        wrap.appendChild(name);
         if (f.kind === 'boolean') input = Object.assign(document.createElement('input'), { type: 'checkbox' });
         else if (f.kind === 'choice') {
           input = document.createElement('select');

@@ -177,6 +177,21 @@ test('moving a gain slider changes the gain the server reports', async () => {
   assert.strictEqual(await page.evaluate(() => window.encircle.latest().gains.beta), -1.7);
 });
 
+test('every gain\'s field, under "More parameters" too, sits inside the gains panel', async () => {
+  // Long names (vertical_excitation_period, imm_switch_probability) pushed their fields past the panel's edge.
+  const outside = await page.evaluate(() => {
+    for (const d of document.querySelectorAll('aside.gains details')) d.open = true;
+    const panel = document.querySelector('aside.gains').getBoundingClientRect();
+    const fields = [...document.querySelectorAll('aside.gains .gain input, aside.gains .gain select')];
+    const out = fields.filter((f) => { const r = f.getBoundingClientRect(); return r.right > panel.right + 0.5 || r.left < panel.left - 0.5; })
+      .map((f) => f.closest('.gain').dataset.gain);
+    for (const d of document.querySelectorAll('aside.gains details')) d.open = false;
+    return { count: fields.length, out };
+  });
+  assert.ok(outside.count > 40, `gain fields found: ${outside.count}`);
+  assert.deepStrictEqual(outside.out, [], 'fields past the panel\'s edge');
+});
+
 test('the controller is switched live from the panel, and the agents close on their points', async () => {
   // Both choices sit above the sliders, not under "More parameters".
   assert.ok(await page.isVisible('#gains-main [aria-label="controller"]'), 'the controller choice is in view');
