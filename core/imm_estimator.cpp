@@ -222,8 +222,12 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
     const Vec3 d = x_[j].head<3>() - x.head<3>();
     p += mu_[j] * (p_[j].topLeftCorner<3, 3>() + d * d.transpose());
   }
+  // Each model's covariance is bounded, but the spread of their estimates is not: three models thrown apart by
+  // garbage (the fuzzer's) added more than covariance_max, which the loop takes as the bound of what it reads.
+  Vec3 center = x.head<3>();
+  bound_state(p, center, g_.covariance_max);
   EstimatorStep out;
-  out.center = x.head<3>();
+  out.center = center;
   // h_hat(k), the predicted C(k+1) - C(k) the controller feeds forward: the displacement plus half the change of
   // it under the acceleration model, as its transition moves C (the turn moves C by h itself).
   out.displacement = x.segment<3>(3) + 0.5 * Vec3(x(6), x(7), 0.0);
