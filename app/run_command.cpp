@@ -122,7 +122,7 @@ void print_run_help(std::FILE* to) {
                "  --estimator NAME  centre estimator:\n"
                "                      paper   the paper's FWNN displacement predictor + RLS (12)-(15)\n"
                "                      kalman  constant-velocity Kalman filter on [C, h], same measurement (9)\n"
-               "                      imm     interacting multiple models (constant velocity and acceleration),\n"
+               "                      imm     interacting multiple models (constant velocity, acceleration, turn),\n"
                "                              for manoeuvring groups, same measurement (9)\n"
                "                    (default: the scenario's gains.estimator, else paper)\n"
                "  --controller NAME agents' controller:\n"
