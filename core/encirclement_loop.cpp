@@ -277,20 +277,13 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
         value += gamma_[j] * images->value[j];
         variance += gamma_[j] * gamma_[j] * images->variance[j];
         weight += gamma_[j];
-      } else if (ranged_[j] && tracks_stand_in) {
-        // Ranged, its images not told apart: its ranges put it within off of the line, on either side. Its track
-        // says where in that interval, and no more: the track's place across the line is what the same psi history
-        // put there, the filter's own belief. Taken as it was, with the track's spread alone, it told the filters
-        // they were right where they were wrong (camera-pedestrians-students003: the across value 0.24 m off with
-        // a stated 0.04 m; the centre's error beyond its 99 % ellipse on 72 % / 57 % of steps, Kalman / IMM;
-        // docs/decisions.md, "Partial ranges"). Held to the interval, with the interval's spread, as TargetImages
-        // holds a target it carries on.
-        const double off = images->off[j];
-        value += gamma_[j] * std::clamp(images->direction.dot(tracks_->position(j)), images->line - off, images->line + off);
-        variance += gamma_[j] * gamma_[j] * (off * off + tracks_->planar_std(j) * tracks_->planar_std(j));
-        weight += gamma_[j];
       } else if (ranged_[j]) {
-        complete = false;  // psi holds this target and nothing places it across the line
+        // psi holds this target and its ranges do not place it across the line. Its track does not either: the
+        // track's place across the line is what the same psi history put there, the filter's own belief echoed
+        // back as a measurement. Taken with the track's spread, it told the filters they were right where they
+        // were wrong (camera-pedestrians-students003: the across value 0.24 m off with a stated 0.04 m, the
+        // centre's error beyond its 99 % ellipse on 72 % of the steps; docs/decisions.md, "Partial ranges").
+        complete = false;
       } else if (tracks_stand_in) {
         // Not ranged: the track stands in, as it does in psi.
         value += gamma_[j] * images->direction.dot(tracks_->position(j));

@@ -252,12 +252,11 @@ TEST(CameraLoop, AtDuskTheGroupsDiskKeepsTheAgentsOffTheTargetsNoCameraHasFoundY
 
 TEST(CameraLoop, TheFiltersStatedUncertaintyCoversTheirErrorWhileTargetsHide) {
   // A fifth of camera-pedestrians' ranges are missing behind other walkers. On those steps a target both agents
-  // ranged but whose images were not told apart used to be placed across the agents' line by its track alone,
-  // which holds what the filter's own psi history put there: the filters were told they were right where they
-  // were wrong. It is now held to the interval its ranges allow (docs/decisions.md, "Partial ranges").
+  // ranged but whose image was not resolved used to be placed across the agents' line by its track, which holds
+  // what the filter's own psi history put there: the filters were told they were right where they were wrong.
   // Counted from step 50, the share of steps whose ground-plane centre error lies beyond the covariance's 99 %
   // ellipse (e^T P^-1 e > 9.21, two degrees of freedom). Measured on seed 1 (2026-12-23): Kalman 0.72, IMM 0.57
-  // with the track alone; 0.26 and 0.16 held to the interval (mean AS 0.302 -> 0.237 m and 0.359 -> 0.261 m).
+  // with the tracks standing in; 0.20 and 0.09 without (mean AS 0.302 -> 0.253 m and 0.359 -> 0.224 m).
   const char* file = "scenarios/suite/camera-pedestrians-students003.json";
   for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
     Scenario s = load_scenario(test::source_dir() + "/" + file);
@@ -275,7 +274,7 @@ TEST(CameraLoop, TheFiltersStatedUncertaintyCoversTheirErrorWhileTargetsHide) {
     std::printf("camera-pedestrians-students003, %s, seed 1: centre error beyond its 99 %% ellipse on %d of %d steps "
                 "(%.2f), mean AS %.3f m\n", choice_name(kind).c_str(), outside, counted, share, stats.as_error_mean());
     EXPECT_GT(counted, 200);
-    EXPECT_LT(share, 0.35) << choice_name(kind);
+    EXPECT_LT(share, 0.3) << choice_name(kind);
   }
 }
 
