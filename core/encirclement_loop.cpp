@@ -277,18 +277,12 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
         value += gamma_[j] * images->value[j];
         variance += gamma_[j] * gamma_[j] * images->variance[j];
         weight += gamma_[j];
-      } else if (ranged_[j]) {
-        // psi holds this target and its ranges do not place it across the line. Its track does not either: the
-        // track's place across the line is what the same psi history put there, the filter's own belief echoed
-        // back as a measurement. Taken with the track's spread, it told the filters they were right where they
-        // were wrong (camera-pedestrians-students003: the across value 0.24 m off with a stated 0.04 m, the
-        // centre's error beyond its 99 % ellipse on 72 % of the steps; docs/decisions.md, "Partial ranges").
-        complete = false;
-      } else if (tracks_stand_in) {
-        // Not ranged: the track stands in, as it does in psi.
+      } else if (!every_target && tracks_stand_in) {
         value += gamma_[j] * images->direction.dot(tracks_->position(j));
         variance += gamma_[j] * gamma_[j] * tracks_->planar_std(j) * tracks_->planar_std(j);
         weight += gamma_[j];
+      } else if (ranged_[j]) {
+        complete = false;  // psi holds this target and nothing places it across the line
       }
     }
     if (complete && weight > 0.0) {
