@@ -277,6 +277,21 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
         value += gamma_[j] * images->value[j];
         variance += gamma_[j] * gamma_[j] * images->variance[j];
         weight += gamma_[j];
+      } else if (ranged_[j] && tracks_stand_in && radius_.started()) {
+        // Ranged, its images not told apart: its ranges put it within off of the line, on either side. Its track
+        // says where in that interval, and no more: the track's place across the line is what the same psi history
+        // put there, the filter's own belief. Taken as it was, with the track's spread alone, it told the filters
+        // they were right where they were wrong (camera-pedestrians-students003: the across value 0.24 m off with
+        // a stated 0.04 m; the centre's error beyond its 99 % ellipse on 72 % / 57 % of steps, Kalman / IMM;
+        // docs/decisions.md, "Across the line while targets hide"). Held to the interval, with the interval's
+        // spread, as TargetImages holds a target it carries on. Not at the blind start, where a target may have no
+        // place yet and the track is all there is to keep the circle off it.
+        const double off = images->off[j];
+        const double track = images->direction.dot(tracks_->position(j));
+        const double spread = tracks_->planar_std(j);
+        value += gamma_[j] * std::clamp(track, images->line - off, images->line + off);
+        variance += gamma_[j] * gamma_[j] * (off * off + spread * spread);
+        weight += gamma_[j];
       } else if (!every_target && tracks_stand_in) {
         value += gamma_[j] * images->direction.dot(tracks_->position(j));
         variance += gamma_[j] * gamma_[j] * tracks_->planar_std(j) * tracks_->planar_std(j);

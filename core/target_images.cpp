@@ -38,6 +38,7 @@ TargetImages::TargetImages(std::size_t targets)
       coast_(targets, 0), resolved_(targets, 0) {
   out_.value.assign(targets, 0.0);
   out_.variance.assign(targets, 0.0);
+  out_.off.assign(targets, 0.0);
   out_.valid.assign(targets, 0);
 }
 
@@ -59,6 +60,7 @@ const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, d
   const Vec2& a2 = line->from;
   const Vec2& across = line->across;
   out_.direction = Vec3(across.x(), across.y(), 0.0);
+  out_.line = across.dot(a2);
   for (std::size_t j = 0; j < m; ++j) {
     if (!ranged[j]) {
       // Not ranged: its images are not known this step; the place it was resolved to is carried on, and the
@@ -70,6 +72,7 @@ const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, d
     const MirrorImages images = mirror_images(*line, l1[j], l2[j]);
     const double lt1 = images.ground1, lt2 = images.ground2, t = images.along, off = images.off;
     const std::array<Vec2, 2>& image = images.at;
+    out_.off[j] = off;
     // off^2 = lt2^2 - t^2 moves by 2 lt2 (1 - t/ell) dl2 + 2 (t/ell) lt1 dl1; off's variance from it, kept finite
     // at off = 0 (where off's spread is the square root of off^2's).
     const double w2 = lt2 * (1.0 - t / ell), w1 = t * lt1 / ell;
@@ -96,7 +99,7 @@ const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, d
       if (d_far > kDecisive * d_near + 2.0 * noise) chosen = near;
       if (chosen >= 0 && tracked) residual_ += kResidualWeight * (d_near * d_near - residual_);
     }
-    const double base = across.dot(a2);
+    const double base = out_.line;
     if (chosen >= 0) {
       const Vec2& now = image[static_cast<std::size_t>(chosen)];
       out_.value[j] = base + (chosen == 0 ? off : -off);

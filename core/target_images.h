@@ -51,6 +51,10 @@ class TargetImages {
     Vec3 direction = Vec3::Zero();
     std::vector<double> value, variance;
     std::vector<std::uint8_t> valid;
+    /// Where the line is, n^T x for x on it, and how far from it each target ranged this step is (its images'
+    /// half-distance, `off`): what the ranges alone say across the line, told apart or not.
+    double line = 0.0;
+    std::vector<double> off;
   };
 
   /// One step from the agents' positions of the ranges' step, the height taken for the targets (C_hat's, as the

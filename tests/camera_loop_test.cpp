@@ -7,6 +7,9 @@
 #include <gtest/gtest.h>
 #include "json/json_read.h"
 
+#include <Eigen/Cholesky>
+
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -244,6 +247,36 @@ TEST(CameraLoop, AtDuskTheGroupsDiskKeepsTheAgentsOffTheTargetsNoCameraHasFoundY
     std::printf("camera-low-light, %s, paper controller, seed 13: least clearance %.3f m over the whole run\n",
                 choice_name(kind).c_str(), run.stats.clearance_min);
     EXPECT_GT(run.stats.clearance_min, b) << choice_name(kind);
+  }
+}
+
+TEST(CameraLoop, TheFiltersStatedUncertaintyCoversTheirErrorWhileTargetsHide) {
+  // A fifth of camera-pedestrians' ranges are missing behind other walkers. On those steps a target both agents
+  // ranged but whose images were not told apart used to be placed across the agents' line by its track alone,
+  // which holds what the filter's own psi history put there: the filters were told they were right where they
+  // were wrong. From the radius's start on it is now held to the interval its ranges allow (docs/decisions.md,
+  // "Across the line while targets hide"). Counted from step 50, the share of steps whose ground-plane centre
+  // error lies beyond the covariance's 99 % ellipse (e^T P^-1 e > 9.21, two degrees of freedom). Measured on
+  // seed 1 (2026-12-24): Kalman 0.72, IMM 0.57 with the track alone; 0.22 and 0.18 held to the interval (mean AS
+  // 0.302 -> 0.246 m and 0.359 -> 0.260 m).
+  const char* file = "scenarios/suite/camera-pedestrians-students003.json";
+  for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
+    Scenario s = load_scenario(test::source_dir() + "/" + file);
+    s.noise.seed = 1;
+    s.gains.estimator = kind;
+    int counted = 0, outside = 0;
+    const RunStatistics stats = test::run_closed_loop(s, s.steps, [&](const Frame&, const StepResult& r) {
+      if (r.k < 50) return;
+      const Eigen::Vector2d e = r.center_error.head<2>();
+      const Eigen::Matrix2d p = r.covariance.topLeftCorner<2, 2>();
+      ++counted;
+      outside += e.dot(p.ldlt().solve(e)) > 9.21;
+    });
+    const double share = static_cast<double>(outside) / std::max(counted, 1);
+    std::printf("camera-pedestrians-students003, %s, seed 1: centre error beyond its 99 %% ellipse on %d of %d steps "
+                "(%.2f), mean AS %.3f m\n", choice_name(kind).c_str(), outside, counted, share, stats.as_error_mean());
+    EXPECT_GT(counted, 200);
+    EXPECT_LT(share, 0.3) << choice_name(kind);
   }
 }
 
