@@ -192,7 +192,46 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
     for (std::size_t j = 0; j < m; ++j)
       if (ranged_[j]) psi_var_[j] = TargetTracks::psi_variance(gains_, f.range(0, j), f.range(1, j));
   }
-  if (tracks_) tracks_->step(p12, psi_j_, psi_var_, ranged_);
+  // Beyond the paper (docs/decisions.md, "the centre across the agents' line"): the targets' mirror images,
+  // resolved by continuity, measure n^T C as well, combined over the targets as psi is above. A range's variance
+  // is psi_j's over l1^2 + l2^2 (psi_j moves by l1 dl1 - l2 dl2).
+  // Formed only for an estimator that takes it (the paper's RLS does not): a fifth of the loop's step.
+  CentreProjection across;
+  const TargetImages::Across* images = nullptr;
+  if (estimator_->takes_across()) {
+    const double gains_psi_variance = gains_.kalman_measurement_noise * gains_.kalman_measurement_noise;
+    for (std::size_t j = 0; j < m; ++j) {
+      if (!ranged_[j]) continue;
+      l1_[j] = f.range(0, j);
+      l2_[j] = f.range(1, j);
+      const double sum = l1_[j] * l1_[j] + l2_[j] * l2_[j];
+      range_var_[j] = (ranged_from_images ? psi_var_[j] : gains_psi_variance) / std::max(sum, 1e-12);
+    }
+    images = &images_.step(x_then[0], x_then[1], last_.center_estimate.z(), l1_, l2_, ranged_, range_var_);
+  }
+  if (tracks_) {
+    // Besides psi_j, each track takes its target's place across the line where the images told it apart, and a
+    // range from one agent alone (docs/decisions.md, "What a track learns besides psi_j").
+    besides_.across.assign(m, CentreProjection{});
+    besides_.lone.assign(m, TargetTracks::LoneRange{});
+    besides_.agents = x_then;
+    besides_.target_height = last_.center_estimate.z();
+    for (std::size_t j = 0; j < m; ++j) {
+      if (ranged_[j]) {
+        if (images && images->told_apart[j])
+          besides_.across[j] = CentreProjection{images->direction, images->value[j], images->variance[j]};
+        continue;
+      }
+      if (!then_known || usable_[j] == usable_[m + j]) continue;
+      const int agent = usable_[j] ? 0 : 1;
+      const double l = f.range(agent, j);
+      // A range's variance as psi_j's is split between its two ranges above: psi_j moves by l dl.
+      const double psi_var = ranged_from_images ? TargetTracks::psi_variance(gains_, l, 0.0)
+                                                : gains_.kalman_measurement_noise * gains_.kalman_measurement_noise;
+      besides_.lone[j] = {agent, l, psi_var / std::max(l * l, 1e-12)};
+    }
+    tracks_->step(p12, psi_j_, psi_var_, ranged_, besides_);
+  }
   // Decision (partial ranges, docs/decisions.md): a step with only some targets ranged by both agents measures the
   // centre once the tracks have located every target (their shape is known), or before the radius has any
   // requirement (the blind start: a guess of C_hat is all there is, and a camera pointed at it may never see every
@@ -252,23 +291,6 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   }
   out.psi = measured ? psi : std::numeric_limits<double>::quiet_NaN();
 
-  // Beyond the paper (docs/decisions.md, "the centre across the agents' line"): the targets' mirror images,
-  // resolved by continuity, measure n^T C as well, combined over the targets as psi is above. A range's variance
-  // is psi_j's over l1^2 + l2^2 (psi_j moves by l1 dl1 - l2 dl2).
-  // Formed only for an estimator that takes it (the paper's RLS does not): a fifth of the loop's step.
-  CentreProjection across;
-  const TargetImages::Across* images = nullptr;
-  if (estimator_->takes_across()) {
-    const double gains_psi_variance = gains_.kalman_measurement_noise * gains_.kalman_measurement_noise;
-    for (std::size_t j = 0; j < m; ++j) {
-      if (!ranged_[j]) continue;
-      l1_[j] = f.range(0, j);
-      l2_[j] = f.range(1, j);
-      const double sum = l1_[j] * l1_[j] + l2_[j] * l2_[j];
-      range_var_[j] = (ranged_from_images ? psi_var_[j] : gains_psi_variance) / std::max(sum, 1e-12);
-    }
-    images = &images_.step(x_then[0], x_then[1], last_.center_estimate.z(), l1_, l2_, ranged_, range_var_);
-  }
   if (images && measured && images->direction.squaredNorm() > 0.0) {
     double value = 0.0, variance = 0.0, weight = 0.0;
     bool complete = true;

@@ -57,6 +57,7 @@ class EncirclementLoop {
   RangeScreen screen_;
   std::vector<std::uint8_t> usable_;  ///< ranges that passed the screen this step
   std::optional<TargetTracks> tracks_;  ///< from the first step lacking a range
+  TargetTracks::Besides besides_;       ///< what this step tells the tracks besides psi_j
   std::vector<std::uint8_t> ranged_;  ///< targets ranged by both agents this step
   std::vector<double> psi_j_;         ///< their psi_j (8)
   std::vector<double> psi_var_;       ///< and its variance (TargetTracks::psi_variance)

@@ -58,6 +58,12 @@ class KalmanEstimator final : public CenterEstimator {
   const Mat6& covariance() const { return p_; }
   /// This step the filter's own target is not measured but others of its group are: no coast begins.
   void keep_velocity() { unmeasured_steps_ = 0; }
+  /// Where the next step's prediction puts C, before its correction (the coast's decay included): the point a
+  /// measurement that is not linear in C is linearised about.
+  Vec3 predicted_center() const {
+    if (!started_) return x_.head<3>();
+    return x_.head<3>() + (unmeasured_steps_ >= kCoastSteps ? kCoastDecay : 1.0) * x_.tail<3>();
+  }
 
  private:
   Gains g_;

@@ -40,6 +40,7 @@ TargetImages::TargetImages(std::size_t targets)
   out_.variance.assign(targets, 0.0);
   out_.off.assign(targets, 0.0);
   out_.valid.assign(targets, 0);
+  out_.told_apart.assign(targets, 0);
 }
 
 const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, double target_height,
@@ -48,6 +49,7 @@ const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, d
                                                const std::vector<double>& range_variance) {
   const std::size_t m = before_.size();
   std::fill(out_.valid.begin(), out_.valid.end(), 0);
+  std::fill(out_.told_apart.begin(), out_.told_apart.end(), 0);
   const std::optional<AgentsLine> line = agents_line(x1, x2, target_height);
   if (!line) {
     // Agents one above the other: no line, no images. Nothing resolved carries over.
@@ -123,6 +125,7 @@ const TargetImages::Across& TargetImages::step(const Vec3& x1, const Vec3& x2, d
       }
     }
     out_.valid[j] = chosen >= 0;
+    out_.told_apart[j] = chosen == 0 || chosen == 1;
     before_[j] = image;
     before_valid_[j] = 1;
   }

@@ -51,6 +51,7 @@ class TargetImages {
     Vec3 direction = Vec3::Zero();
     std::vector<double> value, variance;
     std::vector<std::uint8_t> valid;
+    std::vector<std::uint8_t> told_apart;  ///< valid from this step's images alone (not carried on)
     /// Where the line is, n^T x for x on it, and how far from it each target ranged this step is (its images'
     /// half-distance, `off`): what the ranges alone say across the line, told apart or not.
     double line = 0.0;

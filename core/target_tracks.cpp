@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 namespace encircle {
 
@@ -22,16 +23,51 @@ double TargetTracks::psi_variance(const Gains& g, double l1, double l2) {
 }
 
 void TargetTracks::step(const Vec3& p12, const std::vector<double>& psi_j, const std::vector<double>& psi_var,
-                        const std::vector<std::uint8_t>& ranged) {
+                        const std::vector<std::uint8_t>& ranged, const Besides& besides) {
   const bool group_seen = std::any_of(ranged.begin(), ranged.end(), [](std::uint8_t r) { return r != 0; });
   for (std::size_t j = 0; j < filters_.size(); ++j) {
-    if (group_seen) filters_[j].keep_velocity();  // the coast is for a group unseen (kalman_estimator.h)
-    const EstimatorStep s = filters_[j].step(p12, psi_j[j], ranged[j] != 0, psi_var[j]);
+    KalmanEstimator& f = filters_[j];
+    if (group_seen) f.keep_velocity();  // the coast is for a group unseen (kalman_estimator.h)
+    EstimatorStep s;
+    if (ranged[j]) {
+      const CentreProjection across = j < besides.across.size() ? besides.across[j] : CentreProjection{};
+      s = f.step(p12, psi_j[j], true, psi_var[j], across);
+    } else if (const std::optional<Projection> lone = lone_range(j, besides)) {
+      s = f.step(lone->direction, lone->value, true, lone->variance);
+    } else {
+      s = f.step(p12, psi_j[j], false, psi_var[j]);
+    }
     positions_[j] = s.center;
     // The spread along the ground plane's worst direction.
     const Mat3& c = s.covariance;
     planar_std_[j] = std::sqrt(std::max(0.0, symmetric_eigenvalues(c(0, 0), c(0, 1), c(1, 1)).high));
   }
+}
+
+std::optional<TargetTracks::Projection> TargetTracks::lone_range(std::size_t j, const Besides& besides) const {
+  if (j >= besides.lone.size() || !located(j)) return std::nullopt;
+  const LoneRange& r = besides.lone[j];
+  if (r.agent < 0 || r.agent > 1 || !(r.range > 0.0) || !(r.variance > 0.0)) return std::nullopt;
+  // The range in the ground plane, with the target at the height taken for the targets, as the mirror images are
+  // (target_images.h): the tracks' own height is never measured with the agents at one height.
+  const Vec3& x = besides.agents[static_cast<std::size_t>(r.agent)];
+  const double dz = x.z() - besides.target_height;
+  const double ground_sq = r.range * r.range - dz * dz;
+  if (!(ground_sq > kLoneMinGround * kLoneMinGround)) return std::nullopt;
+  const double ground = std::sqrt(ground_sq);
+  // Linearised about the prediction: |s - x| ~ u^T s - u^T x with u the unit from x to the predicted s in the
+  // plane. Taken only while the track is located: its spread (at most kLocatedStd) against its distance keeps the
+  // linearisation's error a few millimetres.
+  const Vec3 predicted = filters_[j].predicted_center();
+  const Eigen::Vector2d d = predicted.head<2>() - x.head<2>();
+  const double distance = d.norm();
+  if (!(distance > kLoneMinGround)) return std::nullopt;
+  Projection out;
+  out.direction = Vec3(d.x() / distance, d.y() / distance, 0.0);
+  out.value = ground + out.direction.dot(Vec3(x.x(), x.y(), 0.0));
+  out.variance = r.variance * (r.range * r.range) / ground_sq;  // d ground = (l / ground) d l
+  if (!std::isfinite(out.value) || !std::isfinite(out.variance)) return std::nullopt;
+  return out;
 }
 
 bool TargetTracks::all_located() const {

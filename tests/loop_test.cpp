@@ -526,5 +526,47 @@ TEST(TargetTracks, AHiddenTargetWalksOnBesideItsGroupAndAnUnseenGroupComesToRest
   EXPECT_LT(walked, 0.5);
 }
 
+TEST(TargetTracks, ATargetOneAgentRangesAloneKeepsItsPlaceThroughATurn) {
+  // A target ranged by both agents, then by agent 1 alone while it turns: its lone range corrects its track, which
+  // would otherwise walk on at the velocity psi_j last gave it.
+  Gains g;
+  TargetTracks with_lone(g, 2, Vec3(0, 0, 0.5)), psi_only(g, 2, Vec3(0, 0, 0.5));
+  const Vec3 s0(1.0, -0.5, 0.5);
+  Vec3 s1(-0.7, 0.8, 0.5);
+  std::vector<double> psi(2), var(2, 0.01 * 0.01);
+  std::vector<std::uint8_t> ranged(2);
+  TargetTracks::Besides besides;
+  besides.lone.resize(2);
+  besides.target_height = 0.5;
+  for (int k = 0; k < 80; ++k) {
+    s1 += k < 40 ? Vec3(0.02, 0.01, 0.0) : Vec3(-0.01, 0.02, 0.0);  // turns a right angle at step 40
+    const double a = 0.13 * k;
+    const Vec3 x1(2.0 * std::cos(a), 2.0 * std::sin(a), 0.5), x2 = -x1 + Vec3(0, 0, 1.0);
+    const Vec3 p12 = x1 - x2;
+    psi = {p12.dot(s0), p12.dot(s1)};  // (8)
+    ranged = {1, k < 30};              // target 1 ranged by agent 1 alone from step 30 on
+    besides.agents = {x1, x2};
+    besides.lone[1] = ranged[1] ? TargetTracks::LoneRange{} : TargetTracks::LoneRange{0, (s1 - x1).norm(), 0.005 * 0.005};
+    with_lone.step(p12, psi, var, ranged, besides);
+    psi_only.step(p12, psi, var, ranged);
+  }
+  EXPECT_TRUE(with_lone.located(1));
+  EXPECT_LT((with_lone.position(1) - s1).head<2>().norm(), 0.05);
+  EXPECT_GT((psi_only.position(1) - s1).head<2>().norm(), 0.3);  // without it, the turn is missed
+}
+
+TEST(TargetTracks, AcrossTheLineATargetToldApartIsPlacedAtOnce) {
+  // psi_j places a target along p12 only; where its images are told apart, its place across the line is measured
+  // too, and one step places it where psi_j alone needs p12 to turn.
+  Gains g;
+  TargetTracks tracks(g, 1, Vec3(0, 0, 0.5));
+  const Vec3 s(0.6, 0.9, 0.5), p12(4.0, 0.0, 0.0), n(0.0, 1.0, 0.0);
+  TargetTracks::Besides besides;
+  besides.across = {CentreProjection{n, n.dot(s), 0.01 * 0.01}};
+  tracks.step(p12, {p12.dot(s)}, {0.01 * 0.01}, {1}, besides);
+  EXPECT_LT((tracks.position(0) - s).head<2>().norm(), 0.02);
+  EXPECT_TRUE(tracks.located(0));
+}
+
 }  // namespace
 }  // namespace encircle
