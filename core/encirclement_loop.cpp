@@ -198,8 +198,8 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   // Formed only for an estimator that takes it (the paper's RLS does not): a fifth of the loop's step.
   CentreProjection across;
   const TargetImages::Across* images = nullptr;
+  const double gains_psi_variance = gains_.kalman_measurement_noise * gains_.kalman_measurement_noise;
   if (estimator_->takes_across()) {
-    const double gains_psi_variance = gains_.kalman_measurement_noise * gains_.kalman_measurement_noise;
     for (std::size_t j = 0; j < m; ++j) {
       if (!ranged_[j]) continue;
       l1_[j] = f.range(0, j);
@@ -226,8 +226,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       const int agent = usable_[j] ? 0 : 1;
       const double l = f.range(agent, j);
       // A range's variance as psi_j's is split between its two ranges above: psi_j moves by l dl.
-      const double psi_var = ranged_from_images ? TargetTracks::psi_variance(gains_, l, 0.0)
-                                                : gains_.kalman_measurement_noise * gains_.kalman_measurement_noise;
+      const double psi_var = ranged_from_images ? TargetTracks::psi_variance(gains_, l, 0.0) : gains_psi_variance;
       besides_.lone[j] = {agent, l, psi_var / std::max(l * l, 1e-12)};
     }
     tracks_->step(p12, psi_j_, psi_var_, ranged_, besides_);

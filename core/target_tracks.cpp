@@ -32,7 +32,7 @@ void TargetTracks::step(const Vec3& p12, const std::vector<double>& psi_j, const
     if (ranged[j]) {
       const CentreProjection across = j < besides.across.size() ? besides.across[j] : CentreProjection{};
       s = f.step(p12, psi_j[j], true, psi_var[j], across);
-    } else if (const std::optional<Projection> lone = lone_range(j, besides)) {
+    } else if (const std::optional<CentreProjection> lone = lone_range(j, besides)) {
       s = f.step(lone->direction, lone->value, true, lone->variance);
     } else {
       s = f.step(p12, psi_j[j], false, psi_var[j]);
@@ -44,7 +44,7 @@ void TargetTracks::step(const Vec3& p12, const std::vector<double>& psi_j, const
   }
 }
 
-std::optional<TargetTracks::Projection> TargetTracks::lone_range(std::size_t j, const Besides& besides) const {
+std::optional<CentreProjection> TargetTracks::lone_range(std::size_t j, const Besides& besides) const {
   if (j >= besides.lone.size() || !located(j)) return std::nullopt;
   const LoneRange& r = besides.lone[j];
   if (r.agent < 0 || r.agent > 1 || !(r.range > 0.0) || !(r.variance > 0.0)) return std::nullopt;
@@ -62,7 +62,7 @@ std::optional<TargetTracks::Projection> TargetTracks::lone_range(std::size_t j, 
   const Eigen::Vector2d d = predicted.head<2>() - x.head<2>();
   const double distance = d.norm();
   if (!(distance > kLoneMinGround)) return std::nullopt;
-  Projection out;
+  CentreProjection out;
   out.direction = Vec3(d.x() / distance, d.y() / distance, 0.0);
   out.value = ground + out.direction.dot(Vec3(x.x(), x.y(), 0.0));
   out.variance = r.variance * (r.range * r.range) / ground_sq;  // d ground = (l / ground) d l

@@ -70,12 +70,8 @@ class TargetTracks {
  private:
   /// A lone range nearer than this in the ground plane is not taken: its direction is not known well enough.
   static constexpr double kLoneMinGround = 0.3;  // [m]
-  struct Projection {
-    Vec3 direction;
-    double value = 0.0, variance = 0.0;
-  };
   /// Target j's lone range as a scalar measurement direction^T s_j, linearised about its track's prediction.
-  std::optional<Projection> lone_range(std::size_t j, const Besides& besides) const;
+  std::optional<CentreProjection> lone_range(std::size_t j, const Besides& besides) const;
 
   std::vector<KalmanEstimator> filters_;
   std::vector<Vec3> positions_;
