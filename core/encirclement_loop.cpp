@@ -36,6 +36,43 @@ void EncirclementLoop::set_gains(const Gains& gains) {
   if (tracks_) tracks_->set_gains(gains);
 }
 
+std::uint32_t EncirclementLoop::screen_against_tracks(const Frame& f, const std::array<Vec3, 2>& x_then) {
+  // Decision (docs/decisions.md, "A range far off its track"): the range screen bounds a range's change by what
+  // the agent and a target can move, about 1.5 m a step; a camera's range 0.46 m off at 3.8 m passes it, sets the
+  // radius requirement 0.7 m too high and moves C_hat 0.08 m. A located track predicts that range to a few
+  // centimetres. A range is left out while it disagrees with its track beyond kOffTrackSigmas of both spreads, but
+  // never twice running: a target that really turned is taken back on the next step, and its track follows.
+  // Only ranges from images, whose variance is told (TargetTracks::psi_variance); other sources state none.
+  const std::size_t n = usable_.size(), m = n / 2;
+  if (off_track_.size() != n) off_track_.assign(n, 0);
+  if (!tracks_ || f.detections.empty()) {
+    std::fill(off_track_.begin(), off_track_.end(), 0);
+    return 0;
+  }
+  std::uint32_t flags = 0;
+  const double target_height = last_.center_estimate.z();
+  for (int i = 0; i < 2; ++i) {
+    for (std::size_t j = 0; j < m; ++j) {
+      const std::size_t idx = static_cast<std::size_t>(i) * m + j;
+      const bool was_off = off_track_[idx] != 0;
+      off_track_[idx] = 0;
+      if (!usable_[idx] || was_off) continue;
+      const std::optional<TargetTracks::ExpectedRange> expected =
+          tracks_->expected_range(j, x_then[static_cast<std::size_t>(i)], target_height);
+      if (!expected) continue;
+      const double l = f.ranges[idx];
+      const double range_variance = TargetTracks::range_variance(TargetTracks::psi_variance(gains_, l, 0.0), l, 0.0);
+      const double gate = kOffTrackSigmas * std::sqrt(range_variance + expected->variance);
+      if (std::fabs(l - expected->range) > gate) {
+        usable_[idx] = 0;
+        off_track_[idx] = 1;
+        flags |= kRangeOffTrack;
+      }
+    }
+  }
+  return flags;
+}
+
 bool EncirclementLoop::known_step(std::int64_t k, int age) const {
   return age >= 0 && age <= kMaxRangeAge && age <= k &&
          past_[static_cast<std::size_t>(k - age) % past_.size()].k == k - age;
@@ -174,6 +211,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   const Vec3 p12 = x_then[0] - x_then[1];  // §2.1, of the ranges' step
 
   out.flags |= screen_.screen(f, usable_);
+  if (then_known) out.flags |= screen_against_tracks(f, x_then);
   // psi_j (8) of every target both agents ranged (range_ok and passed the screen); the tracks learn from each.
   std::size_t ranged = 0;
   for (std::size_t j = 0; j < m; ++j) {
@@ -193,8 +231,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       if (ranged_[j]) psi_var_[j] = TargetTracks::psi_variance(gains_, f.range(0, j), f.range(1, j));
   }
   // Beyond the paper (docs/decisions.md, "the centre across the agents' line"): the targets' mirror images,
-  // resolved by continuity, measure n^T C as well, combined over the targets as psi is above. A range's variance
-  // is psi_j's over l1^2 + l2^2 (psi_j moves by l1 dl1 - l2 dl2).
+  // resolved by continuity, measure n^T C as well, combined over the targets as psi is above.
   // Formed only for an estimator that takes it (the paper's RLS does not): a fifth of the loop's step.
   CentreProjection across;
   const TargetImages::Across* images = nullptr;
@@ -204,8 +241,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       if (!ranged_[j]) continue;
       l1_[j] = f.range(0, j);
       l2_[j] = f.range(1, j);
-      const double sum = l1_[j] * l1_[j] + l2_[j] * l2_[j];
-      range_var_[j] = (ranged_from_images ? psi_var_[j] : gains_psi_variance) / std::max(sum, 1e-12);
+      range_var_[j] = TargetTracks::range_variance(ranged_from_images ? psi_var_[j] : gains_psi_variance, l1_[j], l2_[j]);
     }
     images = &images_.step(x_then[0], x_then[1], last_.center_estimate.z(), l1_, l2_, ranged_, range_var_);
   }
@@ -225,9 +261,8 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       if (!then_known || usable_[j] == usable_[m + j]) continue;
       const int agent = usable_[j] ? 0 : 1;
       const double l = f.range(agent, j);
-      // A range's variance as psi_j's is split between its two ranges above: psi_j moves by l dl.
       const double psi_var = ranged_from_images ? TargetTracks::psi_variance(gains_, l, 0.0) : gains_psi_variance;
-      besides_.lone[j] = {agent, l, psi_var / std::max(l * l, 1e-12)};
+      besides_.lone[j] = {agent, l, TargetTracks::range_variance(psi_var, l, 0.0)};
     }
     tracks_->step(p12, psi_j_, psi_var_, ranged_, besides_);
   }

@@ -56,6 +56,12 @@ class EncirclementLoop {
   RadiusRule radius_;
   RangeScreen screen_;
   std::vector<std::uint8_t> usable_;  ///< ranges that passed the screen this step
+  /// A range from images farther from its track's prediction than this many standard deviations (the range's
+  /// and the prediction's) is taken as missing for one step (docs/decisions.md, "A range far off its track").
+  static constexpr double kOffTrackSigmas = 5.0;
+  std::vector<std::uint8_t> off_track_;  ///< ranges left out as off their track on the step before
+  /// Leaves out of usable_ the ranges from images far off their tracks' predictions; returns kRangeOffTrack if any.
+  std::uint32_t screen_against_tracks(const Frame& f, const std::array<Vec3, 2>& x_then);
   std::optional<TargetTracks> tracks_;  ///< from the first step lacking a range
   TargetTracks::Besides besides_;       ///< what this step tells the tracks besides psi_j
   std::vector<std::uint8_t> ranged_;  ///< targets ranged by both agents this step

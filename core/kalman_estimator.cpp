@@ -12,6 +12,13 @@ KalmanEstimator::KalmanEstimator(const Gains& g, const Vec3& center, const Vec3&
   p_.bottomRightCorner<3, 3>() = Mat3::Identity() * v * v;
 }
 
+Mat3 KalmanEstimator::predicted_covariance() const {
+  if (!started_) return p_.topLeftCorner<3, 3>();
+  const Mat3 pch = p_.topRightCorner<3, 3>();
+  const double qc = g_.kalman_position_noise * g_.kalman_position_noise;
+  return p_.topLeftCorner<3, 3>() + pch + pch.transpose() + p_.bottomRightCorner<3, 3>() + qc * Mat3::Identity();
+}
+
 EstimatorStep KalmanEstimator::step(const Vec3& p12, double psi, bool measured, double psi_variance,
                                     const CentreProjection& across) {
   psi_variance = psi_variance_or_gains(g_, psi_variance);

@@ -64,6 +64,8 @@ class KalmanEstimator final : public CenterEstimator {
     if (!started_) return x_.head<3>();
     return x_.head<3>() + (unmeasured_steps_ >= kCoastSteps ? kCoastDecay : 1.0) * x_.tail<3>();
   }
+  /// The covariance of predicted_center(), as the next step's prediction makes it (before its correction).
+  Mat3 predicted_covariance() const;
 
  private:
   Gains g_;

@@ -70,6 +70,25 @@ std::optional<CentreProjection> TargetTracks::lone_range(std::size_t j, const Be
   return out;
 }
 
+std::optional<TargetTracks::ExpectedRange> TargetTracks::expected_range(std::size_t j, const Vec3& agent,
+                                                                        double target_height) const {
+  if (j >= filters_.size() || !located(j)) return std::nullopt;
+  const KalmanEstimator& f = filters_[j];
+  const Vec3 predicted = f.predicted_center();
+  const Eigen::Vector2d d = predicted.head<2>() - agent.head<2>();
+  const double ground = d.norm();
+  if (!(ground > kLoneMinGround)) return std::nullopt;
+  const Eigen::Vector2d u = d / ground;
+  const double dz = agent.z() - target_height;
+  ExpectedRange out;
+  out.range = std::hypot(ground, dz);
+  // d range = (ground / range) d ground, and d ground = u^T d s in the plane.
+  const double along = u.dot(f.predicted_covariance().topLeftCorner<2, 2>() * u);
+  out.variance = along * (ground * ground) / (out.range * out.range);
+  if (!std::isfinite(out.range) || !std::isfinite(out.variance)) return std::nullopt;
+  return out;
+}
+
 bool TargetTracks::all_located() const {
   return std::all_of(planar_std_.begin(), planar_std_.end(), [](double s) { return s <= kLocatedStd; });
 }

@@ -17,6 +17,7 @@
 #include "core/kalman_estimator.h"
 #include "core/types.h"
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <optional>
@@ -38,6 +39,11 @@ class TargetTracks {
   /// estimator's own measurement noise.
   static constexpr double kRangeRelativeStd = 0.01;
   static double psi_variance(const Gains& g, double l1, double l2);
+  /// One range's share of psi_j's variance `psi_var` from ranges l1, l2 (l2 = 0 for a range alone) [m^2]: psi_j
+  /// moves by l1 dl1 - l2 dl2.
+  static double range_variance(double psi_var, double l1, double l2) {
+    return psi_var / std::max(l1 * l1 + l2 * l2, 1e-12);
+  }
 
   /// A target ranged by one agent alone this step: that agent's position, the range [m] and its variance [m^2].
   struct LoneRange {
@@ -60,6 +66,14 @@ class TargetTracks {
             const std::vector<std::uint8_t>& ranged) {
     step(p12, psi_j, psi_var, ranged, Besides{});
   }
+
+  /// The range from `agent` to target j that the track predicts for the next step, the target at `target_height`,
+  /// and the variance of that prediction [m^2] (the track's predicted spread along the range's direction in the
+  /// ground plane); none while the track is not located or the target is within kLoneMinGround of the agent.
+  struct ExpectedRange {
+    double range = 0.0, variance = 0.0;
+  };
+  std::optional<ExpectedRange> expected_range(std::size_t j, const Vec3& agent, double target_height) const;
 
   bool located(std::size_t j) const { return planar_std_[j] <= kLocatedStd; }
   bool all_located() const;

@@ -84,6 +84,8 @@ enum StepFlag : std::uint32_t {
   kGeofenced = 1u << 15,          ///< an agent's command was cut at the geofence (gains.geofence_*)
   kRangeAgeCorrected = 1u << 16,  ///< the ranges were paired with another step than range_age says, within
                                   ///< Frame::range_age_spread (EncirclementLoop)
+  kRangeOffTrack = 1u << 17,      ///< a range from images was far off its target's track: treated as missing
+                                  ///< this step (EncirclementLoop)
 };
 
 /// Everything the loop computed at step k, and the errors of ALGORITHM.md §3.

@@ -30,6 +30,7 @@ const std::pair<std::uint32_t, const char*> kFlagNames[] = {
     {kRadiusGuarded, "radius_guarded"},       {kClearanceNotAssured, "clearance_not_assured"},
     {kSteeredClear, "steered_clear"},         {kGeofenced, "geofenced"},
     {kRangeAgeCorrected, "range_age_corrected"},
+    {kRangeOffTrack, "range_off_track"},
 };
 
 // Reading helpers: each names the JSON path of what it reads.

@@ -475,6 +475,49 @@ TEST(Loop, StepsWithSomeTargetsUnrangedStillMeasureTheCentre) {
   EXPECT_GT(hidden.clearance_min, s.gains.b);
 }
 
+TEST(Loop, ARangeFarOffItsTargetsTrackIsLeftOutOnceAndTakenBackIfItStays) {
+  // docs/decisions.md, "A range far off its track": ranges from images, target 0 hidden on step 5 (the tracks
+  // start). Agent 2's range of target 2 is 0.45 m long on step 120 alone, then from step 150 on for good (a
+  // target that really moved would read the same).
+  const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  const auto run = [&](bool outliers) {
+    Simulator sim(s);
+    EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+    std::vector<StepResult> out;
+    for (int k = 0; k < 160; ++k) {
+      Frame f = sim.frame();
+      const std::size_t m = f.target_count();
+      f.detections.assign(2 * m, RangeDetection{1, 1, 0.3f});
+      if (k == 5) f.range_valid[0] = f.range_valid[m] = 0;
+      if (outliers && (k == 120 || k >= 150)) f.ranges[m + 2] += 0.45;
+      out.push_back(loop.step(f));
+      sim.apply(out.back().commands);
+    }
+    return out;
+  };
+  const std::vector<StepResult> clean = run(false), off = run(true);
+  std::vector<std::int64_t> flagged;
+  for (const StepResult& r : off) {
+    if (r.has(kRangeOffTrack)) flagged.push_back(r.k);
+    EXPECT_FALSE(r.has(kRangeJump)) << r.k;  // the range screen passes every one of them
+  }
+  for (const StepResult& r : clean) EXPECT_FALSE(r.has(kRangeOffTrack)) << r.k;
+  ASSERT_FALSE(flagged.empty());
+  EXPECT_EQ(flagged.front(), 120);
+  // Left out, target 2 stands in by its track: step 120's requirement and centre are the clean run's but for
+  // millimetres.
+  std::printf("step 120: requirement %.4f m (clean %.4f), centre %.4f m from the clean run's\n",
+              off[120].radius_requirement, clean[120].radius_requirement,
+              (off[120].center_estimate - clean[120].center_estimate).norm());
+  EXPECT_NEAR(off[120].radius_requirement, clean[120].radius_requirement, 0.02);
+  EXPECT_LT((off[120].center_estimate - clean[120].center_estimate).norm(), 0.005);
+  // Never twice running: the lasting offset is left out on step 150 and taken on 151.
+  ASSERT_GE(flagged.size(), 2u);
+  EXPECT_EQ(flagged[1], 150);
+  EXPECT_FALSE(off[151].has(kRangeOffTrack));
+  EXPECT_GT(std::fabs(off[151].radius_requirement - clean[151].radius_requirement), 0.05);
+}
+
 TEST(TargetTracks, ATargetRangedFromTurningDirectionsIsLocatedAndAHiddenOneIsLostInTime) {
   Gains g;
   TargetTracks tracks(g, 2, Vec3(0, 0, 0.5));
