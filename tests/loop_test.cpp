@@ -477,10 +477,11 @@ TEST(Loop, StepsWithSomeTargetsUnrangedStillMeasureTheCentre) {
 
 TEST(Loop, ARangeFarOffItsTargetsTrackIsLeftOutOnceAndTakenBackIfItStays) {
   // docs/decisions.md, "A range far off its track": ranges from images, target 0 hidden on step 5 (the tracks
-  // start). Agent 2's range of target 2 is 0.45 m long on step 120 alone, then from step 150 on for good (a
-  // target that really moved would read the same).
+  // start). Agent 2's range of target 2 is 0.45 m long on step 120 alone, then from step 150 on for good (a biased
+  // range); in a third run target 2 is seen 0.45 m off its place from step 150 on by both agents (it moved).
   const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
-  const auto run = [&](bool outliers) {
+  enum class Fault { none, outliers, moved };
+  const auto run = [&](Fault fault) {
     Simulator sim(s);
     EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
     std::vector<StepResult> out;
@@ -489,13 +490,15 @@ TEST(Loop, ARangeFarOffItsTargetsTrackIsLeftOutOnceAndTakenBackIfItStays) {
       const std::size_t m = f.target_count();
       f.detections.assign(2 * m, RangeDetection{1, 1, 0.3f});
       if (k == 5) f.range_valid[0] = f.range_valid[m] = 0;
-      if (outliers && (k == 120 || k >= 150)) f.ranges[m + 2] += 0.45;
+      if (fault == Fault::outliers && (k == 120 || k >= 150)) f.ranges[m + 2] += 0.45;
+      if (fault == Fault::moved && k >= 150)
+        for (int i = 0; i < 2; ++i) f.ranges[i * m + 2] = (f.agents[i] - f.targets_true[2] - Vec3(0.45, 0, 0)).norm();
       out.push_back(loop.step(f));
       sim.apply(out.back().commands);
     }
     return out;
   };
-  const std::vector<StepResult> clean = run(false), off = run(true);
+  const std::vector<StepResult> clean = run(Fault::none), off = run(Fault::outliers), moved = run(Fault::moved);
   std::vector<std::int64_t> flagged;
   for (const StepResult& r : off) {
     if (r.has(kRangeOffTrack)) flagged.push_back(r.k);
@@ -511,11 +514,21 @@ TEST(Loop, ARangeFarOffItsTargetsTrackIsLeftOutOnceAndTakenBackIfItStays) {
               (off[120].center_estimate - clean[120].center_estimate).norm());
   EXPECT_NEAR(off[120].radius_requirement, clean[120].radius_requirement, 0.02);
   EXPECT_LT((off[120].center_estimate - clean[120].center_estimate).norm(), 0.005);
-  // Never twice running: the lasting offset is left out on step 150 and taken on 151.
+  // Never twice running: the lasting offset is left out on step 150 and taken on 151; it stays off its track (the
+  // other agent's range disagrees with it), so from then on it is taken every other step.
   ASSERT_GE(flagged.size(), 2u);
   EXPECT_EQ(flagged[1], 150);
+  for (std::size_t i = 1; i < flagged.size(); ++i) EXPECT_GT(flagged[i], flagged[i - 1] + 1) << flagged[i];
   EXPECT_FALSE(off[151].has(kRangeOffTrack));
   EXPECT_GT(std::fabs(off[151].radius_requirement - clean[151].radius_requirement), 0.05);
+  // A target that moved: its ranges agree with each other, the track follows them once taken, and within a few
+  // steps none is off its track any more.
+  std::vector<std::int64_t> moved_flagged;
+  for (const StepResult& r : moved)
+    if (r.has(kRangeOffTrack)) moved_flagged.push_back(r.k);
+  ASSERT_FALSE(moved_flagged.empty());
+  EXPECT_EQ(moved_flagged.front(), 150);
+  EXPECT_LE(moved_flagged.back(), 154);
 }
 
 TEST(TargetTracks, ATargetRangedFromTurningDirectionsIsLocatedAndAHiddenOneIsLostInTime) {
