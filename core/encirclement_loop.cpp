@@ -38,10 +38,11 @@ void EncirclementLoop::set_gains(const Gains& gains) {
 
 std::uint32_t EncirclementLoop::screen_against_tracks(const Frame& f, const std::array<Vec3, 2>& x_then) {
   // Decision (docs/decisions.md, "A range far off its track"): the range screen bounds a range's change by what
-  // the agent and a target can move, about 1.5 m a step; a camera's range 0.46 m off at 3.8 m passes it, sets the
-  // radius requirement 0.7 m too high and moves C_hat 0.08 m. A located track predicts that range to a few
-  // centimetres. A range is left out while it disagrees with its track beyond kOffTrackSigmas of both spreads, but
-  // never twice running: a target that really turned is taken back on the next step, and its track follows.
+  // the agent and a target can move, about 1.5 m a step; a camera's range 0.46 m off at 3.8 m passes it, raises the
+  // radius requirement by 0.65 m and moves C_hat 0.08 m. A located track predicts that range to a few centimetres.
+  // A range that disagrees with its track beyond kOffTrackSigmas of both spreads is left out, but never twice
+  // running: a target that really moved is taken back on the next step and its track follows; a range with a
+  // lasting bias is taken every other step.
   // Only ranges from images, whose variance is told (TargetTracks::psi_variance); other sources state none.
   const std::size_t n = usable_.size(), m = n / 2;
   if (off_track_.size() != n) off_track_.assign(n, 0);
