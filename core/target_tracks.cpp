@@ -8,6 +8,22 @@
 #include <optional>
 
 namespace encircle {
+namespace {
+
+/// Where a track's prediction lies from `agent` in the ground plane: the unit towards it and how far; none nearer
+/// than `nearest`, where the direction is not known well enough.
+struct PlanarBearing {
+  Eigen::Vector2d unit;
+  double distance;
+};
+std::optional<PlanarBearing> bearing_of_prediction(const KalmanEstimator& f, const Vec3& agent, double nearest) {
+  const Eigen::Vector2d d = f.predicted_center().head<2>() - agent.head<2>();
+  const double distance = d.norm();
+  if (!(distance > nearest)) return std::nullopt;
+  return PlanarBearing{d / distance, distance};
+}
+
+}  // namespace
 
 TargetTracks::TargetTracks(const Gains& g, std::size_t targets, const Vec3& start)
     : filters_(targets, KalmanEstimator(g, start, Vec3::Zero())), positions_(targets, start),
@@ -58,12 +74,10 @@ std::optional<CentreProjection> TargetTracks::lone_range(std::size_t j, const Be
   // Linearised about the prediction: |s - x| ~ u^T s - u^T x with u the unit from x to the predicted s in the
   // plane. Taken only while the track is located: its spread (at most kLocatedStd) against its distance keeps the
   // linearisation's error a few millimetres.
-  const Vec3 predicted = filters_[j].predicted_center();
-  const Eigen::Vector2d d = predicted.head<2>() - x.head<2>();
-  const double distance = d.norm();
-  if (!(distance > kLoneMinGround)) return std::nullopt;
+  const std::optional<PlanarBearing> bearing = bearing_of_prediction(filters_[j], x, kLoneMinGround);
+  if (!bearing) return std::nullopt;
   CentreProjection out;
-  out.direction = Vec3(d.x() / distance, d.y() / distance, 0.0);
+  out.direction = Vec3(bearing->unit.x(), bearing->unit.y(), 0.0);
   out.value = ground + out.direction.dot(Vec3(x.x(), x.y(), 0.0));
   out.variance = r.variance * (r.range * r.range) / ground_sq;  // d ground = (l / ground) d l
   if (!std::isfinite(out.value) || !std::isfinite(out.variance)) return std::nullopt;
@@ -74,11 +88,10 @@ std::optional<TargetTracks::ExpectedRange> TargetTracks::expected_range(std::siz
                                                                         double target_height) const {
   if (j >= filters_.size() || !located(j)) return std::nullopt;
   const KalmanEstimator& f = filters_[j];
-  const Vec3 predicted = f.predicted_center();
-  const Eigen::Vector2d d = predicted.head<2>() - agent.head<2>();
-  const double ground = d.norm();
-  if (!(ground > kLoneMinGround)) return std::nullopt;
-  const Eigen::Vector2d u = d / ground;
+  const std::optional<PlanarBearing> bearing = bearing_of_prediction(f, agent, kLoneMinGround);
+  if (!bearing) return std::nullopt;
+  const Eigen::Vector2d& u = bearing->unit;
+  const double ground = bearing->distance;
   const double dz = agent.z() - target_height;
   ExpectedRange out;
   out.range = std::hypot(ground, dz);
