@@ -376,9 +376,18 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   if (est.trained) out.flags |= kFwnnTrained;
   if (est.step_condition_violated) out.flags |= kFwnnStepConditionViolated;
 
-  // The farthest target from C_hat (19): from the ranges where both agents ranged it, from its track where they
-  // did not. With a target neither ranged nor located there is no requirement: the radius is held.
-  bool requirement_known = measured;
+  // The farthest target from C_hat (19): from the ranges where both agents ranged it, from its located track where
+  // they did not, on a step that measured nothing too; a target with neither, once the radius has started, within
+  // the group's disk (known_places), and then b is not claimed. With nothing placed, or before the radius has
+  // started, there is no requirement: the radius is held.
+  // Decision (docs/decisions.md, "A radius out of the camera's reach"): the requirement once waited for a
+  // measurement and for every target located. At dusk (camera-low-light seeds 11, 18, 19) the clearance guard
+  // took r to the room's 4 m at k = 2; at 4 m the camera gave one range a step, seldom both of one target, so
+  // nothing was measured or one track was never located, r was held at 4 m for the rest of the run, and the
+  // centre drifted up to 0.9 m off. Located tracks only (margin at most 2 kLocatedStd): with tracks of up to 1 m
+  // spread, a group lost from view widened the circle with their spread, out of the camera's reach.
+  bool requirement_known = measured || tracks_.has_value();
+  bool requirement_guessed = false;  // a target taken within the group's disk
   sample_.clear();
   sample_.step = f.k - age;
   sample_.agents = x_then;
@@ -390,6 +399,18 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       // Two standard deviations beyond where the track puts it: a hidden target may have walked.
       sample_.located.push_back(tracks_->position(j));
       sample_.located_margin.push_back(2.0 * tracks_->planar_std(j));
+    } else if (radius_.started()) {
+      requirement_guessed = true;
+    } else {
+      requirement_known = false;
+    }
+  }
+  if (requirement_known && requirement_guessed) {
+    // The disk is as wide as the farthest target placed; with none placed there is nothing to draw it from.
+    known_places(x_then, f, est.center, true);
+    if (!blind_places_.empty() && blind_places_.back().margin > 0.0) {
+      sample_.located.push_back(est.center);
+      sample_.located_margin.push_back(blind_places_.back().margin);
     } else {
       requirement_known = false;
     }
@@ -497,7 +518,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       if (steered.clearance < gains_.b) out.flags |= kClearanceNotAssured;
     }
   }
-  if (!requirement_known || !step_bounded) out.flags |= kClearanceNotAssured;
+  if (!requirement_known || requirement_guessed || !step_bounded) out.flags |= kClearanceNotAssured;
   out.commands = cmd.u;
   if (cmd.saturated[0]) out.flags |= kAgent1Saturated;
   if (cmd.saturated[1]) out.flags |= kAgent2Saturated;

@@ -72,10 +72,10 @@ class EncirclementLoop {
   std::vector<double> l1_, l2_, range_var_;  ///< this step's ranges to each target, and each one's variance
   RequirementSample sample_;          ///< this step's radius requirement, as read by radius_
   double blind_radius_ = 0.0;         ///< r before the first radius requirement (0: not yet needed)
-  /// Where the targets can be on a step without a radius requirement, for the clearance guard: the mirror images
-  /// of each target both agents ranged, the tracks located, and for the targets without either the group's disk
-  /// about C_hat (`center`), as wide as the farthest target placed, where `group_disk`; with none placed, nothing
-  /// is kept clear of.
+  /// Where the targets can be on a step without a radius requirement, for the clearance guard, and for the
+  /// requirement of a step with a target not located (its disk): the mirror images of each target both agents
+  /// ranged, the tracks located, and for the targets without either the group's disk about C_hat (`center`), as
+  /// wide as the farthest target placed, where `group_disk`; with none placed, nothing is kept clear of.
   void known_places(const std::array<Vec3, 2>& x_then, const Frame& f, const Vec3& center, bool group_disk);
   std::vector<TargetPlace> blind_places_;
   /// The agents' positions of the last kMaxRangeAge + 1 steps, at [k % size] with their k: ranges that are

@@ -258,7 +258,9 @@ TEST(CameraLoop, TheFiltersStatedUncertaintyCoversTheirErrorWhileTargetsHide) {
   // "Across the line while targets hide"). Counted from step 50, the share of steps whose ground-plane centre
   // error lies beyond the covariance's 99 % ellipse (e^T P^-1 e > 9.21, two degrees of freedom). Measured on
   // seed 1 (2026-12-24): Kalman 0.72, IMM 0.57 with the track alone; 0.22 and 0.18 held to the interval (mean AS
-  // 0.302 -> 0.246 m and 0.359 -> 0.260 m).
+  // 0.302 -> 0.246 m and 0.359 -> 0.260 m). The share is one seed's and moves with the circle's path: 0.26 and 0.20
+  // after the off-track rule, 0.30 and 0.10 once the radius reads located tracks on steps that measure nothing
+  // ("A radius out of the camera's reach"), so the bound sits between those and the track alone's.
   const char* file = "scenarios/suite/camera-pedestrians-students003.json";
   for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
     Scenario s = load_scenario(test::source_dir() + "/" + file);
@@ -276,7 +278,7 @@ TEST(CameraLoop, TheFiltersStatedUncertaintyCoversTheirErrorWhileTargetsHide) {
     std::printf("camera-pedestrians-students003, %s, seed 1: centre error beyond its 99 %% ellipse on %d of %d steps "
                 "(%.2f), mean AS %.3f m\n", choice_name(kind).c_str(), outside, counted, share, stats.as_error_mean());
     EXPECT_GT(counted, 200);
-    EXPECT_LT(share, 0.3) << choice_name(kind);
+    EXPECT_LT(share, 0.4) << choice_name(kind);
   }
 }
 

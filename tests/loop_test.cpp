@@ -626,3 +626,64 @@ TEST(TargetTracks, AcrossTheLineATargetToldApartIsPlacedAtOnce) {
 
 }  // namespace
 }  // namespace encircle
+
+namespace encircle {
+namespace {
+
+TEST(Loop, ARadiusBeyondTheCamerasReachComesBackIn) {
+  // docs/decisions.md, "A radius out of the camera's reach": paper.json with ranges from images, target 3 held at
+  // its circle's centre. It walks 2.5 m out on steps 100-149 and runs back on steps 150-159: the circle widens to
+  // take it and, once it is back, is held wide for the radius rule's hold (as the guard took it to the room's
+  // bound at dusk). From step 160 on a range longer than the camera's reach is not seen, and out there the agents
+  // range each target from one side only. The Kalman filter (it takes a track's spread where the
+  // source states psi's variance).
+  Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  s.gains.estimator = EstimatorKind::kalman;
+  MotionSpec walk;
+  walk.type = MotionSpec::Type::track;
+  const Vec3 home(2.7, 0.0, 0.5), out(5.2, 0.0, 0.5);
+  walk.points = {{0, home}, {100, home}, {150, out}, {160, home}};
+  s.targets[2].motion = walk;
+  constexpr double kReach = 3.0;  // [m]
+  constexpr int kSteps = 400;
+  const auto run = [&](bool reach_limited) {
+    Simulator sim(s);
+    EncirclementLoop loop(s.gains, {s.center_estimate, s.target_weights()});
+    std::vector<StepResult> out;
+    for (int k = 0; k < kSteps; ++k) {
+      Frame f = sim.frame();
+      const std::size_t m = f.target_count();
+      f.detections.assign(2 * m, RangeDetection{1, 1, 0.3f});
+      if (k == 5) f.range_valid[0] = f.range_valid[m] = 0;  // target 1 hidden: the tracks start
+      if (reach_limited && k >= 160)
+        for (std::size_t i = 0; i < 2 * m; ++i)
+          if (f.ranges[i] > kReach) f.range_valid[i] = 0;
+      out.push_back(loop.step(f));
+      sim.apply(out.back().commands);
+    }
+    return out;
+  };
+  const std::vector<StepResult> seen = run(false), reach = run(true);
+  // Back within reach and measuring, and then the circle the clear run flies.
+  std::int64_t back = -1;
+  for (int k = 161; k < kSteps && back < 0; ++k)
+    if (const StepResult& r = reach[static_cast<std::size_t>(k)]; r.has(kMeasurementUsed) && r.radius < kReach) back = k;
+  double worst_as = 0.0, radius_gap = 0.0;
+  for (int k = kSteps - 50; k < kSteps; ++k) {
+    const std::size_t i = static_cast<std::size_t>(k);
+    worst_as = std::max(worst_as, reach[i].as_error.norm());
+    radius_gap = std::max(radius_gap, std::fabs(reach[i].radius - seen[i].radius));
+  }
+  std::printf("radius %.2f m at k = 160; measuring again within reach from k = %lld; last 50 steps: largest |AS| "
+              "%.3f m, radius within %.2f m of the clear run's\n",
+              reach[160].radius, static_cast<long long>(back), worst_as, radius_gap);
+  ASSERT_GT(reach[160].radius, kReach + 0.5);  // out of reach: no target within it of both agents
+  ASSERT_GE(back, 0) << "the radius stayed out of the camera's reach";
+  EXPECT_LT(back, 300);
+  EXPECT_LT(worst_as, 0.05);
+  EXPECT_LE(radius_gap, 0.35);
+  for (const StepResult& r : reach) EXPECT_GE(r.clearance, s.gains.b) << r.k;
+}
+
+}  // namespace
+}  // namespace encircle
