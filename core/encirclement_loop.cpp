@@ -378,8 +378,10 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
 
   // The farthest target from C_hat (19): from the ranges where both agents ranged it, from its located track where
   // they did not, on a step that measured nothing too; a target with neither, once the radius has started, within
-  // the group's disk (known_places), and then b is not claimed. With nothing placed, or before the radius has
-  // started, there is no requirement: the radius is held.
+  // the group's disk (known_places), and then b is not claimed. With nothing placed, before the radius has
+  // started, or for an estimator that does not take the tracks' spread (as for the guard's disk: the paper's RLS,
+  // its circle brought in to a disk drawn from one target at k = 1, was lost at dusk in 3 runs of 20, seeds 1, 4,
+  // 5), there is no requirement: the radius is held.
   // Decision (docs/decisions.md, "A radius out of the camera's reach"): the requirement once waited for a
   // measurement and for every target located. At dusk (camera-low-light seeds 11, 18, 19) the clearance guard
   // took r to the room's 4 m at k = 2; at 4 m the camera gave one range a step, seldom both of one target, so
@@ -399,7 +401,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
       // Two standard deviations beyond where the track puts it: a hidden target may have walked.
       sample_.located.push_back(tracks_->position(j));
       sample_.located_margin.push_back(2.0 * tracks_->planar_std(j));
-    } else if (radius_.started()) {
+    } else if (radius_.started() && spread_told) {
       requirement_guessed = true;
     } else {
       requirement_known = false;
