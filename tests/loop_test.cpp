@@ -624,12 +624,6 @@ TEST(TargetTracks, AcrossTheLineATargetToldApartIsPlacedAtOnce) {
   EXPECT_TRUE(tracks.located(0));
 }
 
-}  // namespace
-}  // namespace encircle
-
-namespace encircle {
-namespace {
-
 TEST(Loop, ARadiusBeyondTheCamerasReachComesBackIn) {
   // docs/decisions.md, "A radius out of the camera's reach": paper.json with ranges from images, target 3 held at
   // its circle's centre. It walks 2.5 m out on steps 100-149 and runs back on steps 150-159: the circle widens to
