@@ -51,6 +51,7 @@ class ComputedRun : public Run {
   std::int64_t steps_ = 0;         ///< steps computed in this run
   std::int64_t frozen_steps_ = 0;  ///< steps with a range caught frozen (range_screen.h)
   std::int64_t jump_steps_ = 0;    ///< ... and with a range caught jumping
+  std::int64_t off_track_steps_ = 0;  ///< ... and with a range from images far off its track (encirclement_loop.h)
   Clock::time_point next_step_{};
 };
 

@@ -550,7 +550,9 @@ std::string state(const StateView& v) {
     j["recorded"] = {{"center_estimate", vec(v.recorded->center_estimate)}, {"radius", v.recorded->radius},
                      {"as_error_norm", v.recorded->as_error_norm}, {"estimate_difference", v.recorded->estimate_difference}};
   if (v.sensor_faults)
-    j["sensor_faults"] = {{"range_frozen_steps", v.sensor_faults->frozen_steps}, {"range_jump_steps", v.sensor_faults->jump_steps}};
+    j["sensor_faults"] = {{"range_frozen_steps", v.sensor_faults->frozen_steps},
+                          {"range_jump_steps", v.sensor_faults->jump_steps},
+                          {"range_off_track_steps", v.sensor_faults->off_track_steps}};
   std::string text = dump(j);
   if (v.steps) {
     // Spliced in as text: the columns are written by hand (above), and "steps" goes last.

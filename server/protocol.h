@@ -135,7 +135,7 @@ struct StateView {
   };
   struct Recording { std::string file; std::uint64_t lines = 0; };
   struct Recorded { Vec3 center_estimate = Vec3::Zero(); double radius = 0, as_error_norm = 0, estimate_difference = 0; };
-  struct Faults { std::int64_t frozen_steps = 0, jump_steps = 0; };
+  struct Faults { std::int64_t frozen_steps = 0, jump_steps = 0, off_track_steps = 0; };
 
   std::int64_t run = 0;
   const Frame* frame = nullptr;  ///< null: no step yet (a live rig waiting for step 0); "k" is then null
@@ -150,7 +150,7 @@ struct StateView {
   std::optional<Replay> replay;      ///< log sources
   std::optional<Recording> recording;
   nlohmann::json source_status;      ///< null, or what a rig's inputs and outputs counted (RangeSource::status)
-  std::optional<Faults> sensor_faults;  ///< computed runs: steps this run with a frozen or jumping range
+  std::optional<Faults> sensor_faults;  ///< computed runs: steps this run with a frozen, jumping or off-track range
   std::optional<Recorded> recorded;  ///< recorded input: what the recording computed at this frame
   const std::vector<StepRow>* steps = nullptr;  ///< every step since the previous state, newest last
 };

@@ -195,6 +195,7 @@ void Session::begin(std::unique_ptr<Run> run) {
   recorder_.close();
   run_ = std::move(run);
   ++run_id_;
+  repeat_due_ = false;
   {
     std::lock_guard lock(snapshot_mutex_);
     latest_images_ = {};  // the last run's cameras are not this one's
@@ -220,8 +221,8 @@ void Session::on_step(const Frame& f, const StepResult& r) {
 
 void Session::on_finished() {
   if (options_.repeat && run_->repeats()) {
-    begin(run_->restart(run_->gains(), observer()));
-    emit_event(protocol::reset_event(run_id_, "repeat"));
+    repeat_due_ = true;
+    dirty_ = true;
     return;
   }
   run_->end(pace_);
@@ -597,6 +598,14 @@ void Session::thread_main() {
       publish_state();
       next_publish += publish_interval;
       if (next_publish <= now) next_publish = now + publish_interval;
+      if (repeat_due_) {
+        try {
+          begin(run_->restart(run_->gains(), observer()));
+          emit_event(protocol::reset_event(run_id_, "repeat"));
+        } catch (const std::exception& e) {
+          stop_run_on_failure(e.what());
+        }
+      }
     }
     take_sources_changed();
     if (sources_dirty_ || now - last_sources_check > kSourcesCheck) {

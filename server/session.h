@@ -181,6 +181,9 @@ class Session {
   std::int64_t run_id_ = 0;
   bool failed_ = false;            ///< the run threw: it is stopped until a reset or another source
   bool dirty_ = false;
+  /// The run finished and repeats, once a state has shown its last step (at full speed a run can end between two
+  /// states, and every state would show step 0 of the next one).
+  bool repeat_due_ = false;
   /// The newest step whose row went out in a state ("steps"); the lowest int64 before a run's first state.
   std::int64_t steps_sent_through_ = std::numeric_limits<std::int64_t>::min();
   /// A history answer under way: one per client (a new request replaces the last), sent a part at a time while

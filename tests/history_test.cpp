@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <set>
 
 namespace encircle {
@@ -16,6 +17,7 @@ using namespace test::server;
 struct History {
   std::vector<std::int64_t> k;
   std::vector<json> as_error, radius, center_error, estimate_difference, agent1;
+  std::vector<std::uint32_t> flags;
   int parts = 0, binary_parts = 0;
   std::int64_t run = -1;
   json error;
@@ -42,6 +44,7 @@ History read_history(Client& c, int id) {
     for (const auto& v : s["center_error_norm"]) h.center_error.push_back(v);
     for (const auto& v : s["estimate_difference"]) h.estimate_difference.push_back(v);
     for (const auto& v : s["agent_error_norms"][0]) h.agent1.push_back(v);
+    for (const auto& v : s["flags"]) h.flags.push_back(v.get<std::uint32_t>());
     if (m["done"] == true) return h;
   }
 }
@@ -120,6 +123,53 @@ TEST_F(ServerTest, AtTenTimesEveryStepReachesTheClientInTheStatesSteps) {
   ASSERT_GT(newest, 100);
   EXPECT_EQ(*seen.begin(), 0);
   EXPECT_EQ(seen.size(), static_cast<std::size_t>(newest + 1)) << "a step between two states was never sent";
+}
+
+/// Runs `scenario` at full speed to step `until`, pauses, and checks the state's run totals of sensor faults
+/// against the steps the history flags (bit 8 range_frozen, 9 range_jump, 17 range_off_track); returns the totals.
+std::array<std::int64_t, 3> fault_totals(unsigned short port, std::int64_t until) {
+  Client c(port);
+  c.read();
+  json s;
+  do s = c.next_state(); while (s.is_object() && s["k"].get<std::int64_t>() < until);
+  EXPECT_TRUE(s.is_object()) << "no state reached step " << until;
+  c.send({{"type", "control"}, {"id", 1}, {"action", "pause"}});
+  c.reply_to(1);
+  c.send({{"type", "control"}, {"id", 3}, {"action", "step"}});  // a state is sent for the step taken
+  const std::int64_t k = c.reply_to(3)["k"];
+  const json at = c.read_until([&](const json& m) { return m["type"] == "state" && m["k"] == k; });
+  EXPECT_TRUE(at.is_object());
+  c.send({{"type", "history"}, {"id", 2}, {"from", 0}});
+  const History h = read_history(c, 2);
+  EXPECT_TRUE(h.error.is_null()) << h.error.dump();
+  expect_consecutive(h.k, 0, k);
+  std::array<std::int64_t, 3> flagged{};
+  for (const std::uint32_t bits : h.flags)
+    for (int i = 0; i < 3; ++i) flagged[i] += (bits >> std::array<int, 3>{8, 9, 17}[i]) & 1u;
+  const json& faults = at["sensor_faults"];
+  EXPECT_EQ(faults["range_frozen_steps"], flagged[0]);
+  EXPECT_EQ(faults["range_jump_steps"], flagged[1]);
+  EXPECT_EQ(faults["range_off_track_steps"], flagged[2]);
+  return flagged;
+}
+
+TEST_F(ServerTest, TheStatesSensorFaultsCountTheStepsTheHistoryFlags) {
+  // scenarios/faults.json: agent 1's range to target 2 frozen for steps 150-189, target 3 jumping 1.5 m at 300.
+  ServerOptions o = options();
+  o.session.scenario = test::source_dir() + "/scenarios/faults.json";
+  const auto totals = fault_totals(start(o), 320);
+  EXPECT_GE(totals[0], 25);
+  EXPECT_LE(totals[0], 40);
+  EXPECT_GE(totals[1], 1);
+  EXPECT_EQ(totals[2], 0) << "no ranges from images: none off its track";
+}
+
+TEST_F(ServerTest, TheStatesSensorFaultsCountRangesFromImagesOffTheirTracks) {
+  // Markers of 0.12 m, seldom found beyond 3 m: some ranges from them fall far from their target's track.
+  ServerOptions o = options();
+  o.session.scenario = test::source_dir() + "/scenarios/suite/camera-small-markers.json";
+  const auto totals = fault_totals(start(o), 250);
+  EXPECT_GE(totals[2], 1);
 }
 
 TEST_F(ServerTest, HistoryOfALiveRunGivesEveryStepFromZero) {

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <thread>
 
 namespace encircle {
@@ -263,6 +264,25 @@ TEST_F(ServerTest, PauseStepPlayResetSpeedAndSource) {
   ASSERT_TRUE(first.is_object());
   EXPECT_LT(first["k"].get<int>(), 100);
   EXPECT_EQ(first["gains"]["b"], 0.8);
+}
+
+TEST_F(ServerTest, AtFullSpeedARepeatingRunShowsItsLastStepBeforeTheNext) {
+  // The paper's 300 steps take well under a display tick at full speed: each run ends between two states.
+  ServerOptions o = options();
+  o.session.speed = 0;
+  const auto port = start(o);
+  Client c(port);
+  c.read();
+  std::set<std::int64_t> runs;
+  int last_steps = 0;
+  for (int n = 0; n < 20; ++n) {
+    const json s = c.next_state();
+    ASSERT_TRUE(s.is_object());
+    runs.insert(s["run"].get<std::int64_t>());
+    last_steps += s["k"] == 299;
+  }
+  EXPECT_GE(runs.size(), 5u) << "the run repeats";
+  EXPECT_GE(last_steps, 5) << "states show where each run ended, not only the next run's step 0";
 }
 
 TEST_F(ServerTest, CommandFloodsAreRateLimited) {

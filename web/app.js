@@ -622,7 +622,8 @@
      [null, [4, 3], null, [2, 4]]],
     ['plot-center', 'Centre estimation error', ['|e_s|', '|C_hat now - recorded|'], [COLORS.ct, '#8250df'], []],
   ];
-  const FAULT_BITS = (1 << 5) | (1 << 7) | (1 << 8) | (1 << 9);  // clearance_under_b, input_rejected, range_frozen, range_jump
+  // clearance_under_b, input_rejected, range_frozen, range_jump, range_off_track
+  const FAULT_BITS = (1 << 5) | (1 << 7) | (1 << 8) | (1 << 9) | (1 << 17);
   const plotOptions = { follow: true, skipStart: false, logY: false, xUnit: 'k' };
   let zoom = null;         // {x: [min, max], y: {id: [min, max]}} while zoomed
   let syncing = false;
@@ -757,7 +758,7 @@
     dirty = true;
   }
 
-  // The step on screen as a dashed line, and where faults were flagged as red ticks along the bottom.
+  // The step on screen as a dashed line, and where faults were flagged as red ticks under the x axis.
   function drawMarks(u) {
     const x = u.data[0];
     if (!x.length) return;
@@ -771,7 +772,8 @@
         if (!(series.flags[i] & FAULT_BITS)) continue;
         const px = Math.round(u.valToPos(x[i], 'x', true));
         if (px < left || px > right) continue;
-        ctx.moveTo(px, bottom); ctx.lineTo(px, bottom - 6 * devicePixelRatio);
+        // Below the plot's box, where no line is drawn: agent 2's red line along the bottom does not hide them.
+        ctx.moveTo(px, bottom); ctx.lineTo(px, bottom + 6 * devicePixelRatio);
       }
       ctx.stroke();
     }
@@ -965,10 +967,11 @@
       (m.flags.includes('clearance_not_assured') ? '<span class="bad" data-flag="clearance_not_assured" ' +
         'title="no radius or steering keeps b at the next step, a target has no known place, or nothing yet bounds the targets\' step">' +
         'b not assured next step</span>' : '');
-    // Sensor faults caught by the range screen: flagged now, and counted over the run.
+    // Sensor faults: ranges the range screen caught frozen or jumping, and ranges from images far off their tracks.
     const faults = m.sensor_faults || {};
     for (const [flag, count, label] of [['range_frozen', faults.range_frozen_steps, 'frozen range'],
-      ['range_jump', faults.range_jump_steps, 'range jump']]) {
+      ['range_jump', faults.range_jump_steps, 'range jump'],
+      ['range_off_track', faults.range_off_track_steps, 'off-track range']]) {
       const now = m.flags.includes(flag);
       if (now || count) el.innerHTML += `<span class="${now ? 'bad' : ''}" data-fault="${flag}">${label}${now ? ' now' : ''}` +
         `${count ? ` · ${count} step${count === 1 ? '' : 's'}` : ''}</span>`;
@@ -1175,7 +1178,8 @@
   requestAnimationFrame(frame);
   // For tests and the curious: the latest state as received.
   window.encircle = { latest: () => latest, hello: () => hello, send, plotted: () => series.k.length,
-                      plotData: (id) => plots[id].data,
+                      plotData: (id) => plots[id].data, flags: () => series.flags,
+                      xPos: (id, x) => plots[id].valToPos(x, 'x', true), plotBox: (id) => plots[id].bbox,
                       scale: (id, key = 'x') => ({ min: plots[id].scales[key].min, max: plots[id].scales[key].max }),
                       shown: () => shownState(), lastExport: null };
 })();

@@ -251,6 +251,45 @@ test('switching the source to another scenario restarts the view', async () => {
   assert.deepStrictEqual(pageErrors, []);
 });
 
+test('sensor faults are counted in the readout and ticked in red under the plots\' x axes', async () => {
+  // scenarios/faults.json: agent 1's range to target 2 frozen for steps 150-189, target 3 jumping 1.5 m at 300.
+  await page.selectOption('#source', 'scenario:faults');
+  await until('faults', () => page.evaluate(() => window.encircle.hello().source.name === 'faults'));
+  await until('k >= 200', () => page.evaluate(() => window.encircle.latest().k >= 200), 40000);
+  await page.click('#pause');
+  await until('paused', () => page.evaluate(() => !window.encircle.latest().playing));
+  const k = await page.evaluate(() => window.encircle.latest().k);
+  // The readout's count is the run's, from the server; the plots' flags are every step's: they agree.
+  const frozenFlagged = await until('every step plotted', () => page.evaluate((k) => {
+    const f = window.encircle.flags();
+    return f.length === k + 1 ? f.filter((bits) => bits & (1 << 8)).length : 0;
+  }, k));
+  assert.ok(frozenFlagged >= 25, `${frozenFlagged} steps flagged frozen`);
+  const text = await page.textContent('#readout [data-fault="range_frozen"]');
+  assert.match(text, new RegExp(`frozen range · ${frozenFlagged} steps`));
+  assert.strictEqual(await page.isVisible('#readout [data-fault="range_off_track"]'), false, 'no camera: no off-track range');
+  // Ticks: red pixels just under the AS plot's box over steps 150-189, next to none over steps 60-99.
+  await until('the whole run in view', () => page.evaluate(() => window.encircle.scale('plot-as').min <= 60));
+  await new Promise((r) => setTimeout(r, 300));  // the plots redraw at most 10 times a second
+  const red = await page.evaluate(() => {
+    const c = document.querySelector('#plot-as canvas');
+    const box = window.encircle.plotBox('plot-as');
+    const strip = (k0, k1) => {
+      const x0 = Math.round(window.encircle.xPos('plot-as', k0)), x1 = Math.round(window.encircle.xPos('plot-as', k1));
+      const y0 = Math.round(box.top + box.height + 1 * devicePixelRatio);
+      const d = c.getContext('2d').getImageData(x0, y0, Math.max(1, x1 - x0), Math.round(4 * devicePixelRatio)).data;
+      let n = 0;
+      for (let i = 0; i < d.length; i += 4) n += d[i] > 150 && d[i + 1] < 90 && d[i + 2] < 100;
+      return n;
+    };
+    return { faults: strip(150, 189), clean: strip(60, 99) };
+  });
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-sensor-faults.png') });
+  await page.click('#play');
+  assert.ok(red.faults > 20 && red.faults > 5 * red.clean, `red tick pixels ${JSON.stringify(red)}`);
+  assert.deepStrictEqual(pageErrors, []);
+});
+
 test('a camera scenario shows each agent\'s newest image in the Cameras panel, and only then', async () => {
   assert.strictEqual(await page.evaluate(() => document.getElementById('cameras').hidden), true, 'no cameras: no panel');
   await page.selectOption('#source', 'scenario:paper-camera');
