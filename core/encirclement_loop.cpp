@@ -133,6 +133,19 @@ int EncirclementLoop::pair_uncertain_age(const Frame& f, int stated) {
   // The references: each target's images as paired now, where the choice was clear (else a wrong pairing, kept as
   // the reference, would agree with the next wrong one while the agents fly steadily), or the old one is stale.
   const bool decisive = compared_best > 0 && runner_up > 2.0 * best_mismatch + kDecisiveShift * compared_best;
+  // Decision (a lasting lag, docs/decisions.md "Latency"): a machine that reads images late mostly keeps reading
+  // them late, so a step no candidate clearly fits (steady flight, where the agents step about the decisiveness
+  // margin) is paired at the offset from the stated age that the last kLagAgreement clear choices all found, not at
+  // the stated age; where they disagree (a lag that jitters), at the stated age. Ranges 3 steps old told 2 +- 1:
+  // 0.54 m mean AS error at the stated age on those steps, 0.053 m at the offset (as told 3).
+  if (decisive) {
+    lag_offsets_[lag_next_] = best - stated;
+    lag_next_ = (lag_next_ + 1) % kLagAgreement;
+  } else if (const int offset = lag_offsets_[0];
+             offset != 0 && std::all_of(lag_offsets_.begin(), lag_offsets_.end(), [&](int o) { return o == offset; }) &&
+             known_step(f.k, stated + offset)) {
+    best = stated + offset;
+  }
   const std::optional<AgentsLine> line = line_at(best);
   for (std::size_t j = 0; line && j < m; ++j) {
     if (!f.range_ok(0, j) || !f.range_ok(1, j) || !(decisive || !fresh(j))) continue;

@@ -92,6 +92,9 @@ class EncirclementLoop {
   /// older than kReferenceSteps they are not compared with (the target may have walked).
   std::vector<std::array<Eigen::Vector2d, 2>> reference_;
   std::vector<std::int64_t> reference_k_;
+  static constexpr std::size_t kLagAgreement = 3;
+  std::array<int, kLagAgreement> lag_offsets_{};  ///< the last clear pairings' ages minus the stated ones
+  std::size_t lag_next_ = 0;
   static constexpr std::int64_t kReferenceSteps = 10;
   static constexpr double kDecisiveShift = 0.25;  ///< [m] per target, for another step than the stated one
   StepResult last_;

@@ -6,7 +6,9 @@
 
 #include <Eigen/Eigenvalues>
 
+#include <algorithm>
 #include <deque>
+#include <functional>
 #include <fstream>
 
 namespace encircle {
@@ -328,20 +330,21 @@ TEST(Regression, PaperScenarioFirst300StepsMatchTheCommittedCsv) {
 namespace encircle {
 namespace {
 
-/// The simulator's frames with ranges `delay` steps old, as a camera's are, marked `age` old (the truth of the
-/// delay, or 0 to hide it from the loop), give or take `spread`; with a spread, as from a live rig, step 0's
-/// ranges on time until the late ones arrive.
+/// The simulator's frames with ranges `delay(k)` steps old at step k, as a camera's are, marked `age` old (the
+/// truth of the delay, or 0 to hide it from the loop), give or take `spread`; with a spread, as from a live rig,
+/// step 0's ranges on time until the late ones arrive.
 class LateRanges final : public LoopPort {
  public:
-  LateRanges(const Scenario& s, int delay, int age, int spread = 0)
-      : sim_(s), delay_(delay), age_(age), spread_(spread) {}
+  LateRanges(const Scenario& s, std::function<int(std::int64_t)> delay, int age, int spread = 0)
+      : sim_(s), delay_(std::move(delay)), age_(age), spread_(spread) {}
   const Frame& frame() const override {
     out_ = sim_.frame();
     past_.push_back({out_.ranges, out_.range_valid});
-    if (past_.size() > static_cast<std::size_t>(delay_) + 1) past_.pop_front();
+    if (past_.size() > kKept) past_.pop_front();
+    const auto delay = static_cast<std::size_t>(delay_(out_.k));
     out_.range_age = age_;
     out_.range_age_spread = spread_;
-    if (past_.size() <= static_cast<std::size_t>(delay_)) {
+    if (past_.size() <= delay) {
       if (spread_ > 0) {
         // A live rig's start: the world waited at step 0, so its images have arrived, and the source says so.
         out_.ranges = past_.front().first;
@@ -351,28 +354,34 @@ class LateRanges final : public LoopPort {
         std::fill(out_.range_valid.begin(), out_.range_valid.end(), 0);  // not arrived yet
       }
     } else {
-      out_.ranges = past_.front().first;
-      out_.range_valid = past_.front().second;
+      out_.ranges = past_[past_.size() - 1 - delay].first;
+      out_.range_valid = past_[past_.size() - 1 - delay].second;
     }
     return out_;
   }
   void apply(const std::array<Vec3, 2>& u) override { sim_.apply(u); }
 
  private:
+  static constexpr std::size_t kKept = 8;
   Simulator sim_;
-  int delay_, age_, spread_;
+  std::function<int(std::int64_t)> delay_;
+  int age_, spread_;
   mutable Frame out_;
   mutable std::deque<std::pair<std::vector<double>, std::vector<std::uint8_t>>> past_;
 };
 
-RunStatistics run_late(const Scenario& s, int delay, int age, int spread = 0, int* corrected = nullptr) {
-  LateRanges port(s, delay, age, spread);
+RunStatistics run_late(const Scenario& s, std::function<int(std::int64_t)> delay, int age, int spread = 0,
+                       int* corrected = nullptr) {
+  LateRanges port(s, std::move(delay), age, spread);
   ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()});
   for (std::int64_t k = 0; k < 300; ++k)
     closed.step(port, [&](const Frame&, const StepResult& r) {
       if (corrected && r.has(kRangeAgeCorrected)) ++*corrected;
     });
   return closed.statistics();
+}
+RunStatistics run_late(const Scenario& s, int delay, int age, int spread = 0, int* corrected = nullptr) {
+  return run_late(s, [delay](std::int64_t) { return delay; }, age, spread, corrected);
 }
 
 TEST(Loop, LateRangesPairedWithThePositionsOfTheirStepKeepTheEncirclement) {
@@ -391,7 +400,8 @@ TEST(Loop, LateRangesPairedWithThePositionsOfTheirStepKeepTheEncirclement) {
 TEST(Loop, RangesOfAnUncertainStepArePairedWithTheStepThatFitsTheTargets) {
   // docs/decisions.md, "Latency": a live camera's age is a guess from seconds, and a loaded machine reads the
   // images a step later than the guess. Told 2 steps give or take one, ranges 3 steps old are paired with their
-  // own step where it matters most (the start, where the agents cross 2 m a step).
+  // own step: where it is clear (the start, where the agents cross 2 m a step), and on the steps where no step
+  // is clearly better (steady flight) at the offset the last clear choice found.
   const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
   int corrected = 0, corrected_when_right = 0;
   const RunStatistics told = run_late(s, 3, 3), short_guess = run_late(s, 3, 2);
@@ -400,15 +410,43 @@ TEST(Loop, RangesOfAnUncertainStepArePairedWithTheStepThatFitsTheTargets) {
               "age); told 3: %.4f m, told 3 +- 1: %.4f m (%d steps moved)\n",
               short_guess.as_error_mean(), spread.as_error_mean(), corrected, told.as_error_mean(),
               right_with_spread.as_error_mean(), corrected_when_right);
-  EXPECT_GT(corrected, 0);
-  // 2026-12-22: 0.67 m against 11.8 m told 2; not yet the 0.053 m of a right guess: in steady flight the agents
-  // step 0.3 m, near the decisiveness margin, and a step paired wrongly there stays so for a while. Since the
-  // clearance guard bounds the targets over the ranges' age by their displacement seen over as many steps
-  // (2026-12-23, docs/decisions.md "The guard over the ranges' age"), 0.53 m against 0.29 m told 2: most of the
-  // 11.8 m was the guard's (wrongly paired fixes seem to jump, times the age), and on exact ranges the pairing no
-  // longer beats a guess one step short (left open there).
-  EXPECT_LT(spread.as_error_mean(), 0.6);
+  EXPECT_GT(corrected, 250);
+  // 2026-12-24: 0.053 m as told 3, against 0.29 m told 2. Before the offset was kept, the undecided steps of
+  // steady flight (the agents step 0.3 m, near the decisiveness margin) were paired at the stated age: 0.53 m.
+  EXPECT_LT(spread.as_error_mean(), told.as_error_mean() + 0.01);
+  EXPECT_LT(spread.as_error_mean(), 0.5 * short_guess.as_error_mean());
+  EXPECT_EQ(corrected_when_right, 0);
   EXPECT_NEAR(right_with_spread.as_error_mean(), told.as_error_mean(), 0.01);  // a right guess is kept
+}
+
+TEST(Loop, ALagThatChangesIsFollowedAndOneThatJittersIsNotTakenForIt) {
+  // The offset kept from the last clear choices (docs/decisions.md, "Latency"): a machine whose load eases reads
+  // the images 3 steps late, then 2; one that is busy by turns reads them 2 or 3 steps late at random (8 draws).
+  const Scenario s = load_scenario(test::source_dir() + "/scenarios/paper.json");
+  const auto easing = [](std::int64_t k) { return k < 150 ? 3 : 2; };
+  int corrected = 0;
+  const RunStatistics easing_told = run_late(s, easing, 2), easing_spread = run_late(s, easing, 2, 1, &corrected);
+  std::printf("lag 3 then 2, told 2: mean AS error %.4f m; told 2 +- 1: %.4f m (%d steps paired with another age)\n",
+              easing_told.as_error_mean(), easing_spread.as_error_mean(), corrected);
+  // 2026-12-24: 0.164 m against 0.241 m told 2 (0.271 m before the offset was kept).
+  EXPECT_LT(easing_spread.as_error_mean(), easing_told.as_error_mean() - 0.05);
+  std::vector<double> jittered;
+  for (std::uint64_t draw = 0; draw < 8; ++draw) {
+    const auto jitter = [draw](std::int64_t k) {
+      std::uint64_t z = (static_cast<std::uint64_t>(k) + draw * 1000003ULL) * 0x9e3779b97f4a7c15ULL;
+      z = (z ^ (z >> 31)) * 0xbf58476d1ce4e5b9ULL;
+      return ((z ^ (z >> 29)) & 1) ? 2 : 3;
+    };
+    jittered.push_back(run_late(s, jitter, 2, 1).as_error_mean());
+  }
+  std::sort(jittered.begin(), jittered.end());
+  const double median = 0.5 * (jittered[3] + jittered[4]);
+  std::printf("lag 2 or 3 at random, told 2 +- 1, 8 draws: median mean AS error %.4f m, largest %.4f m\n", median,
+              jittered.back());
+  // 2026-12-24: median 0.248 m, largest 0.356 m; before the offset was kept, 0.256 m and 0.641 m; kept from the last
+  // clear choice alone (no agreement asked), 0.375 m and 0.514 m: a jittering lag's last clear offset is a coin.
+  EXPECT_LT(median, 0.3);
+  EXPECT_LT(jittered.back(), 0.45);
 }
 
 TEST(Loop, RangesOlderThanTheRunAreNotUsed) {
