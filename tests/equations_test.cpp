@@ -272,6 +272,34 @@ TEST(RadiusRule, ACorrectionOfTheEstimateIsNeitherGrowthNorHeld) {
   }
 }
 
+TEST(RadiusRule, ATargetRangedAgainAfterAGapIsNotGrowth) {
+  // The agents either side of a still group on the x axis; the middle target is 0.5 m from C, the outer ones 1.5 m.
+  Gains g;  // q = 0.1, b = 0.8, lead 2 steps
+  const std::array<Vec3, 2> agents{Vec3(0, 3, 0), Vec3(0, -3, 0)};
+  const std::array<Vec3, 3> targets{Vec3(-1.5, 0, 0), Vec3(0.5, 0, 0), Vec3(1.5, 0, 0)};
+  const auto ranged = [&](std::vector<std::uint32_t> which) {
+    RequirementSample s;
+    s.agents = agents;
+    for (const std::uint32_t j : which) {
+      s.target.push_back(j);
+      s.ranges.push_back({(agents[0] - targets[j]).norm(), (agents[1] - targets[j]).norm()});
+    }
+    return s;
+  };
+  // A step on which the camera saw the middle target alone, then one on which it saw all three: nothing moved,
+  // and the outer targets' 1.5 m is the requirement, not a growth of 1 m in a step (which the lead doubled: 4.3 m).
+  RadiusRule rule(g);
+  EXPECT_NEAR(rule.update(ranged({1}), Vec3::Zero(), Vec3::Zero()), 0.5 + 0.8, 1e-9);
+  EXPECT_NEAR(rule.update(ranged({0, 1, 2}), Vec3::Zero(), Vec3::Zero()), 1.5 + 0.8, 1e-9);
+  // A target that moves out between two steps that ranged it is growth, whatever else was seen.
+  RadiusRule moving(g);
+  moving.update(ranged({1}), Vec3::Zero(), Vec3::Zero());
+  RequirementSample out = ranged({1});
+  const Vec3 moved(0.8, 0, 0);  // 0.3 m out in a step
+  out.ranges[0] = {(agents[0] - moved).norm(), (agents[1] - moved).norm()};
+  EXPECT_NEAR(moving.update(out, Vec3::Zero(), Vec3::Zero()), 1.4 + 0.8, 1e-9);  // 0.8 + 2 x 0.3
+}
+
 TEST(RadiusRule, AShorterOrLongerHoldSetLiveKeepsTheNewestSamples) {
   Gains g;
   g.radius_lead = 0.0;
