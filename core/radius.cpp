@@ -130,11 +130,12 @@ PresentRequirement present_requirement(const RequirementSample& now, const Vec3&
                                        std::vector<TargetPlace>* places) {
   // Both samples list their targets in increasing order: one merge pass reads each target once in each.
   double requirement = 0.0;                  // max_j d_j now, at `mirror` (its larger image checked, below)
-  // max_j d_j now and before over the targets ranged at both steps, each at its nearest pair. Decision: a target
-  // ranged at one of the two steps only is no growth either way. One a camera sees again after a gap is where it
-  // was, not 1 m out in a step (at dusk the lead read it so, flew the circle to radius_max's 4 m at k = 3, where
-  // the markers are seldom found, and 1 in 40 IMM runs lost the group: mean AS 0.99 m); one lost from view would
-  // hide the growth of the others.
+  // max_j d_j now and before, each target at its nearest pair. Decision: a target ranged now but not at the step
+  // before is no growth. One a camera sees again after a gap is where it was, not 1 m out in a step (at dusk the
+  // lead read it so, flew the circle to radius_max's 4 m at k = 3, where the markers are seldom found, and 1 in 40
+  // IMM runs lost the group: mean AS 0.99 m). One ranged before but not now still counts before: taking it out
+  // too (growth from the targets of both steps alone) widened every camera row's circle, ranges went missing
+  // (dusk 40 -> 54 %), and the mean AS error doubled (camera-paper Kalman 0.023 -> 0.041 m).
   std::array<double, 2> matched{0.0, 0.0};
   double target_step = 0.0;
   bool stepped = false;
@@ -144,12 +145,15 @@ PresentRequirement present_requirement(const RequirementSample& now, const Vec3&
   const std::size_t n_before = before ? before->ranges.size() : 0;
   std::size_t n = 0;
   if (places) places->clear();
+  const auto only_before = [&](std::size_t i) {
+    matched[1] = std::max(matched[1], reading(g_before->readings(before->ranges[i][0], before->ranges[i][1]), mirror));
+  };
   for (std::size_t i = 0; i < now.ranges.size(); ++i) {
     const Readings r = g_now.readings(now.ranges[i][0], now.ranges[i][1]);
     double d = reading(r, mirror);
     // Both images, unless the step before rules one out; agents that coincide in the plane place it nowhere.
     TargetPlace place{r.at, g_now.ell12 > 1e-9 ? 2 : 0, 0.0};
-    while (n < n_before && before->target[n] < now.target[i]) ++n;
+    for (; n < n_before && before->target[n] < now.target[i]; ++n) only_before(n);
     if (n < n_before && before->target[n] == now.target[i]) {
       const Readings p = g_before->readings(before->ranges[n][0], before->ranges[n][1]);
       // The target moved from one of the step before's images to one of this step's, most likely between the
@@ -182,6 +186,7 @@ PresentRequirement present_requirement(const RequirementSample& now, const Vec3&
     requirement = std::max(requirement, d);
     if (places) places->push_back(place);
   }
+  for (; n < n_before; ++n) only_before(n);
   const double hidden = located_requirement(now, c);
   if (places)
     for (std::size_t j = 0; j < now.located.size(); ++j) {

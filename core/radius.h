@@ -69,8 +69,8 @@ double largest_target_displacement(const RequirementSample& now, const Requireme
 /// over those steps (and not below the lead's level, or r would rise again on the next step).
 /// Decision (lead): the agents reach a new radius only on the next step, and then only by the factor 1 + beta of
 /// the DASC, so a target moving out (D growing) would sit closer than b for a step or two. The rise is decided on
-/// D + radius_lead * G, G the largest one-step growth max(0, D(i) - D(i-1)) over the last kGrowthWindow steps (D of
-/// the targets ranged at both steps: one seen again after a gap has not moved out by its distance):
+/// D + radius_lead * G, G the largest one-step growth max(0, D(i) - D(i-1)) over the last kGrowthWindow steps (a
+/// target not ranged at step i - 1 adds none at step i: one seen again after a gap has not moved out by its distance):
 /// where the farthest target can be at the rate it has recently moved out (a random walk's next step is as large
 /// as its recent ones, not as its last one).
 /// Decision (read again at the present estimate): D is a distance from C_hat, and C_hat moves for two reasons: the
