@@ -137,7 +137,7 @@ int EncirclementLoop::pair_uncertain_age(const Frame& f, int stated) {
   // them late, so a step no candidate clearly fits (steady flight, where the agents step about the decisiveness
   // margin) is paired at the offset from the stated age that the last kLagAgreement clear choices all found, not at
   // the stated age; where they disagree (a lag that jitters), at the stated age. Ranges 3 steps old told 2 +- 1:
-  // 0.54 m mean AS error at the stated age on those steps, 0.053 m at the offset (as told 3).
+  // 1.04 m mean AS error at the stated age on those steps, 0.053 m at the offset (as told 3).
   if (decisive) {
     lag_offsets_[lag_next_] = best - stated;
     lag_next_ = (lag_next_ + 1) % kLagAgreement;

@@ -411,8 +411,9 @@ TEST(Loop, RangesOfAnUncertainStepArePairedWithTheStepThatFitsTheTargets) {
               short_guess.as_error_mean(), spread.as_error_mean(), corrected, told.as_error_mean(),
               right_with_spread.as_error_mean(), corrected_when_right);
   EXPECT_GT(corrected, 250);
-  // 2026-12-24: 0.053 m as told 3, against 0.29 m told 2. Before the offset was kept, the undecided steps of
-  // steady flight (the agents step 0.3 m, near the decisiveness margin) were paired at the stated age: 0.53 m.
+  // 2026-12-24: 0.053 m as told 3, against 0.29 m told 2. Before the offset was kept, the steps of steady flight
+  // that no candidate clearly fits (the agents step 0.3 m, near the decisiveness margin) were paired at the stated
+  // age: 1.04 m (0.53 m before a target seen again stopped counting as the radius's growth, RadiusRule).
   EXPECT_LT(spread.as_error_mean(), told.as_error_mean() + 0.01);
   EXPECT_LT(spread.as_error_mean(), 0.5 * short_guess.as_error_mean());
   EXPECT_EQ(corrected_when_right, 0);
@@ -443,8 +444,9 @@ TEST(Loop, ALagThatChangesIsFollowedAndOneThatJittersIsNotTakenForIt) {
   const double median = 0.5 * (jittered[3] + jittered[4]);
   std::printf("lag 2 or 3 at random, told 2 +- 1, 8 draws: median mean AS error %.4f m, largest %.4f m\n", median,
               jittered.back());
-  // 2026-12-24: median 0.248 m, largest 0.356 m; before the offset was kept, 0.256 m and 0.641 m; kept from the last
-  // clear choice alone (no agreement asked), 0.375 m and 0.514 m: a jittering lag's last clear offset is a coin.
+  // 2026-12-24: median 0.247 m, largest 0.377 m; before the offset was kept, 0.281 m and 0.641 m. Kept from the last
+  // clear choice alone (no agreement asked), 0.375 m and 0.514 m (measured before RadiusRule's change of that day):
+  // a jittering lag's last clear offset is a coin toss.
   EXPECT_LT(median, 0.3);
   EXPECT_LT(jittered.back(), 0.45);
 }
