@@ -34,9 +34,9 @@ void ComputedRun::step() {
   closed_.step(*source_, [&](const Frame& f, const StepResult& r) {
     frame_ = f;
     result_ = r;
-    frozen_steps_ += r.has(kRangeFrozen);
-    jump_steps_ += r.has(kRangeJump);
-    off_track_steps_ += r.has(kRangeOffTrack);
+    faults_.frozen_steps += r.has(kRangeFrozen);
+    faults_.jump_steps += r.has(kRangeJump);
+    faults_.off_track_steps += r.has(kRangeOffTrack);
     on_step();
     history_.add(step_row(f, r, estimate_difference()));
     if (observer_) observer_(f, r);
@@ -134,7 +134,7 @@ protocol::PlayView ComputedRun::play(const Pace& pace, bool recording) const {
 }
 
 void ComputedRun::describe(protocol::StateView& v) const {
-  v.sensor_faults = protocol::StateView::Faults{frozen_steps_, jump_steps_, off_track_steps_};
+  v.sensor_faults = faults_;
 }
 
 std::optional<std::int64_t> ComputedRun::history(std::int64_t from, std::int64_t to, std::size_t max_rows, Clock::time_point,

@@ -49,9 +49,9 @@ class ComputedRun : public Run {
   StepHistory history_;            ///< every step of this run, for states and history requests
   double silence_wait_ = 0;
   std::int64_t steps_ = 0;         ///< steps computed in this run
-  std::int64_t frozen_steps_ = 0;  ///< steps with a range caught frozen (range_screen.h)
-  std::int64_t jump_steps_ = 0;    ///< ... and with a range caught jumping
-  std::int64_t off_track_steps_ = 0;  ///< ... and with a range from images far off its track (encirclement_loop.h)
+  /// Steps with a range caught frozen or jumping (range_screen.h), or from images far off its track
+  /// (encirclement_loop.h).
+  protocol::StateView::Faults faults_;
   Clock::time_point next_step_{};
 };
 
