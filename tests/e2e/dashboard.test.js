@@ -270,23 +270,33 @@ test('sensor faults are counted in the readout and ticked in red under the plots
   assert.strictEqual(await page.isVisible('#readout [data-fault="range_off_track"]'), false, 'no camera: no off-track range');
   // Ticks: red pixels just under the AS plot's box over steps 150-189, next to none over steps 60-99.
   await until('the whole run in view', () => page.evaluate(() => window.encircle.scale('plot-as').min <= 60));
-  await new Promise((r) => setTimeout(r, 300));  // the plots redraw at most 10 times a second
-  const red = await page.evaluate(() => {
-    const c = document.querySelector('#plot-as canvas');
-    const box = window.encircle.plotBox('plot-as');
-    const strip = (k0, k1) => {
-      const x0 = Math.round(window.encircle.xPos('plot-as', k0)), x1 = Math.round(window.encircle.xPos('plot-as', k1));
-      const y0 = Math.round(box.top + box.height + 1 * devicePixelRatio);
-      const d = c.getContext('2d').getImageData(x0, y0, Math.max(1, x1 - x0), Math.round(4 * devicePixelRatio)).data;
-      let n = 0;
-      for (let i = 0; i < d.length; i += 4) n += d[i] > 150 && d[i + 1] < 90 && d[i + 2] < 100;
-      return n;
-    };
-    return { faults: strip(150, 189), clean: strip(60, 99) };
-  });
+  const redTicks = async () => {
+    await new Promise((r) => setTimeout(r, 300));  // the plots redraw at most 10 times a second
+    return page.evaluate(() => {
+      const c = document.querySelector('#plot-as canvas');
+      const box = window.encircle.plotBox('plot-as');
+      const strip = (k0, k1) => {
+        const x0 = Math.round(window.encircle.xPos('plot-as', k0)), x1 = Math.round(window.encircle.xPos('plot-as', k1));
+        const y0 = Math.round(box.top + box.height + 1 * devicePixelRatio);
+        const d = c.getContext('2d').getImageData(x0, y0, Math.max(1, x1 - x0), Math.round(4 * devicePixelRatio)).data;
+        let n = 0;
+        for (let i = 0; i < d.length; i += 4) n += d[i] > 150 && d[i + 1] < 90 && d[i + 2] < 100;
+        return n;
+      };
+      return { faults: strip(150, 189), clean: strip(60, 99) };
+    });
+  };
+  const red = await redTicks();
   await page.screenshot({ path: path.join(screenshotDir, 'dashboard-sensor-faults.png') });
+  // A narrow window: the plots stack and shrink, and the ticks still sit under their axis.
+  await page.setViewportSize({ width: 800, height: 900 });
+  const narrow = await redTicks();
+  await page.screenshot({ path: path.join(screenshotDir, 'dashboard-sensor-faults-800.png'), fullPage: true });
+  await page.locator('#plot-as').screenshot({ path: path.join(screenshotDir, 'dashboard-sensor-faults-800-as.png') });
+  await page.setViewportSize({ width: 1280, height: 720 });
   await page.click('#play');
   assert.ok(red.faults > 20 && red.faults > 5 * red.clean, `red tick pixels ${JSON.stringify(red)}`);
+  assert.ok(narrow.faults > 10 && narrow.faults > 5 * narrow.clean, `red tick pixels at 800 wide ${JSON.stringify(narrow)}`);
   assert.deepStrictEqual(pageErrors, []);
 });
 
