@@ -34,6 +34,9 @@ constexpr double kLargestEstimate = 1e7;
 // kPsiVarianceMargin times that mean (the three models' mixture follows noise it underrates as manoeuvre) and never
 // with less than kLeastPsiVariance of the gains' kalman_measurement_noise squared (ranges without noise still
 // leave the models' own error). Measured on the suite (docs/decisions.md, "psi's noise learnt").
+// A variance the source states (ranges from images) takes the same margin, and so does the across measurement's:
+// a camera's errors have heavier tails than its range model states, and the mixture followed them as manoeuvre
+// (docs/decisions.md, "A stated variance takes the margin too").
 constexpr double kPsiNoiseRate = 0.03;
 constexpr int kPsiNoiseWarmUp = 20;
 constexpr double kPsiVarianceMargin = 2.5;
@@ -172,8 +175,13 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
     // Correct each model on psi = H x with H = [p12^T, 0, 0] (9), then on `across` where there is one. All or
     // none: a psi that some model cannot take (an overflow, an estimate thrown beyond any workspace) is a step
     // without a measurement for both, so the models never part on garbage.
-    const double variance = psi_variance > 0.0 ? psi_variance : estimated_psi_variance(p12, psi, predicted_mu);
-    const std::array<CentreProjection, 2> z{CentreProjection{p12, psi, variance}, across};
+    // A source that states psi's variance states across's too (both from the images' range model); one that does
+    // not gives across the gains' noise, which the suite's rows without cameras were chosen on.
+    const bool stated = psi_variance > 0.0;
+    const double variance = stated ? kPsiVarianceMargin * psi_variance : estimated_psi_variance(p12, psi, predicted_mu);
+    const std::array<CentreProjection, 2> z{
+        CentreProjection{p12, psi, variance},
+        CentreProjection{across.direction, across.value, (stated ? kPsiVarianceMargin : 1.0) * across.variance}};
     const std::size_t count = across.usable() ? 2 : 1;
     std::array<Vec9, kModels> x = x_;
     std::array<Mat9, kModels> p = p_;
@@ -199,7 +207,7 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
     if (corrected) {
       x_ = x;
       p_ = p;
-      if (!(psi_variance > 0.0)) learn_psi_variance();
+      if (!stated) learn_psi_variance();
     }
   }
   unmeasured_steps_ = corrected ? 0 : unmeasured_steps_ + 1;

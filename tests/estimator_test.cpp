@@ -219,10 +219,47 @@ TEST(ImmEstimator, LearnsPsisNoiseAndOneWildPsiCannotDeafenIt) {
   EXPECT_NEAR(before, 0.04, 0.015);
   EXPECT_NEAR(imm.learnt_psi_variance(), 0.04, 0.015);
   EXPECT_LT(error_after, 0.1);
-  // A source that states psi's variance is taken at its word; the learnt one is left as it was.
+  // A source that states psi's variance is corrected with (the margin times) that; the learnt one is left as it was.
   const double learnt = imm.learnt_psi_variance();
   imm.step(Vec3(4, 0, 0), 4 * c.x() + 30.0, true, 0.01);
   EXPECT_EQ(imm.learnt_psi_variance(), learnt);
+}
+
+TEST(ImmEstimator, ASourceThatUnderstatesItsErrorIsNotFollowedAsManoeuvre) {
+  // A camera's psi comes with its variance, and its errors are heavier than stated: at dusk and on small markers, on
+  // steps with every range, 1 % of psi's errors were beyond 2.9-4.3 stated stds (2.6 for a normal error), and the
+  // tracks standing in for targets not seen carry their error on from step to step (docs/decisions.md, "A stated
+  // variance takes the margin too"). Here a group sways (the suite's sinusoid) and drifts; psi's error has twice the
+  // std the source states (0.2 against 0.1 m^2) and keeps half of itself a step, and 40 % of steps measure nothing,
+  // as at dusk. Taken at its word, the IMM followed the errors as manoeuvre: 1.17 of the Kalman filter's centre error
+  // on these draws (at dusk on the suite, 1.15-1.21 of its AS error). With the margin it also takes on a variance it
+  // learns: 0.95.
+  double error[2] = {0.0, 0.0};
+  for (int draw = 0; draw < 10; ++draw) {
+    for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
+      Gains g;
+      g.estimator = kind;
+      const std::unique_ptr<CenterEstimator> e = make_estimator(g, Vec3(0, 0, 0.5), Vec3::Zero());
+      std::mt19937_64 random(100 + draw);
+      std::normal_distribution<double> unit(0.0, 1.0);
+      std::uniform_real_distribution<double> uniform(0.0, 1.0);
+      const double keep = 0.5, stated_std = 0.1, error_std = 0.2;
+      double psi_error = 0.0;
+      for (int k = 0; k < 600; ++k) {
+        const double sway = std::sin(2 * M_PI * 0.1 * k / 25.0);
+        const Vec3 c(0.3 * sway + 0.005 * k, 0.2 * sway, 0.5);
+        const double th = 0.13 * k;
+        const Vec3 p12(4 * std::cos(th), 4 * std::sin(th), 0);
+        psi_error = keep * psi_error + std::sqrt(1.0 - keep * keep) * error_std * unit(random);
+        const bool measured = uniform(random) >= 0.4;
+        const EstimatorStep r = e->step(p12, p12.dot(c) + psi_error, measured, stated_std * stated_std);
+        if (k >= 100) error[kind == EstimatorKind::imm] += (r.center - c).head<2>().norm() / 5000;
+      }
+    }
+  }
+  std::printf("mean centre error, 10 draws: kalman %.4f m, imm %.4f m (%.3f)\n", error[0], error[1],
+              error[1] / error[0]);
+  EXPECT_LT(error[1], error[0]);
 }
 
 // Agents opposite each other about `c`, 2 m out, their line turned by the paper's rho pi a step (0.13 rad).
