@@ -18,6 +18,14 @@ namespace encircle {
 
 namespace {
 
+#if defined(__SANITIZE_THREAD__)
+// A ThreadSanitizer build runs OpenCV on the calling thread. OpenCV's worker threads (TBB) are not instrumented:
+// ThreadSanitizer sees their copies into encircle's images but not the library's synchronisation, and reported
+// races inside libopencv_imgproc and libopencv_aruco for every test that renders or ranges images. Set before main,
+// so before any image is made; the plain and ASan builds keep OpenCV's threads.
+[[maybe_unused]] const bool kOpenCvOnTheCallingThread = (cv::setNumThreads(0), true);
+#endif
+
 const std::pair<const char*, cv::aruco::PREDEFINED_DICTIONARY_NAME> kDictionaries[] = {
     {"DICT_4X4_50", cv::aruco::DICT_4X4_50},       {"DICT_4X4_100", cv::aruco::DICT_4X4_100},
     {"DICT_4X4_250", cv::aruco::DICT_4X4_250},     {"DICT_4X4_1000", cv::aruco::DICT_4X4_1000},
