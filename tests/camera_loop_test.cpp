@@ -239,7 +239,8 @@ TEST(CameraLoop, AtDuskTheGroupsDiskKeepsTheAgentsOffTheTargetsNoCameraHasFoundY
   // At the blind start a target no camera has found has no place; the filters take it to be within the group's
   // disk about C_hat and the agents go round it (docs/decisions.md, "Clearance from what is known"). Measured on
   // camera-low-light seed 13 (2026-12-23), least clearance over the whole run: Kalman 0.867 m, IMM 0.867 m; without
-  // the disk both 0.548 m, and 12 of the 20 suite seeds came closer than b before step 50 against 6 with it.
+  // the disk both 0.548 m, and 12 of the 20 suite seeds came closer than b before step 50 against 6 with it. The IMM
+  // at 0.838 m once it took the camera's stated variance with its margin (2026-12-24).
   const char* file = "scenarios/suite/camera-low-light.json";
   const double b = load_scenario(test::source_dir() + "/" + file).gains.b;
   for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
@@ -260,7 +261,8 @@ TEST(CameraLoop, TheFiltersStatedUncertaintyCoversTheirErrorWhileTargetsHide) {
   // seed 1 (2026-12-24): Kalman 0.72, IMM 0.57 with the track alone; 0.22 and 0.18 held to the interval (mean AS
   // 0.302 -> 0.246 m and 0.359 -> 0.260 m). The share is one seed's and moves with the circle's path: 0.26 and 0.20
   // after the off-track rule, 0.30 and 0.10 once the radius reads located tracks on steps that measure nothing
-  // ("A radius out of the camera's reach"), so the bound sits between those and the track alone's.
+  // ("A radius out of the camera's reach"), so the bound sits between those and the track alone's. On 2026-12-24,
+  // after the radius lead's change and the IMM's margin on a stated variance: 0.36 and 0.09.
   const char* file = "scenarios/suite/camera-pedestrians-students003.json";
   for (EstimatorKind kind : {EstimatorKind::kalman, EstimatorKind::imm}) {
     Scenario s = load_scenario(test::source_dir() + "/" + file);
