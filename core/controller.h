@@ -9,13 +9,14 @@
 namespace encircle {
 
 /// Upsilon(r, k) = r [sin(rho k pi) cos(el), cos(rho k pi), cos(rho k pi) sin(el)],
-/// el = atan2(z_1 - C_hat_z, |(x_1 - C_hat)_xy|).
-inline Vec3 preset_trajectory(double r, double rho, std::int64_t k, const Vec3& x1, const Vec3& center_estimate) {
+/// el = atan2(z_1 - C_hat_z, |(x_1 - C_hat)_xy|); `start_phase` is added to rho k pi (the paper's: 0).
+inline Vec3 preset_trajectory(double r, double rho, std::int64_t k, const Vec3& x1, const Vec3& center_estimate,
+                              double start_phase = 0.0) {
   const Vec3 d = x1 - center_estimate;
   // cos(el), sin(el) of el = atan2(dz, h) without the trigonometry: h / |d| and dz / |d|.
   const double h = std::sqrt(d.x() * d.x() + d.y() * d.y()), len = std::sqrt(h * h + d.z() * d.z());
   const double cos_el = len > 0 ? h / len : 1.0, sin_el = len > 0 ? d.z() / len : 0.0;
-  const double phase = rho * static_cast<double>(k) * M_PI;
+  const double phase = rho * static_cast<double>(k) * M_PI + start_phase;
   const double s = std::sin(phase), c = std::cos(phase);
   return r * Vec3(s * cos_el, c, c * sin_el);
 }

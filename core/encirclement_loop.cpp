@@ -12,7 +12,7 @@
 namespace encircle {
 
 EncirclementLoop::EncirclementLoop(const Gains& gains, const LoopSetup& setup)
-    : gains_(gains), gamma_(setup.target_weights),
+    : gains_(gains), start_phase_(setup.start_phase), gamma_(setup.target_weights),
       estimator_(make_estimator(gains, setup.center_estimate, Vec3::Zero())), radius_(gains), screen_(gains),
       ranged_(setup.target_weights.size(), 0),
       psi_j_(setup.target_weights.size(), 0.0), psi_var_(setup.target_weights.size(), 0.0),
@@ -459,7 +459,7 @@ const StepResult& EncirclementLoop::step(const Frame& f) {
   }
   // Upsilon at step k, at radius r and this step's tilt (agent 1's elevation from C_hat).
   const auto upsilon_at = [&](double r, std::int64_t k) {
-    Vec3 u = preset_trajectory(r, gains_.rho, k, x1, center);
+    Vec3 u = preset_trajectory(r, gains_.rho, k, x1, center, start_phase_);
     if (gains_.vertical_excitation > 0.0) {
       // Beyond the paper: with both agents at one height p12 has no z component and C's z is never observed
       // (ALGORITHM.md §5). Opposite height offsets (agent 1 at C - Upsilon + e, agent 2 at C + Upsilon - e) give

@@ -16,6 +16,9 @@ namespace encircle {
 struct LoopSetup {
   Vec3 center_estimate = Vec3::Zero();  ///< C_hat(0) before the first correction
   std::vector<double> target_weights;   ///< gamma_j, sum 1; size M
+  /// Upsilon's phase at k = 0 [rad]; the paper's is 0. Where on the circle a run starts is arbitrary: the tests
+  /// turn it to compare controllers at the same places (Scenario.OverStartPhases...).
+  double start_phase = 0.0;
 };
 
 /// Missing ranges (masked or non-finite) never reach the arithmetic. psi_j (8) needs both agents' ranges to target
@@ -51,6 +54,7 @@ class EncirclementLoop {
 
  private:
   Gains gains_;
+  double start_phase_;  ///< LoopSetup::start_phase
   std::vector<double> gamma_;
   std::unique_ptr<CenterEstimator> estimator_;
   RadiusRule radius_;

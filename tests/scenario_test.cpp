@@ -142,10 +142,11 @@ TEST(Scenario, HybridRunEncirclesARealDroneFlight) {
 
 // Issue 17: (18) trails each agent's point by |dUpsilon| / |beta| (0.29 m at the paper's gains); the feedforward
 // controller steers to where the point will be. On every suite scenario with exact ranges and both estimators it
-// must bring the agents closer to their points, leave the AS error as it was (the advance cancels in e_1 + e_2; the
-// estimator sees slightly different p12, hence the 5 %), and keep b. On the smooth motions the agents sit on their
-// points up to the centre estimate's own error, which with the Kalman filter is under a millimetre (3d-excited:
-// 0.018 m, its tilt changing with the agents' height offsets, which the advance takes at this step's).
+// must bring the agents closer to their points, leave the AS error as it was (the advance cancels in e_1 + e_2;
+// the agents meet the group's turns 0.153 rad further round, hence the 5 % at one start phase: the next test
+// averages over them), and keep b. On the smooth motions the agents sit on their points up to the centre
+// estimate's own error, which with the Kalman filter is under a millimetre (3d-excited: 0.018 m, its tilt changing
+// with the agents' height offsets, which the advance takes at this step's).
 TEST(Scenario, TheFeedforwardControllerPutsTheAgentsOnTheirPoints) {
   const std::set<std::string> smooth = {"static", "circle", "drift", "m2", "m5", "m10", "spreading"};
   int scenarios = 0;
@@ -184,6 +185,47 @@ TEST(Scenario, TheFeedforwardControllerPutsTheAgentsOnTheirPoints) {
     }
   }
   EXPECT_GE(scenarios, 19);
+}
+
+// Issue 17, "AS error no worse than with (18)". With (18) each agent trails its point by the angle
+// atan(rho pi / |beta|) (0.153 rad at the paper's gains); feedforward puts it on the point. Its run is (18)'s run
+// started 0.153 rad further round the circle (students001 with the Kalman filter: 0.14920 m against (18)'s 0.14913
+// m so started), and at any one start phase the two meet the group's turns at different places. On
+// pedestrians-students001, whose seeds do not vary the run, feedforward's mean AS error is 1.037 of (18)'s at the
+// paper's phase and 0.95-1.04 at others; on zara02 a window of start phases 0.2 rad wide triples it (0.029 -> 0.085
+// m) with either controller, 0.15 rad apart (docs/decisions.md). Over start phases finer than that window, each
+// with its own seed, the controller itself must not cost AS error.
+TEST(Scenario, OverStartPhasesTheFeedforwardControllerCostsNoAsError) {
+  constexpr int kPhases = 128;  // 0.049 rad apart
+  int scenarios = 0;
+  for (const std::string name : {"pedestrians-students001", "pedestrians-students003", "pedestrians-zara02", "sinusoid",
+                                 "drone-v102", "random-walk", "dead-reckoning"}) {
+    const Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/" + name + ".json");
+    ++scenarios;
+    for (EstimatorKind e : {EstimatorKind::paper, EstimatorKind::kalman, EstimatorKind::imm}) {
+      double sum[2] = {0.0, 0.0}, lowest = INFINITY, highest = 0.0;
+      for (int p = 0; p < kPhases; ++p) {
+        double as[2];
+        for (ControllerKind c : {ControllerKind::paper, ControllerKind::feedforward}) {
+          Scenario run = s;
+          run.gains.estimator = e;
+          run.gains.controller = c;
+          Simulator sim(run, static_cast<std::uint64_t>(1 + p));  // the same noise for both controllers
+          ClosedLoop closed(run.gains, {run.center_estimate, run.target_weights(), 2.0 * M_PI * p / kPhases});
+          for (std::int64_t k = 0; k < run.steps; ++k) closed.step(sim);
+          as[static_cast<int>(c)] = closed.statistics().as_error_mean();
+          sum[static_cast<int>(c)] += as[static_cast<int>(c)];
+        }
+        lowest = std::min(lowest, as[1] / as[0]);
+        highest = std::max(highest, as[1] / as[0]);
+      }
+      const double paper = sum[0] / kPhases, ff = sum[1] / kPhases;
+      std::printf("%-24s %-6s mean AS over %d start phases: (18) %.4f, feedforward %.4f m (%.3f; at one phase %.3f-%.3f)\n",
+                  name.c_str(), choice_name(e).c_str(), kPhases, paper, ff, ff / paper, lowest, highest);
+      EXPECT_LE(ff, 1.01 * paper) << name << " with " << choice_name(e);
+    }
+  }
+  EXPECT_EQ(scenarios, 7);
 }
 
 TEST(Scenario, NoStartExcursionTheRadiusStaysNearTheSettledOneFromStep3) {
