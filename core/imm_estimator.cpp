@@ -47,6 +47,8 @@ constexpr double kLeastPsiVariance = 0.1;
 // thrown far off by it, whose innovations stay large until it is back, is not made deafer the further off it is.
 constexpr double kPsiNoiseGate = 16.0;
 constexpr double kLargestPsiVariance = 100.0;
+// Corrections in a row beyond the gate with the learnt variance at its largest before the filter starts again.
+constexpr int kLostCorrections = 3;
 
 // P <- F P F^T + Q over F's nonzeros alone (at most 15 of 81): the step's largest cost, a fifth of the dense
 // product.
@@ -62,6 +64,11 @@ void predict_covariance(const Entries& f, const Mat9& p0, const Mat9& q, Mat9& o
 
 ImmEstimator::ImmEstimator(const Gains& g, const Vec3& center, const Vec3& displacement) : g_(g) {
   set_models();
+  start_from(center, displacement);
+}
+
+void ImmEstimator::start_from(const Vec3& center, const Vec3& displacement) {
+  const Gains& g = g_;
   Vec9 x0;
   x0 << center, displacement, Vec3::Zero();
   Mat9 p0 = Mat9::Zero();
@@ -81,6 +88,9 @@ ImmEstimator::ImmEstimator(const Gains& g, const Vec3& center, const Vec3& displ
   const double w = g.imm_turn_rate_noise * 10.0;
   p_[kCoordinatedTurn](kTurnRate, kTurnRate) = w * w;
   mu_.fill(1.0 / static_cast<double>(kModels));
+  psi_noise_ = PsiNoise{};
+  beyond_gate_deaf_ = false;
+  lost_corrections_ = 0;
 }
 
 void ImmEstimator::set_gains(const Gains& g) {
@@ -207,7 +217,10 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
     if (corrected) {
       x_ = x;
       p_ = p;
-      if (!stated) learn_psi_variance();
+      if (!stated) {
+        learn_psi_variance();
+        lost_corrections_ = beyond_gate_deaf_ ? lost_corrections_ + 1 : 0;
+      }
     }
   }
   unmeasured_steps_ = corrected ? 0 : unmeasured_steps_ + 1;
@@ -221,6 +234,16 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
   for (double m : mu_) total += m;
   for (double& m : mu_) m /= total;
   for (int j = 0; j < kModels; ++j) bound_state(p_[j], x_[j], g_.covariance_max);
+  if (lost_corrections_ >= kLostCorrections) {
+    // Lost: psi's learnt variance is at its largest and psi still beyond the gate, correction after correction.
+    // The models then follow their own extrapolation, not psi (dead reckoning at a start phase the suite does
+    // not use: a biased psi read as acceleration, the displacement turning and growing to 1.7 m a step, the
+    // centre 15 m off with a covariance of 1e-3 m^2). Starting again from the prior about the centre where it
+    // is lets psi place it, as at the start (docs/decisions.md, "A filter that knows it is lost").
+    Vec3 center = x_[kConstantVelocity].head<3>();
+    for (int j = 1; j < kModels; ++j) center += mu_[j] * (x_[j].head<3>() - x_[kConstantVelocity].head<3>());
+    start_from(center, Vec3::Zero());
+  }
 
   // The combined estimate and its covariance (the spread of the models' estimates included).
   Vec9 x = x_[kConstantVelocity];  // and the same care as in the mixing
@@ -260,6 +283,9 @@ double ImmEstimator::estimated_psi_variance(const Vec3& p12, double psi, const s
   // Held until the correction is taken (learn_psi_variance): a psi the models reject teaches nothing. One psi far
   // off counts as a gated one, so that a single outlier cannot make the filter deaf for hundreds of steps.
   const double innovation = psi - predicted, gate = kPsiNoiseGate * (spread + used);
+  beyond_gate_deaf_ = psi_noise_.samples > kPsiNoiseWarmUp &&
+                      psi_noise_.variance >= kLargestPsiVariance * psi_variance_or_gains(g_, 0.0) &&
+                      !(innovation * innovation <= gate);
   psi_noise_.pending = std::isfinite(innovation) && std::isfinite(spread)
                            ? std::max(0.0, std::min(innovation * innovation, gate) - spread)
                            : -1.0;

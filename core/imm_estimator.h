@@ -42,6 +42,9 @@ class ImmEstimator final : public CenterEstimator {
 
  private:
   void set_models();
+  /// The prior the filter starts from (as the Kalman filter's on [C, h]), every model alike, psi's noise not yet
+  /// learnt: at construction, and again once the filter is lost (step).
+  void start_from(const Vec3& center, const Vec3& displacement);
 
   Gains g_;
   std::array<Mat9, kModels> f_;   ///< each model's transition
@@ -69,6 +72,9 @@ class ImmEstimator final : public CenterEstimator {
   std::array<double, kModels> mu_{};
   bool started_ = false;
   int unmeasured_steps_ = 0;  ///< since the last correction, for the coast (kalman_estimator.h)
+  bool beyond_gate_deaf_ = false;  ///< this psi beyond the gate with the learnt variance at its largest
+  int lost_corrections_ = 0;       ///< corrections in a row so, up to kLostCorrections
+
 };
 
 }  // namespace encircle

@@ -225,6 +225,21 @@ TEST(ImmEstimator, LearnsPsisNoiseAndOneWildPsiCannotDeafenIt) {
   EXPECT_EQ(imm.learnt_psi_variance(), learnt);
 }
 
+TEST(ImmEstimator, AFilterThatIsLostStartsAgainRatherThanFollowItsOwnExtrapolation) {
+  // Dead reckoning (the agents' odometry biased 2 mm a step) at a start phase of Upsilon the suite does not use,
+  // 3.289 rad, seed 68, with (18): psi's bias grew with the drift from step 7 and the IMM read it as acceleration;
+  // by step 24 psi's learnt variance was at its largest and the innovations 40 of its standard deviations, the
+  // displacement estimate turned and grew to 1.7 m a step, and the centre went 15 m off with a covariance of
+  // 1e-3 m^2. Mean AS error 11.8 m without the restart; 0.70 m with it (measured).
+  Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/dead-reckoning.json");
+  s.gains.estimator = EstimatorKind::imm;
+  Simulator sim(s, 68);
+  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights(), 3.28864});
+  for (std::int64_t k = 0; k < s.steps; ++k) closed.step(sim);
+  std::printf("dead reckoning, seed 68, start phase 3.289 rad: mean AS %.3f m\n", closed.statistics().as_error_mean());
+  EXPECT_LT(closed.statistics().as_error_mean(), 1.5);
+}
+
 TEST(ImmEstimator, ASourceThatUnderstatesItsErrorIsNotFollowedAsManoeuvre) {
   // A camera's psi comes with its variance, and its errors are heavier than stated: at dusk and on small markers, on
   // steps with every range, 1 % of psi's errors were beyond 2.9-4.3 stated stds (2.6 for a normal error), and the
