@@ -195,7 +195,9 @@ Tables make_tables(const SuiteSpec& spec, const std::vector<RunRow>& rows, const
     if (comparisons.tellp() > 0) comparisons << "\n";
     comparisons << "## the " << name << " controller against the paper's (18)\n\n"
        << "Mean |e_i| = (|e_1| + |e_2|) / 2, how far the agents are from their points on the circle, and the mean AS "
-          "error, each with (18) and with " << name << ".\n\n"
+          "error, each with (18) and with " << name << ". The runs start Upsilon at the paper's phase, and an AS ratio "
+          "away from 1 is as much where the agents met the group's turns as what steered them: averaged over 128 start "
+          "phases the feedforward costs no AS error (docs/decisions.md, \"Where on the circle\").\n\n"
        << "| scenario | estimator | \\|e_i\\| (18) [m] | \\|e_i\\| " << name << " [m] | AS (18) [m] | AS " << name
        << " [m] | AS ratio |\n|---|---|---:|---:|---:|---:|---:|\n";
     double worst_ratio = 0;
