@@ -74,7 +74,6 @@ class ImmEstimator final : public CenterEstimator {
   int unmeasured_steps_ = 0;  ///< since the last correction, for the coast (kalman_estimator.h)
   bool beyond_gate_deaf_ = false;  ///< this psi beyond the gate with the learnt variance at its largest
   int lost_corrections_ = 0;       ///< corrections in a row so, up to kLostCorrections
-
 };
 
 }  // namespace encircle
