@@ -240,14 +240,11 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
     // not use: a biased psi read as acceleration, the displacement turning and growing to 1.7 m a step, the
     // centre 15 m off with a covariance of 1e-3 m^2). Starting again from the prior about the centre where it
     // is lets psi place it, as at the start (docs/decisions.md, "A filter that knows it is lost").
-    Vec3 center = x_[kConstantVelocity].head<3>();
-    for (int j = 1; j < kModels; ++j) center += mu_[j] * (x_[j].head<3>() - x_[kConstantVelocity].head<3>());
-    start_from(center, Vec3::Zero());
+    start_from(combined_state().head<3>(), Vec3::Zero());
   }
 
   // The combined estimate and its covariance (the spread of the models' estimates included).
-  Vec9 x = x_[kConstantVelocity];  // and the same care as in the mixing
-  for (int j = 1; j < kModels; ++j) x += mu_[j] * (x_[j] - x_[kConstantVelocity]);
+  const Vec9 x = combined_state();
   Mat3 p = Mat3::Zero();  // of C alone: what the loop reads
   for (int j = 0; j < kModels; ++j) {
     const Vec3 d = x_[j].head<3>() - x.head<3>();
@@ -267,6 +264,12 @@ EstimatorStep ImmEstimator::step(const Vec3& p12, double psi, bool measured, dou
   return out;
 }
 
+ImmEstimator::Vec9 ImmEstimator::combined_state() const {
+  Vec9 x = x_[kConstantVelocity];  // and the same care as in the mixing
+  for (int j = 1; j < kModels; ++j) x += mu_[j] * (x_[j] - x_[kConstantVelocity]);
+  return x;
+}
+
 double ImmEstimator::estimated_psi_variance(const Vec3& p12, double psi, const std::array<double, kModels>& mu) {
   const double given = psi_variance_or_gains(g_, 0.0);
   // The mixture's prediction of psi and its variance without psi's noise: sum mu_j (h^T P_j h + (h^T x_j - psi_hat)^2).
@@ -284,7 +287,7 @@ double ImmEstimator::estimated_psi_variance(const Vec3& p12, double psi, const s
   // off counts as a gated one, so that a single outlier cannot make the filter deaf for hundreds of steps.
   const double innovation = psi - predicted, gate = kPsiNoiseGate * (spread + used);
   beyond_gate_deaf_ = psi_noise_.samples > kPsiNoiseWarmUp &&
-                      psi_noise_.variance >= kLargestPsiVariance * psi_variance_or_gains(g_, 0.0) &&
+                      psi_noise_.variance >= kLargestPsiVariance * given &&
                       !(innovation * innovation <= gate);
   psi_noise_.pending = std::isfinite(innovation) && std::isfinite(spread)
                            ? std::max(0.0, std::min(innovation * innovation, gate) - spread)

@@ -45,6 +45,8 @@ class ImmEstimator final : public CenterEstimator {
   /// The prior the filter starts from (as the Kalman filter's on [C, h]), every model alike, psi's noise not yet
   /// learnt: at construction, and again once the filter is lost (step).
   void start_from(const Vec3& center, const Vec3& displacement);
+  /// The models' estimates weighted by mu_, as x_[constant velocity] plus weighted differences (see the mixing).
+  Vec9 combined_state() const;
 
   Gains g_;
   std::array<Mat9, kModels> f_;   ///< each model's transition

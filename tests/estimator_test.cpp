@@ -233,11 +233,10 @@ TEST(ImmEstimator, AFilterThatIsLostStartsAgainRatherThanFollowItsOwnExtrapolati
   // 1e-3 m^2. Mean AS error 11.8 m without the restart; 0.70 m with it (measured).
   Scenario s = load_scenario(test::source_dir() + "/scenarios/suite/dead-reckoning.json");
   s.gains.estimator = EstimatorKind::imm;
-  Simulator sim(s, 68);
-  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights(), 3.28864});
-  for (std::int64_t k = 0; k < s.steps; ++k) closed.step(sim);
-  std::printf("dead reckoning, seed 68, start phase 3.289 rad: mean AS %.3f m\n", closed.statistics().as_error_mean());
-  EXPECT_LT(closed.statistics().as_error_mean(), 1.5);
+  s.noise.seed = 68;
+  const double as = test::run_closed_loop(s, s.steps, {}, 50, 3.28864).as_error_mean();
+  std::printf("dead reckoning, seed 68, start phase 3.289 rad: mean AS %.3f m\n", as);
+  EXPECT_LT(as, 1.5);
 }
 
 TEST(ImmEstimator, ASourceThatUnderstatesItsErrorIsNotFollowedAsManoeuvre) {

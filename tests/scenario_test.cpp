@@ -210,10 +210,9 @@ TEST(Scenario, OverStartPhasesTheFeedforwardControllerCostsNoAsError) {
           Scenario run = s;
           run.gains.estimator = e;
           run.gains.controller = c;
-          Simulator sim(run, static_cast<std::uint64_t>(1 + p));  // the same noise for both controllers
-          ClosedLoop closed(run.gains, {run.center_estimate, run.target_weights(), 2.0 * M_PI * p / kPhases});
-          for (std::int64_t k = 0; k < run.steps; ++k) closed.step(sim);
-          as[static_cast<int>(c)] = closed.statistics().as_error_mean();
+          run.noise.seed = static_cast<std::uint64_t>(1 + p);  // the same noise for both controllers
+          as[static_cast<int>(c)] =
+              test::run_closed_loop(run, run.steps, {}, 50, 2.0 * M_PI * p / kPhases).as_error_mean();
           sum[static_cast<int>(c)] += as[static_cast<int>(c)];
         }
         lowest = std::min(lowest, as[1] / as[0]);

@@ -20,12 +20,13 @@ inline Scenario paper_scenario_with(const std::string& targets_json, const std::
   return s;
 }
 
-/// Runs the closed loop for `steps`, calling `each` with every frame and result.
+/// Runs the closed loop for `steps`, calling `each` with every frame and result; Upsilon starts at `start_phase`
+/// (LoopSetup::start_phase).
 inline RunStatistics run_closed_loop(const Scenario& s, std::int64_t steps,
                                      const std::function<void(const Frame&, const StepResult&)>& each = {},
-                                     std::int64_t settle = 50) {
+                                     std::int64_t settle = 50, double start_phase = 0.0) {
   Simulator sim(s);
-  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights()}, settle);
+  ClosedLoop closed(s.gains, {s.center_estimate, s.target_weights(), start_phase}, settle);
   for (std::int64_t k = 0; k < steps; ++k)
     closed.step(sim, [&](const Frame& f, const StepResult& r) {
       if (each) each(f, r);
